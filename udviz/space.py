@@ -1,0 +1,270 @@
+"""Parameter spaces: named gain ranges and their levels (the paper's step 1).
+
+For a gain with range ``[low, high]`` and ``n`` levels, the step is
+``lambda = (high - low) / (n - 1)`` and level ``j`` (1-based) is ``low + lambda (j - 1)``.
+The paper states it the other way round: pick the steps ``lambda_i``, then
+``n = (high_i - low_i) / lambda_i + 1``, which must give the same ``n`` for every gain;
+:meth:`ParameterSpace.n_from_steps` does that and refuses steps that disagree.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from udviz._validation import check_int, check_real
+
+__all__ = ["Factor", "ParameterSpace"]
+
+
+@dataclass(frozen=True)
+class Factor:
+    """One gain: a name and a closed range ``[low, high]``.
+
+    Parameters
+    ----------
+    name : str
+        Identifier of the gain (non-empty), e.g. ``"k_ele_p"``.
+    low, high : float
+        Range ends, finite, ``low < high``.
+    unit : str, optional
+        Unit for labels, e.g. ``"V/rad"``.
+    """
+
+    name: str
+    low: float
+    high: float
+    unit: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise ValueError(f"name must be a non-empty string, got {self.name!r}")
+        low = check_real(f"low of factor {self.name!r}", self.low)
+        high = check_real(f"high of factor {self.name!r}", self.high)
+        if not low < high:
+            raise ValueError(f"factor {self.name!r} needs low < high, got low={low}, "
+                             f"high={high}")
+        if not isinstance(self.unit, str):
+            raise ValueError(f"unit of factor {self.name!r} must be a string, "
+                             f"got {self.unit!r}")
+        object.__setattr__(self, "low", low)
+        object.__setattr__(self, "high", high)
+
+    @property
+    def width(self) -> float:
+        """``high - low``."""
+        return self.high - self.low
+
+    def step(self, n: int) -> float:
+        """Level step ``lambda = (high - low) / (n - 1)`` for ``n >= 2`` levels."""
+        n = check_int("n", n, minimum=2)
+        return self.width / (n - 1)
+
+    def levels(self, n: int) -> np.ndarray:
+        """The ``n`` levels ``low + lambda (j - 1)``, ``j = 1..n`` (ends exact)."""
+        n = check_int("n", n, minimum=2)
+        j = np.arange(n)
+        out = self.low + self.step(n) * j
+        out[-1] = self.high
+        return out
+
+
+class ParameterSpace:
+    """An ordered set of factors with distinct names.
+
+    Parameters
+    ----------
+    factors : iterable of Factor
+        At least one factor; names must be distinct.
+
+    Examples
+    --------
+    >>> space = ParameterSpace([Factor("kp", 0, 60), Factor("ki", 0, 30)])
+    >>> space.levels(4)[1].tolist()
+    [0.0, 10.0, 20.0, 30.0]
+    >>> space.n_from_steps([0.2, 0.1])
+    301
+    """
+
+    def __init__(self, factors: Iterable[Factor]) -> None:
+        factors = tuple(factors)
+        if not factors:
+            raise ValueError("factors must hold at least one Factor, got none")
+        for f in factors:
+            if not isinstance(f, Factor):
+                raise ValueError(f"factors must be Factor objects, got {f!r}")
+        names = [f.name for f in factors]
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        if dupes:
+            raise ValueError(f"factor names must be distinct, duplicated: {dupes}")
+        self._factors = factors
+
+    @classmethod
+    def from_ranges(cls, ranges: Mapping[str, Sequence[float]],
+                    units: Mapping[str, str] | None = None) -> ParameterSpace:
+        """Build from ``{"name": (low, high), ...}`` (order kept) and optional units."""
+        units = dict(units or {})
+        unknown = sorted(set(units) - set(ranges))
+        if unknown:
+            raise ValueError(f"units names factors that are not in ranges: {unknown}")
+        factors = []
+        for name, rng in ranges.items():
+            try:
+                low, high = rng
+            except (TypeError, ValueError):
+                raise ValueError(f"range of {name!r} must be a pair (low, high), "
+                                 f"got {rng!r}") from None
+            factors.append(Factor(name, low, high, units.get(name, "")))
+        return cls(factors)
+
+    @property
+    def factors(self) -> tuple[Factor, ...]:
+        """The factors, in order."""
+        return self._factors
+
+    @property
+    def names(self) -> list[str]:
+        """Factor names, in order."""
+        return [f.name for f in self._factors]
+
+    @property
+    def s(self) -> int:
+        """Number of factors."""
+        return len(self._factors)
+
+    @property
+    def lows(self) -> np.ndarray:
+        """Lower ends, shape (s,)."""
+        return np.array([f.low for f in self._factors])
+
+    @property
+    def highs(self) -> np.ndarray:
+        """Upper ends, shape (s,)."""
+        return np.array([f.high for f in self._factors])
+
+    def __len__(self) -> int:
+        return self.s
+
+    def __getitem__(self, name: str) -> Factor:
+        for f in self._factors:
+            if f.name == name:
+                return f
+        raise KeyError(f"no factor named {name!r}; factors are {self.names}")
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, ParameterSpace) and self._factors == other._factors
+
+    def __hash__(self) -> int:
+        return hash(self._factors)
+
+    def __repr__(self) -> str:
+        inner = ", ".join(f"{f.name}=[{f.low:g}, {f.high:g}]" for f in self._factors)
+        return f"ParameterSpace({inner})"
+
+    def with_range(self, name: str, low: float, high: float) -> ParameterSpace:
+        """A copy with the range of ``name`` replaced (unit kept)."""
+        old = self[name]
+        return ParameterSpace(Factor(f.name, low, high, f.unit) if f is old else f
+                              for f in self._factors)
+
+    def steps(self, n: int) -> np.ndarray:
+        """Level steps ``lambda_i`` for ``n`` levels, shape (s,)."""
+        n = check_int("n", n, minimum=2)
+        return (self.highs - self.lows) / (n - 1)
+
+    def levels(self, n: int) -> list[np.ndarray]:
+        """The levels of every factor for ``n`` levels (one array of length n each)."""
+        return [f.levels(n) for f in self._factors]
+
+    def n_from_steps(self, steps: Sequence[float] | Mapping[str, float], *,
+                     rtol: float = 1e-9) -> int:
+        """Number of levels ``n = (high_i - low_i) / lambda_i + 1`` implied by the steps.
+
+        Parameters
+        ----------
+        steps : sequence of float or mapping name -> float
+            One positive step per factor.
+        rtol : float, optional
+            Relative tolerance for ``(high - low) / lambda`` to count as an integer.
+
+        Returns
+        -------
+        int
+            The common ``n``.
+
+        Raises
+        ------
+        ValueError
+            If a step is not positive and finite, does not divide its range into a whole
+            number of intervals, or two factors give different ``n``.
+        """
+        if isinstance(steps, Mapping):
+            missing = [n for n in self.names if n not in steps]
+            extra = sorted(set(steps) - set(self.names))
+            if missing or extra:
+                raise ValueError(f"steps must name every factor exactly: missing {missing}, "
+                                 f"unknown {extra}")
+            steps = [steps[n] for n in self.names]
+        steps = list(steps)
+        if len(steps) != self.s:
+            raise ValueError(f"steps must have one entry per factor ({self.s}), "
+                             f"got {len(steps)}")
+        ns = {}
+        for f, lam in zip(self._factors, steps, strict=True):
+            lam = check_real(f"step of {f.name!r}", lam, positive=True)
+            q = f.width / lam
+            k = round(q)
+            if k < 1 or not math.isclose(q, k, rel_tol=rtol, abs_tol=0.0):
+                raise ValueError(f"step {lam:g} of {f.name!r} does not divide its range "
+                                 f"[{f.low:g}, {f.high:g}] into a whole number of intervals "
+                                 f"({q:g})")
+            ns[f.name] = k + 1
+        if len(set(ns.values())) > 1:
+            raise ValueError(f"steps give different numbers of levels per factor: {ns}; "
+                             "every factor must have the same n")
+        return next(iter(ns.values()))
+
+    def candidates(self, design: object) -> pd.DataFrame:
+        """Gains of every run of a design: ``K[j, i] = a_{i, M(j, i)}`` (step 3).
+
+        Parameters
+        ----------
+        design : UniformDesign or array_like of int, shape (n, s)
+            Table with levels 1..n, one column per factor in this space's order.
+
+        Returns
+        -------
+        pandas.DataFrame
+            One row per run (index ``run`` from 1), one column per factor.
+        """
+        table = np.asarray(getattr(design, "table", design))
+        if table.ndim != 2 or table.shape[1] != self.s:
+            raise ValueError(f"design must have shape (n, {self.s}) for this space's "
+                             f"{self.s} factors, got shape {table.shape}")
+        if not np.issubdtype(table.dtype, np.integer):
+            raise ValueError(f"design table must hold integer levels, got {table.dtype}")
+        n = table.shape[0]
+        check_int("n (rows of design)", n, minimum=2)
+        if table.min() < 1 or table.max() > n:
+            raise ValueError(f"design levels must lie in 1..{n}, got "
+                             f"{table.min()}..{table.max()}")
+        K = np.column_stack([lv[table[:, i] - 1] for i, lv in enumerate(self.levels(n))])
+        return pd.DataFrame(K, columns=self.names, index=pd.RangeIndex(1, n + 1, name="run"))
+
+    def scale(self, points: np.ndarray) -> np.ndarray:
+        """Map points of the unit cube onto the box: ``low + (high - low) x``."""
+        x = np.asarray(points, dtype=float)
+        if x.ndim != 2 or x.shape[1] != self.s:
+            raise ValueError(f"points must have shape (m, {self.s}), got {x.shape}")
+        if not np.all(np.isfinite(x)) or x.min() < 0 or x.max() > 1:
+            raise ValueError("points must be finite and lie in [0, 1]")
+        return self.lows + (self.highs - self.lows) * x
+
+    def contains(self, K: np.ndarray) -> np.ndarray:
+        """Boolean per row of ``K`` (m, s): every gain within its range."""
+        K = np.asarray(K, dtype=float)
+        return np.all((K >= self.lows) & (K <= self.highs), axis=1)
