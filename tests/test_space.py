@@ -58,7 +58,7 @@ def test_candidates_map_levels_to_gains():
         np.testing.assert_allclose(np.sort(K[name].to_numpy()), lv)
     with pytest.raises(ValueError, match=r"shape \(n, 6\)"):
         space.candidates(np.ones((5, 3), dtype=int))
-    with pytest.raises(ValueError, match="levels must lie in 1..3"):
+    with pytest.raises(ValueError, match=r"levels must lie in 1\.\.3"):
         space.candidates(np.array([[1] * 6, [2] * 6, [4] * 6]))
 
 

@@ -78,10 +78,12 @@ def test_optimizer_never_worse_than_a_poor_start():
     assert again.cd2_squared <= res.cd2_squared + 1e-15
 
 
-def test_time_budget_is_respected_roughly():
-    d = uniform_design(400, 6, method="optimized", time_budget=0.2)
-    assert d.details["seconds"] < 5.0  # stops early: default effort takes several seconds
-    assert is_u_type(d.table)
+def test_time_budget_stops_the_schedule_early():
+    full = uniform_design(400, 6, method="optimized")
+    short = uniform_design(400, 6, method="optimized", time_budget=0.05)
+    assert short.details["iterations"] < full.details["iterations"]
+    assert is_u_type(short.table)
+    assert short.cd2_squared <= short.details["start_cd2_squared"]
 
 
 @pytest.mark.parametrize(("n", "s"), [(10, 3), (20, 4), (50, 5), (100, 6)])

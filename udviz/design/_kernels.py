@@ -134,7 +134,7 @@ def _apply(Tt, P, Q, C, Ci, f, i, j, k):  # pragma: no cover
     vi = Tt[k, i]
     vj = Tt[k, j]
     for t in range(n):
-        if t == i or t == j:
+        if t in (i, j):
             continue
         a = Tt[k, t]
         P[i, t] *= C[vj, a] * Ci[vi, a]

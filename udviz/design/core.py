@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -154,8 +155,10 @@ def uniform_design(n: int, s: int, *, method: str = "auto", seed: int = 0,
     seed : int, optional
         Seed of the optimiser; the lattice methods use no randomness.
     time_budget : float, optional
-        Seconds the optimiser may spend (only ``"optimized"``, and ``"auto"`` when no
-        table is stored, use it). Without it the result depends on ``seed`` alone.
+        Seconds the optimiser may spend, the search for its lattice start included (only
+        ``"optimized"``, and ``"auto"`` when no table is stored, use it; the lattice
+        search itself is not interrupted). Without it the result depends on ``seed``
+        alone; with it, also on the machine's speed.
 
     Returns
     -------
@@ -200,7 +203,10 @@ def uniform_design(n: int, s: int, *, method: str = "auto", seed: int = 0,
         table, h, value, search = best_glp(n, s, leave_one_out=method == "glp-loo")
         return UniformDesign(table, method, generator=h, cd2_squared=value,
                              details={"search": search})
+    t0 = time.perf_counter()
     start, start_name = _start_table(n, s, seed)
+    if time_budget is not None:  # the lattice search counts against the budget too
+        time_budget = max(time_budget - (time.perf_counter() - t0), 1e-9)
     res = optimize_table(start, seed=seed, time_budget=time_budget)
     return UniformDesign(res.table, "optimized", cd2_squared=res.cd2_squared, details={
         "start": start_name, "start_cd2_squared": res.start_cd2_squared,

@@ -74,7 +74,8 @@ def default_iterations(n: int, s: int) -> tuple[int, int]:
     return max(400_000, min(2_000_000, int(4e8 / n))), 1
 
 
-def optimize_table(table: np.ndarray, *, iterations: int | None = None, restarts: int | None = None,
+def optimize_table(table: np.ndarray, *, iterations: int | None = None,
+                   restarts: int | None = None,
                    seed: int = 0, time_budget: float | None = None,
                    quantile: float | None = None) -> OptimizeResult:
     """Lower the CD2 of a U-type table by threshold-accepting level swaps.
@@ -140,10 +141,10 @@ def optimize_table(table: np.ndarray, *, iterations: int | None = None, restarts
         run_best = Tt.copy()
         values = np.array([start_value, start_value])
         for c in range(0, _ROUNDS, _CHUNK):
-            ta_run(Tt, P, Q, C, Ci, f, thresholds[c:c + _CHUNK], inner, state, run_best, values)
-            tried += inner * len(thresholds[c:c + _CHUNK])
             if time_budget is not None and time.perf_counter() - t0 > time_budget:
                 break
+            ta_run(Tt, P, Q, C, Ci, f, thresholds[c:c + _CHUNK], inner, state, run_best, values)
+            tried += inner * len(thresholds[c:c + _CHUNK])
         value = float(table_cd2_squared(np.ascontiguousarray(run_best.T), f, C))
         if value < best_value:
             best_table, best_value = run_best, value
