@@ -77,3 +77,17 @@ def test_leave_one_out_drops_the_corner_row():
     assert d.cd2_squared == pytest.approx(best, rel=1e-12)
     # For even n the plain lattice is poor (phi(12) = 4 columns); LOO is better here.
     assert d.cd2_squared < uniform_design(n, s, method="glp").cd2_squared
+
+
+@pytest.mark.parametrize(("n", "h", "match"), [
+    (7, [1, 2.9], "h must be a non-empty 1-D sequence of integers"),
+    (7, [[1, 2]], "h must be a non-empty 1-D sequence of integers"),
+    (0, [1], "n must be >= 2, got 0"),
+    (7.5, [1], "n must be an integer"),
+    (12, [0], r"h must hold integers in 1..11 coprime to 12, got \[0\]"),
+])
+def test_glp_table_bad_input(n, h, match):
+    with pytest.raises(ValueError, match=match):
+        glp_table(n, h)
+    with pytest.raises(ValueError, match="n must be"):
+        admissible_generators(1)

@@ -92,3 +92,17 @@ def test_with_range_and_lookup():
     assert space["k_ele_p"].high == 60
     with pytest.raises(KeyError, match="no factor named"):
         space["nope"]
+
+
+def test_more_bad_input():
+    space = ParameterSpace([Factor("a", 0, 1), Factor("b", 0, 2)])
+    with pytest.raises(ValueError, match=r"K must have shape \(m, 2\)"):
+        space.contains(np.zeros(2))
+    with pytest.raises(ValueError, match=r"points must lie in \[0, 1\], got values in"):
+        space.scale(np.array([[0.5, 1.5]]))
+    with pytest.raises(ValueError, match="ranges must be a mapping"):
+        ParameterSpace.from_ranges([("a", (0, 1))])
+    with pytest.raises(ValueError, match="too wide"):
+        Factor("a", -1e308, 1e308)
+    with pytest.raises(ValueError, match="high of factor 'a' must be finite"):
+        Factor("a", 0, 10**400)

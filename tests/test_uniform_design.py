@@ -127,3 +127,67 @@ def test_bad_input(kwargs, match):
 def test_optimize_refuses_non_u_type():
     with pytest.raises(ValueError, match="U-type"):
         optimize_table(np.array([[1, 1], [1, 2], [3, 3]]))
+
+
+def test_incremental_swap_updates_are_exact():
+    # Drive the compiled threshold-accepting loop, then recompute from scratch with scipy:
+    # the value it tracked through thousands of O(n) updates must agree.
+    from udviz.design._kernels import level_kernels, ta_init, ta_run
+
+    rng = np.random.default_rng(7)
+    for n, s in [(9, 2), (31, 4), (150, 6)]:
+        T = np.column_stack([rng.permutation(n) for _ in range(s)]).astype(np.int64)
+        f, C = level_kernels(n)
+        Tt = np.ascontiguousarray(T.T)
+        P, Q = ta_init(Tt, f, C)
+        start = scipy_cd2sq(T + 1)
+        values = np.array([start, start])
+        best = Tt.copy()
+        thresholds = np.full(5, 1e9)  # accept every move
+        ta_run(Tt, P, Q, C, 1.0 / C, f, thresholds, np.full(5, 4000), np.array([3], np.uint64),
+               best, values)
+        assert not np.array_equal(Tt, T.T)
+        assert values[0] == pytest.approx(scipy_cd2sq(Tt.T + 1), abs=1e-12)
+        assert values[1] == pytest.approx(scipy_cd2sq(best.T + 1), abs=1e-12)
+        assert values[1] <= min(values[0], start) + 1e-15
+
+
+def test_exact_iteration_count_and_schedule_stop():
+    start = uniform_design(60, 3, method="glp").table
+    assert optimize_table(start, iterations=150, restarts=2).iterations == 300
+    assert optimize_table(start, iterations=7, restarts=1).iterations == 7
+    # An enormous request stopped by the budget inside the schedule, not before it.
+    res = optimize_table(start, iterations=10**9, restarts=1, time_budget=0.3)
+    assert 0 < res.iterations < 10**9
+    assert res.cd2_squared < res.start_cd2_squared
+
+
+def test_uniform_design_validates_its_table():
+    arr = np.array([[1, 2], [2, 1], [3, 3]])
+    d = UniformDesign(arr, "custom")
+    assert arr.flags.writeable  # the caller's array is not frozen
+    assert d == UniformDesign(arr.copy(), "custom")
+    assert hash(d) == hash(UniformDesign(arr, "custom"))
+    assert d != UniformDesign(arr[:, ::-1].copy(), "custom")
+    for bad, match in [(np.ones((3, 2), int), "U-type"), ([[0], [1]], "U-type"),
+                       ([[1], [900]], "U-type"), ([[1.0], [2.0]], "integer levels"),
+                       (np.ones((1, 2), int), "n >= 2 rows")]:
+        with pytest.raises(ValueError, match=match):
+            UniformDesign(bad, "custom")
+
+
+def test_optimize_refuses_empty_table():
+    with pytest.raises(ValueError, match=r"s \(columns of table\) must be >= 1"):
+        optimize_table(np.empty((5, 0), np.int64))
+
+
+def test_glp_without_power_generator_samples_subsets():
+    # No unit mod 120 has 9 distinct powers (the exponent of (Z/120)* is 4).
+    d = uniform_design(120, 9, method="glp")
+    assert d.details["search"] == "sampled"
+    assert is_u_type(d.table) and d.generator[0] == 1 and len(set(d.generator)) == 9
+
+
+def test_huge_numbers_give_value_errors():
+    with pytest.raises(ValueError, match="time_budget must be finite"):
+        uniform_design(7, 2, time_budget=10**400)

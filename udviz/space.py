@@ -51,6 +51,9 @@ class Factor:
         if not isinstance(self.unit, str):
             raise ValueError(f"unit of factor {self.name!r} must be a string, "
                              f"got {self.unit!r}")
+        if not math.isfinite(high - low):
+            raise ValueError(f"factor {self.name!r} has a range too wide to represent: "
+                             f"[{low:g}, {high:g}]")
         object.__setattr__(self, "low", low)
         object.__setattr__(self, "high", high)
 
@@ -107,6 +110,9 @@ class ParameterSpace:
     def from_ranges(cls, ranges: Mapping[str, Sequence[float]],
                     units: Mapping[str, str] | None = None) -> ParameterSpace:
         """Build from ``{"name": (low, high), ...}`` (order kept) and optional units."""
+        if not isinstance(ranges, Mapping):
+            raise ValueError(f"ranges must be a mapping name -> (low, high), got "
+                             f"{type(ranges).__name__}")
         units = dict(units or {})
         unknown = sorted(set(units) - set(ranges))
         if unknown:
@@ -260,11 +266,16 @@ class ParameterSpace:
         x = np.asarray(points, dtype=float)
         if x.ndim != 2 or x.shape[1] != self.s:
             raise ValueError(f"points must have shape (m, {self.s}), got {x.shape}")
-        if not np.all(np.isfinite(x)) or x.min() < 0 or x.max() > 1:
-            raise ValueError("points must be finite and lie in [0, 1]")
+        if not np.all(np.isfinite(x)):
+            raise ValueError("points must be finite (found NaN or inf)")
+        if x.size and (x.min() < 0 or x.max() > 1):
+            raise ValueError(f"points must lie in [0, 1], got values in "
+                             f"[{x.min():g}, {x.max():g}]")
         return self.lows + (self.highs - self.lows) * x
 
     def contains(self, K: np.ndarray) -> np.ndarray:
         """Boolean per row of ``K`` (m, s): every gain within its range."""
         K = np.asarray(K, dtype=float)
+        if K.ndim != 2 or K.shape[1] != self.s:
+            raise ValueError(f"K must have shape (m, {self.s}), got {K.shape}")
         return np.all((K >= self.lows) & (K <= self.highs), axis=1)

@@ -153,6 +153,8 @@ def _apply(Tt, P, Q, C, Ci, f, i, j, k):  # pragma: no cover
 def ta_run(Tt, P, Q, C, Ci, f, thresholds, n_inner, state, best_Tt, values):  # pragma: no cover
     """Threshold accepting over random level swaps within one column.
 
+    Round ``r`` tries ``n_inner[r]`` moves and accepts those whose delta is below
+    ``thresholds[r]``.
     ``values`` holds ``[current, best]`` and is updated in place, as are ``Tt``, ``P``, ``Q``,
     ``best_Tt`` and the generator ``state``, so a run can be continued by another call.
     """
@@ -162,7 +164,7 @@ def ta_run(Tt, P, Q, C, Ci, f, thresholds, n_inner, state, best_Tt, values):  # 
     unsaved = False
     for r in range(thresholds.shape[0]):
         th = thresholds[r]
-        for _ in range(n_inner):
+        for _ in range(n_inner[r]):
             k = _randint(state, s)
             i = _randint(state, n)
             j = _randint(state, n - 1)

@@ -15,15 +15,18 @@ from udviz.design.glp import best_glp, max_glp_factors
 from udviz.design.optimize import optimize_table
 from udviz.design.tables import load_table
 
-__all__ = ["MAX_RUNS", "METHODS", "UniformDesign", "max_factors", "uniform_design"]
+__all__ = ["MAX_FACTORS", "MAX_RUNS", "METHODS", "UniformDesign", "max_factors", "uniform_design"]
 
 METHODS = ("auto", "glp", "glp-loo", "optimized")
+
+#: Largest s accepted by the optimiser (a design with more factors than this is not useful).
+MAX_FACTORS = 1000
 
 #: Largest n accepted: optimisation keeps an n x n matrix, the GLP search costs O(n^3 s).
 MAX_RUNS = 5000
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class UniformDesign:
     """A U-type design table and its uniformity.
 
@@ -49,7 +52,17 @@ class UniformDesign:
     details: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
-        table = np.asarray(self.table, dtype=np.int64)
+        table = np.array(self.table)  # a copy: the caller's array is left alone
+        if table.ndim != 2 or table.shape[0] < 2 or table.shape[1] < 1:
+            raise ValueError(f"table must be a 2-D array with n >= 2 rows and s >= 1 "
+                             f"columns, got shape {table.shape}")
+        if not np.issubdtype(table.dtype, np.integer):
+            raise ValueError(f"table must hold integer levels, got dtype {table.dtype}")
+        table = table.astype(np.int64)
+        n = table.shape[0]
+        if not np.array_equal(np.sort(table, axis=0),
+                              np.broadcast_to(np.arange(1, n + 1)[:, None], table.shape)):
+            raise ValueError(f"table must be U-type: every column a permutation of 1..{n}")
         table.setflags(write=False)
         object.__setattr__(self, "table", table)
         if math.isnan(self.cd2_squared):
@@ -82,6 +95,17 @@ class UniformDesign:
         return pd.DataFrame(self.table, columns=[f"x{k + 1}" for k in range(self.s)],
                             index=pd.RangeIndex(1, self.n + 1, name="run"))
 
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, UniformDesign):
+            return NotImplemented
+        same_gen = (self.generator is None) == (other.generator is None) and (
+            self.generator is None or np.array_equal(self.generator, other.generator))
+        return (self.method == other.method and same_gen
+                and np.array_equal(self.table, other.table))
+
+    def __hash__(self) -> int:
+        return hash((self.method, self.table.shape, self.table.tobytes()))
+
     def __repr__(self) -> str:
         return (f"UniformDesign(n={self.n}, s={self.s}, method={self.method!r}, "
                 f"cd2_squared={self.cd2_squared:.6g})")
@@ -91,7 +115,8 @@ def max_factors(n: int, method: str = "auto") -> int:
     """Largest number of columns ``s`` that ``method`` can give for ``n`` runs.
 
     ``"glp"``: phi(n) admissible generators; ``"glp-loo"``: phi(n + 1); ``"optimized"`` and
-    ``"auto"``: any number of distinct level permutations, so ``n!`` (capped at 10**6).
+    ``"auto"``: the number of distinct level permutations, ``n!``, capped at
+    :data:`MAX_FACTORS`.
 
     Parameters
     ----------
@@ -111,7 +136,7 @@ def max_factors(n: int, method: str = "auto") -> int:
         return max_glp_factors(n)
     if method == "glp-loo":
         return max_glp_factors(n, leave_one_out=True)
-    return math.factorial(n) if n < 10 else 10**6
+    return min(math.factorial(n), MAX_FACTORS)
 
 
 def _start_table(n: int, s: int, seed: int) -> tuple[np.ndarray, str]:
@@ -127,9 +152,11 @@ def _start_table(n: int, s: int, seed: int) -> tuple[np.ndarray, str]:
         return table, name
     rng = np.random.default_rng(seed)
     columns = [tuple(c) for c in table.T]
-    while len(columns) < s:
+    seen = set(columns)
+    while len(columns) < s:  # s <= n!, and s is small next to n! unless n is tiny
         col = tuple(int(v) for v in rng.permutation(n) + 1)
-        if col not in columns:
+        if col not in seen:
+            seen.add(col)
             columns.append(col)
     return np.array(columns, dtype=np.int64).T, f"{name}+random"
 
@@ -184,7 +211,8 @@ def uniform_design(n: int, s: int, *, method: str = "auto", seed: int = 0,
     if s > limit:
         what = {"glp": f"the {limit} integers below {n} coprime to it",
                 "glp-loo": f"the {limit} integers below {n + 1} coprime to it"}.get(
-                    method, f"the {limit} distinct permutations of 1..{n}")
+                    method, f"the {limit} distinct permutations of 1..{n}"
+                    if limit < MAX_FACTORS else f"udviz's limit MAX_FACTORS = {MAX_FACTORS}")
         raise ValueError(f"s must be <= {limit} for n = {n} with method={method!r} "
                          f"({what}), got {s}")
     seed = check_int("seed", seed, minimum=0, maximum=2**63 - 1)

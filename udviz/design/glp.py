@@ -12,7 +12,9 @@ udviz does what public practice does:
   only permutes the rows (row ``i`` becomes row ``c i mod n``), so subsets are searched with
   ``h_1 = 1`` without losing any design;
 * otherwise the power (Korobov) generators ``h = (1, a, a^2, ..., a^(s-1)) mod n`` over every
-  admissible ``a`` whose powers are distinct.
+  admissible ``a`` whose powers are distinct;
+* and where no ``a`` has ``s`` distinct powers (e.g. n = 120, s = 9), random subsets with
+  ``h_1 = 1`` drawn with a fixed seed, as many as the exhaustive budget allows.
 
 The leave-one-out variant (``glp-loo``) builds the GLP table of ``N = n + 1`` runs and drops
 its last row ``(N, ..., N)``, the corner point every plain GLP table contains; its
@@ -26,6 +28,7 @@ from itertools import combinations
 
 import numpy as np
 
+from udviz._validation import check_int
 from udviz.design._kernels import glp_cd2_squared_many, level_kernels
 
 __all__ = [
@@ -54,6 +57,7 @@ def admissible_generators(n: int) -> np.ndarray:
     numpy.ndarray
         The admissible generators in increasing order; there are Euler's phi(n) of them.
     """
+    n = check_int("n", n, minimum=2)
     return np.array([h for h in range(1, n) if math.gcd(h, n) == 1], dtype=np.int64)
 
 
@@ -98,8 +102,12 @@ def glp_table(n: int, h: np.ndarray | list[int], *, leave_one_out: bool = False)
     >>> glp_table(5, [1, 2]).tolist()
     [[1, 2], [2, 4], [3, 1], [4, 3], [5, 5]]
     """
+    n = check_int("n", n, minimum=2)
     modulus = n + 1 if leave_one_out else n
-    h = np.asarray(h, dtype=np.int64)
+    h = np.asarray(h)
+    if h.ndim != 1 or h.size < 1 or not np.issubdtype(h.dtype, np.integer):
+        raise ValueError(f"h must be a non-empty 1-D sequence of integers, got {h!r}")
+    h = h.astype(np.int64)
     bad = [int(v) for v in h if not (1 <= v < modulus and math.gcd(int(v), modulus) == 1)]
     if bad:
         raise ValueError(f"h must hold integers in 1..{modulus - 1} coprime to {modulus}, "
@@ -147,6 +155,16 @@ def _subset_generators(n: int, s: int) -> np.ndarray | None:
     return np.array(rows, dtype=np.int64).reshape(-1, s)
 
 
+def _sampled_subsets(modulus: int, s: int, n_rows: int) -> np.ndarray:
+    """As many random subsets with ``h_1 = 1`` as the work budget allows (fixed seed)."""
+    others = admissible_generators(modulus)[1:]
+    count = max(1, int(EXHAUSTIVE_WORK / (n_rows * n_rows * s / 2)))
+    rng = np.random.default_rng(0)
+    rows = [np.concatenate([[1], np.sort(rng.choice(others, s - 1, replace=False))])
+            for _ in range(count)]
+    return np.unique(np.array(rows, dtype=np.int64), axis=0)
+
+
 def best_glp(n: int, s: int, *, leave_one_out: bool = False) -> tuple[np.ndarray, np.ndarray,
                                                                        float, str]:
     """The GLP table of least CD2 over the generators udviz searches (module docstring).
@@ -169,7 +187,7 @@ def best_glp(n: int, s: int, *, leave_one_out: bool = False) -> tuple[np.ndarray
     cd2_squared : float
         Its squared centred L2 discrepancy.
     search : str
-        ``"exhaustive"`` or ``"power"``: which generators were searched.
+        ``"exhaustive"``, ``"power"`` or ``"sampled"``: which generators were searched.
     """
     modulus = n + 1 if leave_one_out else n
     H = _subset_generators(modulus, s)
@@ -177,9 +195,9 @@ def best_glp(n: int, s: int, *, leave_one_out: bool = False) -> tuple[np.ndarray
     if H is None:
         H = power_generators(modulus, s)
         search = "power"
-        if len(H) == 0:  # no power generator with distinct entries: take the smallest subset
-            H = admissible_generators(modulus)[None, :s]
-            search = "first"
+        if len(H) == 0:  # no power generator has s distinct entries: sample subsets instead
+            H = _sampled_subsets(modulus, s, n)
+            search = "sampled"
     f, C = level_kernels(n)
     values = glp_cd2_squared_many(np.ascontiguousarray(H), modulus, n, f, C)
     best = int(np.argmin(values))

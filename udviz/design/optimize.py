@@ -5,8 +5,9 @@ A move swaps two levels within one column, so every column stays a permutation o
 cached row products (Fang, Ma and Winker 2002; Jin, Chen and Sudjianto 2005) instead of
 the O(n^2 s) full evaluation, and the table is updated in O(n) when a move is accepted.
 
-Schedule: ``rounds`` thresholds falling linearly from the ``q``-quantile of the uphill
-deltas of random moves from the start down to 0 (the last rounds are a pure descent); a
+Schedule: 100 rounds (fewer if fewer moves are asked for) whose thresholds fall linearly
+from the ``q``-quantile of the uphill deltas of random moves from the start down to 0 (the
+last round is a pure descent); the moves are shared out evenly over the rounds; a
 move is accepted when its delta is below the round's threshold. With ``restarts > 1`` the
 schedule is run from the start design several times with independent random streams and
 the best table is kept. The best table seen is returned, so the result is never worse than
@@ -106,6 +107,7 @@ def optimize_table(table: np.ndarray, *, iterations: int | None = None,
         raise ValueError(f"table must be a 2-D integer array, got {T.dtype} shape {T.shape}")
     n, s = T.shape
     check_int("n (rows of table)", n, minimum=2)
+    check_int("s (columns of table)", s, minimum=1)
     expected = np.arange(1, n + 1)
     if not all(np.array_equal(np.sort(T[:, k]), expected) for k in range(s)):
         raise ValueError("table must be U-type: every column a permutation of 1..n")
@@ -127,7 +129,10 @@ def optimize_table(table: np.ndarray, *, iterations: int | None = None,
     start = np.ascontiguousarray((T - 1).T.astype(np.int64))
     start_value = float(table_cd2_squared(np.ascontiguousarray(start.T), f, C))
     best_table, best_value, tried = start.copy(), start_value, 0
-    inner = max(1, iterations // _ROUNDS)
+    rounds = min(_ROUNDS, iterations)
+    # Moves per round, summing to exactly ``iterations``.
+    per_round = np.full(rounds, iterations // rounds, dtype=np.int64)
+    per_round[: iterations % rounds] += 1
     for r in range(restarts):
         if time_budget is not None and time.perf_counter() - t0 > time_budget:
             break
@@ -137,14 +142,15 @@ def optimize_table(table: np.ndarray, *, iterations: int | None = None,
         deltas = swap_deltas(Tt, P, Q, C, Ci, f, 2000, state)
         uphill = deltas[deltas > 0]
         th0 = float(np.quantile(uphill, quantile)) if uphill.size else 0.0
-        thresholds = th0 * (1.0 - np.arange(_ROUNDS) / _ROUNDS)
+        thresholds = th0 * (1.0 - np.arange(rounds) / max(rounds - 1, 1))
         run_best = Tt.copy()
         values = np.array([start_value, start_value])
-        for c in range(0, _ROUNDS, _CHUNK):
+        for c in range(0, rounds, _CHUNK):
             if time_budget is not None and time.perf_counter() - t0 > time_budget:
                 break
-            ta_run(Tt, P, Q, C, Ci, f, thresholds[c:c + _CHUNK], inner, state, run_best, values)
-            tried += inner * len(thresholds[c:c + _CHUNK])
+            ta_run(Tt, P, Q, C, Ci, f, thresholds[c:c + _CHUNK], per_round[c:c + _CHUNK],
+                   state, run_best, values)
+            tried += int(per_round[c:c + _CHUNK].sum())
         value = float(table_cd2_squared(np.ascontiguousarray(run_best.T), f, C))
         if value < best_value:
             best_table, best_value = run_best, value
