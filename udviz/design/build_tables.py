@@ -3,7 +3,7 @@
 Usage::
 
     python -m udviz.design.build_tables            # every default size (about 15 min, 2 cores)
-    python -m udviz.design.build_tables --sizes 13x4 30x3 --out /tmp/tables
+    python -m udviz.design.build_tables --sizes 13x4 30x3   # rebuild these, keep the rest
 
 Sizes: every n in 2..100 with s <= 8, and n in {101, 151, 201, 301, 401, 501, 601, 801,
 1001} with s <= 12 (s never above :func:`udviz.design.max_factors`). Each table starts from
@@ -46,7 +46,7 @@ def effort(n: int, s: int) -> tuple[int, int]:
     if s == 1:
         return 1, 1  # every permutation of 1..n is the same one-column design
     if n <= 30:
-        return 2_000_000, 12
+        return 2_000_000, 20
     if n <= 100:
         return 1_000_000, 4
     return 4_000_000, 1
@@ -59,6 +59,18 @@ def build_one(size: tuple[int, int]) -> tuple[int, int, np.ndarray, float, str, 
     iterations, restarts = effort(n, s)
     res = optimize_table(start, iterations=iterations, restarts=restarts, seed=SEED)
     return n, s, res.table, res.cd2_squared, start_name, iterations, restarts
+
+
+def _existing(folder: Path, skip: set[tuple[int, int]]) -> list[tuple]:
+    """Tables already in ``folder`` (as build results), except the sizes in ``skip``."""
+    if not (folder / TABLES_CSV).exists():
+        return []
+    with (folder / TABLES_CSV).open(newline="") as fh:
+        rows = list(csv.DictReader(line for line in fh if not line.startswith("#")))
+    with np.load(folder / TABLES_NPZ) as archive:
+        return [(int(r["n"]), int(r["s"]), archive[f"n{r['n']}_s{r['s']}"].astype(np.int64),
+                 float(r["cd2_squared"]), r["start"], int(r["iterations"]),
+                 int(r["restarts"])) for r in rows if (int(r["n"]), int(r["s"])) not in skip]
 
 
 def _parse_size(text: str) -> tuple[int, int]:
@@ -86,8 +98,10 @@ def main(argv: list[str] | None = None) -> int:
             results.append(r)
             print(f"[{k}/{len(sizes)} {time.perf_counter() - t0:7.1f}s] n={r[0]} s={r[1]} "
                   f"cd2^2={r[3]:.6g} from {r[4]}", file=sys.stderr, flush=True)
-    results.sort(key=lambda r: (r[0], r[1]))
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.sizes:  # a partial build replaces those sizes and keeps the others
+        results += _existing(args.out, {(r[0], r[1]) for r in results})
+    results.sort(key=lambda r: (r[0], r[1]))
     arrays = {f"n{n}_s{s}": table.astype(np.uint16) for n, s, table, *_ in results}
     buf = io.StringIO()
     buf.write("# Uniform designs U_n(n^s) made by python -m udviz.design.build_tables\n")
