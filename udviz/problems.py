@@ -381,7 +381,7 @@ QUADROTOR_RANGES = {f"k{i}": (0.5, 25.0) for i in range(1, 13)}
 
 
 def quadrotor_backstepping(*, ranges: Mapping[str, Sequence[float]] | None = None,
-                           horizon: float = 50.0, dt: float = 0.01, index: str = "itae",
+                           horizon: float = 50.0, dt: float = 0.005, index: str = "itae",
                            weights: Mapping[str, float] | None = None,
                            params: QuadrotorParams | None = None, radius: float = 0.5,
                            period: float = 50.0, climb: float = 1 / 6,
@@ -395,7 +395,8 @@ def quadrotor_backstepping(*, ranges: Mapping[str, Sequence[float]] | None = Non
     is [0.5, 25] for each. References: a climbing circle ``x_d = 0.5 sin(pi t / 25)``,
     ``y_d = 0.5 cos(pi t / 25)``, ``z_d = t / 6``, ``psi_d = 0``. The paper does not give
     the initial state: udviz starts at rest on the reference, (x, y, z) = (0, 0.5, 0), level.
-    Default horizon 50 s, RK4 at 0.01 s; default cost: the sum of the ITAE of the six
+    Default horizon 50 s, RK4 at 0.005 s (at 0.01 s the attitude loops with gains near 25
+    put ITAE off the exact integral by up to 0.3 %; at 0.005 s by under 0.05 %); default cost: the sum of the ITAE of the six
     tracking errors (phi and theta against their command-filtered desired values, see
     :func:`udviz.control.backstepping_settings`).
 
