@@ -137,3 +137,49 @@ def test_user_function_problem():
     assert out["cost"].tolist() == [math.inf, 1.0]
     with pytest.raises(ValueError, match="no trajectories"):
         problem.simulate([[0.0, 0.0]])
+
+
+def test_pid_options_limits_and_filter():
+    K = np.array([CASE2])
+    plain = helicopter_pid().simulate(K)
+    # A fast derivative filter behaves like the unfiltered derivative.
+    fast = helicopter_pid(derivative_filter=200.0, dt=0.005).evaluate(K)
+    base = helicopter_pid().evaluate(K)
+    assert fast.loc[0, "itae_ele"] == pytest.approx(base.loc[0, "itae_ele"], rel=1e-2)
+    with pytest.raises(ValueError, match="derivative_filter"):
+        helicopter_pid(derivative_filter=1000.0)  # N dt = 10: RK4 would be unstable
+    slow = helicopter_pid(derivative_filter=2.0).evaluate(K)
+    assert slow.loc[0, "overshoot_pit"] > base.loc[0, "overshoot_pit"] + 1.0
+    # Output limits hold, and conditional integration cuts the windup overshoot.
+    lim = (-15.0, 15.0)
+    tr = helicopter_pid(u1_limits=lim).simulate(K)
+    assert tr.inputs[0, :, 0].max() <= 15.0 + 1e-12
+    assert plain.inputs[0, :, 0].max() > 20.0
+    with_aw = helicopter_pid(u1_limits=lim).evaluate(K)
+    without = helicopter_pid(u1_limits=lim, anti_windup=False).evaluate(K)
+    assert with_aw.loc[0, "overshoot_ele"] < without.loc[0, "overshoot_ele"]
+    # Motor limits: |Vf|, |Vb| <= limit, with Vf = (u1 + u2) / 2 and Vb = (u1 - u2) / 2.
+    mot = helicopter_pid(motor_limit=5.0).simulate(K)
+    u1, u2 = mot.inputs[0, :, 0], mot.inputs[0, :, 1]
+    assert np.abs(0.5 * (u1 + u2)).max() <= 5.0 + 1e-12
+    assert np.abs(0.5 * (u1 - u2)).max() <= 5.0 + 1e-12
+
+
+def test_on_the_fly_step_metrics_equal_metrics_on_the_samples():
+    from udviz import metrics
+
+    p = helicopter_pid()
+    K = p.space.scale(np.random.default_rng(5).random((12, 6)))
+    out = p.evaluate(K)
+    tr = p.simulate(K)
+    for j, (name, r) in enumerate((("ele", 0.4), ("pit", 0.02))):
+        y = tr.outputs[:, :, j]
+        ok = ~out["diverged"].to_numpy()
+        np.testing.assert_allclose(out[f"rise_time_{name}"][ok],
+                                   metrics.rise_time(tr.t, y, r)[ok], rtol=1e-9)
+        np.testing.assert_allclose(out[f"settling_time_{name}"][ok],
+                                   metrics.settling_time(tr.t, y, r)[ok], rtol=1e-9)
+        np.testing.assert_allclose(out[f"overshoot_{name}"][ok],
+                                   metrics.overshoot(tr.t, y, r)[ok], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(out[f"itae_{name}"][ok],
+                                   metrics.itae(tr.t, r - y)[ok], rtol=1e-9)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from udviz import metrics
 from udviz.plants import HelicopterParams, QuadrotorParams
 from udviz.problems import helicopter_pid, quadrotor_backstepping
 
@@ -98,6 +99,10 @@ def test_helicopter_matches_solve_ivp():
         assert row.itae_pit == pytest.approx(itae_p, rel=1e-3)
         assert row.overshoot_ele == pytest.approx(os_e, abs=0.05)
         assert row.overshoot_pit == pytest.approx(os_p, abs=0.05)
+        assert row.rise_time_ele == pytest.approx(
+            metrics.rise_time(t, dense[0], 0.4), abs=2e-3, nan_ok=True)
+        assert row.rise_time_pit == pytest.approx(
+            metrics.rise_time(t, dense[2], 0.02), abs=2e-3, nan_ok=True)
 
 
 def test_quadrotor_matches_solve_ivp():

@@ -254,6 +254,8 @@ class _CostSpec:
                 with np.errstate(invalid="ignore", divide="ignore"):
                     cols[f"overshoot_{o}"] = (100.0 * np.maximum(metrics[:, j, 4], 0.0)
                                               / abs(self.steps[j]))
+                cols[f"rise_time_{o}"] = metrics[:, j, 8] - metrics[:, j, 7]
+                cols[f"settling_time_{o}"] = metrics[:, j, 9]
             cols[f"max_error_{o}"] = metrics[:, j, 5]
             cols[f"final_error_{o}"] = metrics[:, j, 6]
         cost = np.zeros(len(diverged))
@@ -355,6 +357,9 @@ def helicopter_pid(*, ranges: Mapping[str, Sequence[float]] | None = None,
     Problem
     """
     horizon, dt = _check_time(horizon, dt)
+    if derivative_filter * dt > 2.0:
+        raise ValueError(f"derivative_filter = {derivative_filter} rad/s is too fast for "
+                         f"dt = {dt} s (RK4 needs N dt <= 2); lower it or the step")
     space = _space_with(HELICOPTER_RANGES, HELICOPTER_UNITS, ranges)
     settings = pid_settings(r_ele=r_ele, r_pit=r_pit, derivative_filter=derivative_filter,
                             u1_limits=u1_limits, u2_limits=u2_limits,
@@ -396,9 +401,9 @@ def quadrotor_backstepping(*, ranges: Mapping[str, Sequence[float]] | None = Non
     ``y_d = 0.5 cos(pi t / 25)``, ``z_d = t / 6``, ``psi_d = 0``. The paper does not give
     the initial state: udviz starts at rest on the reference, (x, y, z) = (0, 0.5, 0), level.
     Default horizon 50 s, RK4 at 0.005 s (at 0.01 s the attitude loops with gains near 25
-    put ITAE off the exact integral by up to 0.3 %; at 0.005 s by under 0.05 %); default cost: the sum of the ITAE of the six
-    tracking errors (phi and theta against their command-filtered desired values, see
-    :func:`udviz.control.backstepping_settings`).
+    put ITAE off the exact integral by up to 0.3 %; at 0.005 s by under 0.05 %). Default
+    cost: the sum of the ITAE of the six tracking errors (phi and theta against their
+    command-filtered desired values, see :func:`udviz.control.backstepping_settings`).
 
     Parameters
     ----------
@@ -422,6 +427,9 @@ def quadrotor_backstepping(*, ranges: Mapping[str, Sequence[float]] | None = Non
     Problem
     """
     horizon, dt = _check_time(horizon, dt)
+    if filter_bandwidth * dt > 1.0:
+        raise ValueError(f"filter_bandwidth = {filter_bandwidth} rad/s is too fast for "
+                         f"dt = {dt} s (keep wf dt <= 1); lower it or the step")
     space = _space_with(QUADROTOR_RANGES, {}, ranges)
     settings = backstepping_settings(radius=radius, period=period, climb=climb,
                                      filter_bandwidth=filter_bandwidth,
@@ -498,6 +506,7 @@ def _numpy_rk4(rhs, x0, K, outputs, references, inputs, *, dt, horizon, bound, s
         if store and inputs:
             us[alive, n_steps] = np.column_stack([f(horizon, X, K) for f in inputs])[alive]
     metrics[:, :, 6] = e_prev
+    metrics[:, :, 7:] = np.nan  # rise and settling times: only for built-in step problems
     metrics[~alive] = np.nan
     traj = (np.arange(m) * dt, ys, rs, us) if store else None
     return metrics, ~alive, traj

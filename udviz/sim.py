@@ -13,7 +13,11 @@ on. No warning is raised.
 
 Accumulated per output ``j`` (``METRICS``): ISE, IAE, ITAE, ITSE of ``e = r - y``, the
 largest signed excursion past the reference in the initial step's direction
-(``peak_excess``, for the overshoot), the largest ``|e|`` and the final ``e``.
+(``peak_excess``, for the overshoot), the largest ``|e|``, the final ``e``, and for step
+responses the times at which ``y`` first reaches 10 % and 90 % of the initial step
+``S = r(0) - y(0)`` and the 2 % settling time (last entry into ``|e| <= 0.02 |S|``,
+``inf`` if outside at the end), all linearly interpolated between samples as in
+:mod:`udviz.metrics`.
 """
 
 from __future__ import annotations
@@ -36,7 +40,10 @@ __all__ = ["KINDS", "METRICS", "Trajectories", "simulate_metrics", "simulate_tra
 
 #: Closed loops the compiled simulator knows: name -> (kind id, states, inputs, outputs).
 KINDS = {"helicopter_pid": (0, 8, 2, 2), "quadrotor_backstepping": (1, 16, 4, 6)}
-METRICS = ("ise", "iae", "itae", "itse", "peak_excess", "max_abs_error", "final_error")
+METRICS = ("ise", "iae", "itae", "itse", "peak_excess", "max_abs_error", "final_error",
+           "t10", "t90", "settling_time")
+#: Settling band, as a fraction of the initial step.
+SETTLING_BAND = 0.02
 _CHUNK = 4096
 
 
@@ -64,6 +71,23 @@ def _outputs(kind, t, x, c, y, r):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _crossings(m, t, dt, f0, f1, d0, d1):  # pragma: no cover - compiled
+    """Update rise (10 %, 90 %) and settling times from the step between t and t + dt.
+
+    ``f`` is the output as a fraction of the step, ``d`` the error over the step size.
+    """
+    if np.isnan(m[7]) and f1 >= 0.1:
+        m[7] = t + (0.1 - f0) / (f1 - f0) * dt if f0 < 0.1 else t
+    if np.isnan(m[8]) and f1 >= 0.9:
+        m[8] = t + (0.9 - f0) / (f1 - f0) * dt if f0 < 0.9 else t
+    band = SETTLING_BAND
+    if d1 > band:
+        m[9] = np.inf
+    elif d0 > band:
+        m[9] = t + (d0 - band) / (d0 - d1) * dt
+
+
+@njit(cache=True)
 def _run_one(kind, K, p, c, x0, dt, n_steps, bounds, n_in, n_out, metrics,
              store, ys, rs, us):  # pragma: no cover - compiled
     """Integrate one run; returns False if it diverged (metrics then NaN)."""
@@ -82,14 +106,21 @@ def _run_one(kind, K, p, c, x0, dt, n_steps, bounds, n_in, n_out, metrics,
     _outputs(kind, 0.0, x, c, y, r)
     sign = np.empty(n_out)
     prev_e = np.empty(n_out)
+    y0 = y.copy()
+    prev_y = y.copy()
+    step = np.empty(n_out)
     for j in range(n_out):
         e = r[j] - y[j]
         sign[j] = -1.0 if e < 0.0 else 1.0
         prev_e[j] = e
+        step[j] = e
         for q in range(7):
             metrics[j, q] = 0.0
         metrics[j, 4] = -sign[j] * e
         metrics[j, 5] = abs(e)
+        metrics[j, 7] = np.nan
+        metrics[j, 8] = np.nan
+        metrics[j, 9] = np.inf if e != 0.0 else np.nan
         if store:
             ys[0, j] = y[j]
             rs[0, j] = r[j]
@@ -134,7 +165,11 @@ def _run_one(kind, K, p, c, x0, dt, n_steps, bounds, n_in, n_out, metrics,
                 metrics[j, 4] = -sign[j] * e
             if a1 > metrics[j, 5]:
                 metrics[j, 5] = a1
+            if step[j] != 0.0:
+                _crossings(metrics[j], t, dt, (prev_y[j] - y0[j]) / step[j],
+                           (y[j] - y0[j]) / step[j], a0 / abs(step[j]), a1 / abs(step[j]))
             prev_e[j] = e
+            prev_y[j] = y[j]
             if store:
                 ys[i + 1, j] = y[j]
                 rs[i + 1, j] = r[j]
