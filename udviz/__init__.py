@@ -1,12 +1,24 @@
 """udviz: controller gains by uniform-design search.
 
-The layers, lowest first: :mod:`udviz.design` (uniform design tables and discrepancies)
-and :mod:`udviz.space` (gain ranges and levels).
+The layers, lowest first: :mod:`udviz.design` (uniform design tables and discrepancies),
+:mod:`udviz.space` (gain ranges and levels) and :mod:`udviz.metrics` (performance
+indices), :mod:`udviz.plants`, :mod:`udviz.control` and :mod:`udviz.sim` (models, control
+laws, the batched simulator), and :mod:`udviz.problems` (what a search evaluates).
 """
 
 from udviz.design import UniformDesign, uniform_design
+from udviz.problems import Problem, helicopter_pid, quadrotor_backstepping
 from udviz.space import Factor, ParameterSpace
 
 __version__ = "0.1.0"
 
-__all__ = ["Factor", "ParameterSpace", "UniformDesign", "__version__", "uniform_design"]
+__all__ = [
+    "Factor",
+    "ParameterSpace",
+    "Problem",
+    "UniformDesign",
+    "__version__",
+    "helicopter_pid",
+    "quadrotor_backstepping",
+    "uniform_design",
+]
