@@ -143,7 +143,7 @@ SCALING = """
 import resource, sys, time, numpy as np
 from udviz.problems import helicopter_pid
 p = helicopter_pid()
-p.evaluate(np.full((2, 6), 20.0))
+p.evaluate(p.space.scale(np.full((2, 6), 0.5)))
 n = int(sys.argv[1])
 K = p.space.scale(np.random.default_rng(0).random((n, 6)))
 t0 = time.perf_counter()

@@ -71,12 +71,12 @@ def pid_settings(*, r_ele: float = 0.4, r_pit: float = 0.02, derivative_filter: 
                      float(bool(anti_windup))], dtype=np.float64)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _clip(v, lo, hi):  # pragma: no cover - compiled
     return lo if v < lo else (hi if v > hi else v)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _pid_loop(e, y, rate, integ, w, kp, kd, ki, N, lo, hi, aw):  # pragma: no cover
     """One PID loop: returns (u, d integral/dt, d filter/dt)."""
     if N > 0.0:
@@ -93,7 +93,7 @@ def _pid_loop(e, y, rate, integ, w, kp, kd, ki, N, lo, hi, aw):  # pragma: no co
     return uc, de, dw
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def helicopter_pid_closed_loop(t, x, K, p, c, dx, u):  # pragma: no cover - compiled
     """Closed loop: ``K = (k_ele_p, k_ele_d, k_ele_i, k_pit_p, k_pit_d, k_pit_i)``."""
     r_e, r_p, N = c[0], c[1], c[2]
@@ -115,7 +115,7 @@ def helicopter_pid_closed_loop(t, x, K, p, c, dx, u):  # pragma: no cover - comp
     u[1] = u2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def helicopter_outputs(t, x, c, y, r):  # pragma: no cover - compiled
     """Outputs (elevation, pitch) and their references."""
     y[0] = x[0]
@@ -174,7 +174,7 @@ def backstepping_settings(*, radius: float = 0.5, period: float = 50.0, climb: f
                      torque_limit], dtype=np.float64)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _position_refs(t, c):  # pragma: no cover - compiled
     """(x_d, dx_d, d2x_d), (y_d, ...), (z_d, ...) at time t."""
     w = 2.0 * math.pi / c[1]
@@ -185,7 +185,7 @@ def _position_refs(t, c):  # pragma: no cover - compiled
             (c[2] * t, c[2], 0.0))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _backstep(a, da, ad, dad, ddad, ka, kb):  # pragma: no cover - compiled
     """One backstepping pair on a double integrator: returns ``-kb z2 + d chi_d - z1``.
 
@@ -197,7 +197,7 @@ def _backstep(a, da, ad, dad, ddad, ka, kb):  # pragma: no cover - compiled
     return -kb * z2 + dchi_d - z1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _translational(x, K, p, refs):  # pragma: no cover - compiled
     """U_x, U_y, U_z: backstepping on m d2(x, y, z) = (U_x, U_y, U_z - m g)."""
     m, g = p[0], p[5]
@@ -208,7 +208,7 @@ def _translational(x, K, p, refs):  # pragma: no cover - compiled
     return Ux, Uy, Uz
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _desired_angles(Ux, Uy, Uz):  # pragma: no cover - compiled
     """U1 and the desired roll and pitch (eqs. 19-21) for psi_d = 0."""
     U1 = math.sqrt(Ux * Ux + Uy * Uy + Uz * Uz)
@@ -217,7 +217,7 @@ def _desired_angles(Ux, Uy, Uz):  # pragma: no cover - compiled
     return U1, math.asin(arg), math.atan2(Ux, Uz)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def quadrotor_backstepping_closed_loop(t, x, K, p, c, dx, u):  # pragma: no cover
     """Closed loop with gains ``K = (k1..k12)``.
 
@@ -250,7 +250,7 @@ def quadrotor_backstepping_closed_loop(t, x, K, p, c, dx, u):  # pragma: no cove
     dx[15] = dd_th
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def quadrotor_init(t, x, K, p, c):  # pragma: no cover - compiled
     """Start both command filters at the desired angles of the state ``x``, at rest."""
     Ux, Uy, Uz = _translational(x, K, p, _position_refs(t, c))
@@ -261,7 +261,7 @@ def quadrotor_init(t, x, K, p, c):  # pragma: no cover - compiled
     x[15] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def quadrotor_outputs(t, x, c, y, r):  # pragma: no cover - compiled
     """Outputs (phi, theta, psi, x, y, z) and references (filtered phi_d, theta_d, 0, ...)."""
     rx, ry, rz = _position_refs(t, c)

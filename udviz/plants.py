@@ -115,7 +115,7 @@ class QuadrotorParams(_Params):
     g: float = 9.81
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def helicopter_plant(x, u1, u2, p, dx):  # pragma: no cover - compiled
     """Write d/dt of ``x[0:4]`` into ``dx[0:4]``; ``p`` is ``HelicopterParams.as_array()``."""
     Kf, La, Je, Jp, g, m, Lh = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
@@ -125,7 +125,7 @@ def helicopter_plant(x, u1, u2, p, dx):  # pragma: no cover - compiled
     dx[3] = Kf * Lh * u2 / Jp
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def quadrotor_plant(x, U1, U2, U3, U4, p, dx):  # pragma: no cover - compiled
     """Write d/dt of ``x[0:12]`` into ``dx[0:12]``; ``p`` is ``QuadrotorParams.as_array()``."""
     m, l, Ix, Iy, Iz, g = p[0], p[1], p[2], p[3], p[4], p[5]

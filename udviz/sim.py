@@ -26,7 +26,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import literally, njit, prange
 
 from udviz.control import (
     helicopter_outputs,
@@ -47,7 +47,7 @@ SETTLING_BAND = 0.02
 _CHUNK = 4096
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _closed_loop(kind, t, x, K, p, c, dx, u):  # pragma: no cover - compiled
     if kind == 0:
         helicopter_pid_closed_loop(t, x, K, p, c, dx, u)
@@ -55,14 +55,14 @@ def _closed_loop(kind, t, x, K, p, c, dx, u):  # pragma: no cover - compiled
         quadrotor_backstepping_closed_loop(t, x, K, p, c, dx, u)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _init(kind, x, K, p, c):  # pragma: no cover - compiled
     """Controller states that depend on the gains (the quadrotor's command filters)."""
     if kind == 1:
         quadrotor_init(0.0, x, K, p, c)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _outputs(kind, t, x, c, y, r):  # pragma: no cover - compiled
     if kind == 0:
         helicopter_outputs(t, x, c, y, r)
@@ -70,7 +70,7 @@ def _outputs(kind, t, x, c, y, r):  # pragma: no cover - compiled
         quadrotor_outputs(t, x, c, y, r)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _crossings(m, t, dt, f0, f1, d0, d1):  # pragma: no cover - compiled
     """Update rise (10 %, 90 %) and settling times from the step between t and t + dt.
 
@@ -87,7 +87,7 @@ def _crossings(m, t, dt, f0, f1, d0, d1):  # pragma: no cover - compiled
         m[9] = t + (d0 - band) / (d0 - d1) * dt
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _run_one(kind, K, p, c, x0, dt, n_steps, bounds, n_in, n_out, metrics,
              store, ys, rs, us):  # pragma: no cover - compiled
     """Integrate one run; returns False if it diverged (metrics then NaN)."""
@@ -182,9 +182,10 @@ def _run_one(kind, K, p, c, x0, dt, n_steps, bounds, n_in, n_out, metrics,
     return True
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def _run_batch(kind, K, p, c, x0, dt, n_steps, bounds, n_in, n_out, metrics,
                diverged):  # pragma: no cover - compiled
+    literally(kind)  # one specialisation per closed loop: the other's branch is pruned
     dummy = np.empty((1, 1))
     for run in prange(K.shape[0]):
         ok = _run_one(kind, K[run], p, c, x0, dt, n_steps, bounds, n_in, n_out,
@@ -243,7 +244,7 @@ def simulate_metrics(kind: str, K: np.ndarray, params: np.ndarray, settings: np.
     runs = K.shape[0]
     metrics = np.empty((runs, ny, len(METRICS)))
     diverged = np.zeros(runs, dtype=np.bool_)
-    for a in range(0, runs, _CHUNK):
+    for a in range(0, runs, _CHUNK):  # chunks keep the working set bounded
         b = min(a + _CHUNK, runs)
         _run_batch(kid, K[a:b], params, settings, x0, dt, n_steps, bounds, nu, ny,
                    metrics[a:b], diverged[a:b])
