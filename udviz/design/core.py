@@ -223,7 +223,9 @@ def uniform_design(n: int, s: int, *, method: str = "auto", seed: int = 0,
         stored = load_table(n, s)
         if stored is not None:
             table, info = stored
-            return UniformDesign(table, "stored", details={
+            # The index's CD2 squared was computed from this very table when it was built
+            # (the tests recompute every one), so it is not computed again here.
+            return UniformDesign(table, "stored", cd2_squared=info.cd2_squared, details={
                 "start": info.start, "iterations": info.iterations,
                 "restarts": info.restarts, "seed": info.seed})
         method = "optimized"
