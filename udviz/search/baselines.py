@@ -21,14 +21,7 @@ from scipy.stats import qmc
 
 from udviz._validation import check_int, check_real
 from udviz.problems import Problem
-from udviz.search.core import (
-    Cancelled,
-    Constraint,
-    Evaluator,
-    _common,
-    _finish,
-    _stage_frame,
-)
+from udviz.search.core import Cancelled, Constraint, Evaluator, _common, _finish
 from udviz.search.result import SearchResult
 
 __all__ = ["adaptive_ga", "de_search", "lhs_search", "random_search", "sobol_search"]
@@ -52,11 +45,8 @@ def _sampled(kind: str, problem: Problem, budget: int, seed: int, constraints, e
     K = problem.space.scale(x)
     ev = Evaluator(problem, budget, executor=executor, chunk=chunk, on_progress=on_progress,
                    on_chunk=on_chunk, cancel=cancel, constraints=constraints)
-    frames, cancelled = [], False
-    try:
-        frames.append(_stage_frame(1, K, problem.space.names, ev(K), None))
-    except Cancelled:
-        cancelled = True
+    frames: list[pd.DataFrame] = []
+    cancelled = ev.stage(frames, 1, K) is None
     info = {"method": kind, "budget": budget, "seed": seed}
     return _finish(problem, frames, constraints, info, t0, t_design, ev, cancelled)
 
@@ -124,8 +114,9 @@ def de_search(problem: Problem, budget: int, *, seed: int = 0, popsize: int = 15
             raise _Budget
         take = K[:left]
         state["gen"] += 1
-        out = ev(take)
-        frames.append(_stage_frame(state["gen"], take, problem.space.names, out, None))
+        out = ev.stage(frames, state["gen"], take)
+        if out is None:
+            raise Cancelled
         state["used"] += len(take)
         cost = out["cost"].to_numpy(dtype=float)
         ok = np.ones(len(out), dtype=bool)
@@ -154,38 +145,47 @@ def de_search(problem: Problem, budget: int, *, seed: int = 0, popsize: int = 15
 
 
 def adaptive_ga(problem: Problem, budget: int, *, seed: int = 0, population: int = 50,
-                k1: float = 1.0, k2: float = 0.5, k3: float = 1.0, k4: float = 0.5,
+                bits: int = 16, k1: float = 1.0, k2: float = 0.5, k3: float = 1.0,
+                k4: float = 0.5, floor: float = 0.005,
                 constraints: Sequence[str | Constraint] | None = None, executor: Any = None,
                 chunk: int = 256, on_progress: Callable | None = None,
                 on_chunk: Callable | None = None,
                 cancel: threading.Event | None = None) -> SearchResult:
     """The adaptive genetic algorithm of Srinivas and Patnaik (IEEE Trans. SMC 24(4), 1994).
 
-    Real-coded over the ranges. Fitness ``f = 1 / (1 + J)`` of the cost ``J`` (0 for a
-    diverged or constraint-breaking run). Each generation: roulette-wheel selection of
-    parent pairs; crossover with probability ``p_c = k1 (f_max - f') / (f_max - f_avg)``
-    if ``f' >= f_avg`` else ``k3`` (``f'``: the fitter parent), arithmetic blend with a
-    uniform weight per gain; then each child gene is reset uniformly in its range with
-    probability ``p_m = k2 (f_max - f) / (f_max - f_avg)`` if ``f >= f_avg`` else ``k4``.
-    Where ``f_max = f_avg`` (no spread) the fittest get ``p = 0`` and the others ``k3`` or
-    ``k4``. The paper's recommended ``k1 = k3 = 1.0``, ``k2 = k4 = 0.5``; with them the
-    best individual has ``p_c = p_m = 0`` and survives unchanged (the paper's elitism).
+    Binary-coded as in the article: each gain is a ``bits``-bit integer mapped linearly
+    onto its range. Fitness ``f = 1 / (1 + J)`` of the cost ``J`` (0 for a diverged or
+    constraint-breaking run). Each generation: roulette-wheel selection of parent pairs;
+    single-point crossover with probability ``p_c = k1 (f_max - f') / (f_max - f_avg)`` if
+    ``f' >= f_avg`` else ``k3`` (``f'``: the fitter parent); then every bit of each child
+    flips with probability ``p_m = k2 (f_max - f) / (f_max - f_avg)`` if ``f >= f_avg``
+    else ``k4``, with ``f`` the fitness of the parent it came from, and at least ``floor``
+    (the default mutation rate the article adds so that a converged population can still
+    move). Where ``f_max = f_avg`` the fittest get ``p = 0`` and the others ``k3``/``k4``.
+    The article's recommended ``k1 = k3 = 1.0`` and ``k2 = k4 = 0.5``; the best individual
+    then has ``p_c = 0`` and survives (kept explicitly if every child is worse).
     Population 50 (the article uses 30 to 100); generations until the budget is spent.
     """
     seed, constraints = _common(problem, seed, constraints)
     budget = check_int("budget", budget, minimum=2)
     population = check_int("population", population, minimum=2, maximum=budget)
-    for name, v in (("k1", k1), ("k2", k2), ("k3", k3), ("k4", k4)):
+    bits = check_int("bits", bits, minimum=2, maximum=52)
+    for name, v in (("k1", k1), ("k2", k2), ("k3", k3), ("k4", k4), ("floor", floor)):
         check_real(name, v)
         if not 0 <= v <= 1:
             raise ValueError(f"{name} must be in [0, 1], got {v}")
     rng = np.random.default_rng(seed)
     lows, highs = problem.space.lows, problem.space.highs
     s = problem.space.s
+    weights = 2.0 ** np.arange(bits - 1, -1, -1)
     ev = Evaluator(problem, budget, executor=executor, chunk=chunk, on_progress=on_progress,
                    on_chunk=on_chunk, cancel=cancel, constraints=constraints)
     frames: list[pd.DataFrame] = []
     t0 = time.perf_counter()
+
+    def decode(B: np.ndarray) -> np.ndarray:
+        ints = B.reshape(len(B), s, bits) @ weights
+        return lows + (highs - lows) * ints / (2.0**bits - 1)
 
     def fitness(out: pd.DataFrame) -> np.ndarray:
         cost = out["cost"].to_numpy(dtype=float)
@@ -202,49 +202,45 @@ def adaptive_ga(problem: Problem, budget: int, *, seed: int = 0, population: int
 
     cancelled, used, gen = False, 0, 1
     try:
-        P = lows + (highs - lows) * rng.random((population, s))
-        out = ev(P)
-        frames.append(_stage_frame(gen, P, problem.space.names, out, None))
+        B = rng.random((population, s * bits)) < 0.5
+        out = ev.stage(frames, gen, decode(B))
+        if out is None:
+            raise Cancelled
         used = population
         F = fitness(out)
         while used < budget:
             gen += 1
             f_max, f_avg = float(F.max()), float(F.mean())
             prob = F / F.sum() if F.sum() > 0 else np.full(population, 1 / population)
-            pairs = rng.choice(population, size=(population // 2 + 1, 2), p=prob)
-            children, parents_f = [], []
+            pairs = rng.choice(population, size=(-(-population // 2), 2), p=prob)
+            children, parent_f = [], []
             for a, b in pairs:
-                fa, fb = F[a], F[b]
-                pc = float(adaptive(np.array([max(fa, fb)]), f_max, f_avg, k1, k3)[0])
+                pc = float(adaptive(np.array([max(F[a], F[b])]), f_max, f_avg, k1, k3)[0])
+                c1, c2 = B[a].copy(), B[b].copy()
                 if rng.random() < pc:
-                    w = rng.random(s)
-                    c1 = w * P[a] + (1 - w) * P[b]
-                    c2 = (1 - w) * P[a] + w * P[b]
-                else:
-                    c1, c2 = P[a].copy(), P[b].copy()
+                    cut = int(rng.integers(1, s * bits))
+                    c1[cut:], c2[cut:] = B[b, cut:], B[a, cut:]
                 children += [c1, c2]
-                parents_f += [fa, fb]
+                parent_f += [F[a], F[b]]
             C = np.array(children[:population])
-            pf = np.array(parents_f[:population])
-            pm = adaptive(pf, f_max, f_avg, k2, k4)
-            mutate = rng.random((population, s)) < pm[:, None]
-            C = np.where(mutate, lows + (highs - lows) * rng.random((population, s)), C)
-            take = C[: budget - used]
-            out = ev(take)
-            frames.append(_stage_frame(gen, take, problem.space.names, out, None))
-            used += len(take)
+            pm = np.maximum(adaptive(np.array(parent_f[:population]), f_max, f_avg, k2, k4),
+                            floor)
+            C ^= rng.random(C.shape) < pm[:, None]
+            C = C[: budget - used]
+            out = ev.stage(frames, gen, decode(C))
+            if out is None:
+                raise Cancelled
+            used += len(C)
             Fc = fitness(out)
-            if len(take) < population:
+            if len(C) < population:
                 break
-            # Generational replacement; the best of the old population is kept if it beats
-            # every child (it would have p_c = p_m = 0 with the recommended constants).
             best_old = int(np.argmax(F))
-            if F[best_old] > Fc.max():
+            if F[best_old] > Fc.max():  # keep the best individual
                 worst = int(np.argmin(Fc))
-                take[worst], Fc[worst] = P[best_old], F[best_old]
-            P, F = take, Fc
+                C[worst], Fc[worst] = B[best_old], F[best_old]
+            B, F = C, Fc
     except Cancelled:
         cancelled = True
-    info = {"method": "ga", "budget": budget, "population": population,
-            "k": [k1, k2, k3, k4], "generations": gen, "seed": seed}
+    info = {"method": "ga", "budget": budget, "population": population, "bits": bits,
+            "k": [k1, k2, k3, k4], "floor": floor, "generations": gen, "seed": seed}
     return _finish(problem, frames, constraints, info, t0, 0.0, ev, cancelled)

@@ -40,6 +40,9 @@ class Constraint:
 
     def holds(self, frame: pd.DataFrame) -> np.ndarray:
         """Boolean per row; NaN (a diverged run) never holds."""
+        if self.metric not in frame:
+            raise ValueError(f"constraint metric {self.metric!r} is not a column of this "
+                             f"problem's results; metrics are {list(frame.columns)}")
         v = frame[self.metric].to_numpy(dtype=float)
         with np.errstate(invalid="ignore"):
             return {"<=": v <= self.bound, "<": v < self.bound, ">=": v >= self.bound,
@@ -64,7 +67,11 @@ def parse_constraint(text: str | Constraint) -> Constraint:
 
 
 class Cancelled(Exception):
-    """Raised inside a search when its cancel event is set."""
+    """Raised inside a search when its cancel event is set; carries the rows done."""
+
+    def __init__(self, partial: pd.DataFrame | None = None) -> None:
+        super().__init__("cancelled")
+        self.partial = partial if partial is not None else pd.DataFrame()
 
 
 class Evaluator:
@@ -113,24 +120,48 @@ class Evaluator:
         K = self.problem.check_gains(K)
         parts = [K[a:a + self.chunk] for a in range(0, len(K), self.chunk)]
         frames = []
-        if self.executor is None:
-            for part in parts:
-                self._check_cancel()
-                frames.append(self._got(self.problem.evaluate(part)))
-        else:
-            futures = [self.executor.submit(self.problem.evaluate, part) for part in parts]
-            for fut in futures:
-                if self.cancel is not None and self.cancel.is_set():
+        try:
+            if self.executor is None:
+                for part in parts:
+                    self._check_cancel()
+                    frames.append(self._got(self.problem.evaluate(part)))
+            else:
+                futures = [self.executor.submit(self.problem.evaluate, part) for part in parts]
+                try:
+                    for fut in futures:
+                        self._check_cancel()
+                        frames.append(self._got(fut.result()))
+                finally:
                     for f in futures:
                         f.cancel()
-                    raise Cancelled
-                frames.append(self._got(fut.result()))
-        self.seconds += time.perf_counter() - t0
+        except Cancelled:
+            raise Cancelled(pd.concat(frames, ignore_index=True) if frames else None) from None
+        finally:
+            self.seconds += time.perf_counter() - t0
         return pd.concat(frames, ignore_index=True)
 
     def _check_cancel(self) -> None:
         if self.cancel is not None and self.cancel.is_set():
             raise Cancelled
+
+    def stage(self, frames: list[pd.DataFrame], stage: int, K: np.ndarray,
+              levels: np.ndarray | None = None) -> pd.DataFrame | None:
+        """Evaluate one stage and append its rows to ``frames``.
+
+        Returns the stage's rows, or None if the search was cancelled (the rows done
+        before the cancellation are appended all the same).
+        """
+        names = self.problem.space.names
+        try:
+            out = self(K)
+        except Cancelled as exc:
+            m = len(exc.partial)
+            if m:
+                frames.append(_stage_frame(stage, K[:m], names, exc.partial,
+                                           None if levels is None else levels[:m]))
+            return None
+        frames.append(_stage_frame(stage, K, names, out, levels))
+        return out
 
     def _got(self, frame: pd.DataFrame) -> pd.DataFrame:
         self.done += len(frame)
@@ -150,9 +181,6 @@ class Evaluator:
 def _rank(runs: pd.DataFrame, constraints: Sequence[Constraint]) -> pd.DataFrame:
     feasible = ~runs["diverged"].to_numpy(dtype=bool)
     for c in constraints:
-        if c.metric not in runs:
-            raise ValueError(f"constraint metric {c.metric!r} is not a column of this "
-                             f"problem's results; metrics are {list(runs.columns)}")
         feasible &= c.holds(runs)
     runs["feasible"] = feasible
     order = np.lexsort((np.arange(len(runs)), runs["cost"].to_numpy(), ~feasible))
@@ -237,11 +265,8 @@ def ud_search(problem: Problem, n: int, *, design: str = "auto", seed: int = 0,
     K = problem.space.candidates(d).to_numpy()
     ev = Evaluator(problem, n, executor=executor, chunk=chunk, on_progress=on_progress,
                    on_chunk=on_chunk, cancel=cancel, constraints=constraints)
-    frames, cancelled = [], False
-    try:
-        frames.append(_stage_frame(1, K, problem.space.names, ev(K), d.table))
-    except Cancelled:
-        cancelled = True
+    frames: list[pd.DataFrame] = []
+    cancelled = ev.stage(frames, 1, K, d.table) is None
     info = {"method": "ud", "n": n, "design": design, "design_method": d.method,
             "cd2_squared": d.cd2_squared, "seed": seed}
     return _finish(problem, frames, constraints, info, t0, t_design, ev, cancelled)
@@ -317,14 +342,10 @@ def sequential_ud(problem: Problem, budget: int, *, n_per_stage: int | None = No
         if len(K) == 0:
             half = half * shrink
             continue
-        try:
-            out = ev(K)
-        except Cancelled:
+        if ev.stage(frames, stage, K, levels) is None:
             cancelled = True
             break
         used += len(K)
-        frame = _stage_frame(stage, K, space.names, out, levels)
-        frames.append(frame)
         ranked = _rank(pd.concat(frames, ignore_index=True), constraints)
         best_row = ranked.loc[ranked["rank"].idxmin()]
         center = best_row[space.names].to_numpy(dtype=float)

@@ -123,7 +123,7 @@ def read_report(path: str | os.PathLike) -> SearchResult:
         k += 1
     from io import StringIO
 
-    runs = pd.read_csv(StringIO("".join(lines[k:])), float_precision="round_trip")
+    runs = pd.read_csv(StringIO("".join(lines[k:])))
     for col in ("diverged", "feasible"):
         if col in runs:
             runs[col] = runs[col].astype(bool)
