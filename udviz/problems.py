@@ -132,25 +132,8 @@ class Problem:
         -------
         Problem
         """
-        def evaluate(K: np.ndarray) -> pd.DataFrame:
-            if vectorized:
-                out = func(K)
-                frame = pd.DataFrame(dict(out) if isinstance(out, Mapping)
-                                     else {"cost": np.asarray(out, dtype=float)})
-            else:
-                rows = [func(k) for k in K]
-                frame = pd.DataFrame([dict(r) if isinstance(r, Mapping) else {"cost": r}
-                                      for r in rows])
-            if "cost" not in frame or len(frame) != len(K):
-                raise ValueError(f"func must return one cost per gain vector ({len(K)}), "
-                                 f"got {len(frame)} rows with columns {list(frame.columns)}")
-            cost = frame["cost"].to_numpy(dtype=float)
-            diverged = ~np.isfinite(cost)
-            frame["cost"] = np.where(diverged, np.inf, cost)
-            frame.insert(1, "diverged", diverged)
-            return frame.reset_index(drop=True)
-
-        return cls(name, space, evaluate, None, strict, {"kind": "function"})
+        return cls(name, space, _FunctionEvaluator(func, vectorized), None, strict,
+                   {"kind": "function"})
 
     @classmethod
     def from_rhs(cls, rhs: Callable, x0: Sequence[float], space: ParameterSpace, *,
@@ -266,22 +249,67 @@ class _CostSpec:
         return frame
 
 
+@dataclass(frozen=True)
+class _FunctionEvaluator:
+    """Evaluator of a black-box function (a class, so that it pickles with ``func``)."""
+
+    func: Callable
+    vectorized: bool
+
+    def __call__(self, K: np.ndarray) -> pd.DataFrame:
+        func = self.func
+        if self.vectorized:
+            out = func(K)
+            frame = pd.DataFrame(dict(out) if isinstance(out, Mapping)
+                                 else {"cost": np.asarray(out, dtype=float)})
+        else:
+            rows = [func(k) for k in K]
+            frame = pd.DataFrame([dict(r) if isinstance(r, Mapping) else {"cost": r}
+                                  for r in rows])
+        if "cost" not in frame or len(frame) != len(K):
+            raise ValueError(f"func must return one cost per gain vector ({len(K)}), "
+                             f"got {len(frame)} rows with columns {list(frame.columns)}")
+        cost = frame["cost"].to_numpy(dtype=float)
+        diverged = ~np.isfinite(cost)
+        frame["cost"] = np.where(diverged, np.inf, cost)
+        frame.insert(1, "diverged", diverged)
+        return frame.reset_index(drop=True)
+
+
+@dataclass(frozen=True)
+class _CompiledEvaluator:
+    """Evaluator and simulator of a built-in closed loop (plain data: it pickles)."""
+
+    kind: str
+    params: np.ndarray
+    settings: np.ndarray
+    x0: np.ndarray
+    bounds: np.ndarray
+    spec: _CostSpec
+    dt: float
+    horizon: float
+    input_names: tuple[str, ...]
+
+    def __call__(self, K: np.ndarray) -> pd.DataFrame:
+        metrics, diverged = simulate_metrics(self.kind, K, self.params, self.settings,
+                                             self.x0, self.bounds, dt=self.dt,
+                                             horizon=self.horizon)
+        return self.spec.frame(metrics, diverged)
+
+    def simulate(self, K: np.ndarray) -> Trajectories:
+        return simulate_trajectories(self.kind, K, self.params, self.settings, self.x0,
+                                     self.bounds, dt=self.dt, horizon=self.horizon,
+                                     output_names=self.spec.outputs,
+                                     input_names=self.input_names)
+
+
 def _compiled_problem(name: str, kind: str, space: ParameterSpace, params, settings,
                       x0: np.ndarray, bounds: np.ndarray, spec: _CostSpec, *, dt: float,
                       horizon: float, input_names: tuple[str, ...], strict: bool,
                       options: dict) -> Problem:
-    p = params.as_array()
-
-    def evaluate(K: np.ndarray) -> pd.DataFrame:
-        metrics, diverged = simulate_metrics(kind, K, p, settings, x0, bounds, dt=dt,
-                                             horizon=horizon)
-        return spec.frame(metrics, diverged)
-
-    def simulate(K: np.ndarray) -> Trajectories:
-        return simulate_trajectories(kind, K, p, settings, x0, bounds, dt=dt, horizon=horizon,
-                                     output_names=spec.outputs, input_names=input_names)
-
-    return Problem(name, space, evaluate, simulate, strict, options)
+    ev = _CompiledEvaluator(kind, params.as_array(), settings, x0, bounds, spec, dt, horizon,
+                            input_names)
+    return Problem(name, space, ev, ev.simulate, strict, options)
 
 
 def _check_time(horizon: float, dt: float) -> tuple[float, float]:

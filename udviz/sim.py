@@ -23,6 +23,7 @@ responses the times at which ``y`` first reaches 10 % and 90 % of the initial st
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +46,7 @@ METRICS = ("ise", "iae", "itae", "itse", "peak_excess", "max_abs_error", "final_
 #: Settling band, as a fraction of the initial step.
 SETTLING_BAND = 0.02
 _CHUNK = 4096
+_KERNEL_LOCK = threading.Lock()
 
 
 @njit(cache=True, error_model="numpy")
@@ -246,8 +248,9 @@ def simulate_metrics(kind: str, K: np.ndarray, params: np.ndarray, settings: np.
     diverged = np.zeros(runs, dtype=np.bool_)
     for a in range(0, runs, _CHUNK):  # chunks keep the working set bounded
         b = min(a + _CHUNK, runs)
-        _run_batch(kid, K[a:b], params, settings, x0, dt, n_steps, bounds, nu, ny,
-                   metrics[a:b], diverged[a:b])
+        with _KERNEL_LOCK:  # numba's parallel layers are not all safe for concurrent launches
+            _run_batch(kid, K[a:b], params, settings, x0, dt, n_steps, bounds, nu, ny,
+                       metrics[a:b], diverged[a:b])
     return metrics, diverged
 
 

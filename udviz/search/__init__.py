@@ -3,6 +3,7 @@
 from udviz.search.baselines import adaptive_ga, de_search, lhs_search, random_search, sobol_search
 from udviz.search.core import Constraint, Evaluator, parse_constraint, sequential_ud, ud_search
 from udviz.search.result import SearchResult, read_report
+from udviz.search.run import SearchRun, start
 
 METHODS = {
     "ud": ud_search,
@@ -19,6 +20,7 @@ __all__ = [
     "Constraint",
     "Evaluator",
     "SearchResult",
+    "SearchRun",
     "adaptive_ga",
     "de_search",
     "lhs_search",
@@ -27,5 +29,6 @@ __all__ = [
     "read_report",
     "sequential_ud",
     "sobol_search",
+    "start",
     "ud_search",
 ]

@@ -273,7 +273,8 @@ def ud_search(problem: Problem, n: int, *, design: str = "auto", seed: int = 0,
 
 
 def sequential_ud(problem: Problem, budget: int, *, n_per_stage: int | None = None,
-                  shrink: float = 0.5, design: str = "auto", seed: int = 0,
+                  n_first: int | None = None, shrink: float = 0.5, design: str = "auto",
+                  seed: int = 0,
                   constraints: Sequence[str | Constraint] | None = None,
                   executor: Any = None, chunk: int = 256, on_progress: Callable | None = None,
                   on_chunk: Callable | None = None,
@@ -309,6 +310,8 @@ def sequential_ud(problem: Problem, budget: int, *, n_per_stage: int | None = No
     if n_per_stage is None:
         n_per_stage = max(2, problem.space.s + 1, budget // 6)
     n_per_stage = check_int("n_per_stage", n_per_stage, minimum=2, maximum=budget)
+    n_first = n_per_stage if n_first is None else check_int("n_first", n_first, minimum=2,
+                                                            maximum=budget)
     shrink = check_real("shrink", shrink, positive=True)
     if shrink >= 1:
         raise ValueError(f"shrink must be in (0, 1), got {shrink}")
@@ -322,7 +325,7 @@ def sequential_ud(problem: Problem, budget: int, *, n_per_stage: int | None = No
     stage, used, cd2_first = 0, 0, None
     while used < budget and not cancelled:
         stage += 1
-        n = min(n_per_stage, budget - used)
+        n = min(n_first if stage == 1 else n_per_stage, budget - used)
         if n < 2:
             break
         lo = np.maximum(lows, np.minimum(center - half, highs - 2 * half))

@@ -1,0 +1,11 @@
+"""Module-level helpers for tests that ship work to other processes (they must pickle)."""
+
+import time
+
+import numpy as np
+
+
+def slow_sphere(k):
+    """A black-box cost that takes a little while per run."""
+    time.sleep(0.002)
+    return float(np.sum((np.asarray(k) - 0.25) ** 2))

@@ -1,0 +1,148 @@
+"""Background runs: a search in a worker thread, with progress, chunks and cancellation."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import pandas as pd
+
+from udviz.search.result import SearchResult
+
+__all__ = ["SearchRun", "start"]
+
+
+class SearchRun:
+    """A search running in a worker thread (made by :func:`start`).
+
+    Attributes
+    ----------
+    status : str
+        ``"running"``, ``"done"``, ``"cancelled"`` or ``"failed"``.
+    error : BaseException or None
+        What made it fail.
+    """
+
+    def __init__(self, search: Callable[..., SearchResult], args: tuple, kwargs: dict,
+                 on_progress: Callable | None, on_chunk: Callable | None,
+                 on_done: Callable | None) -> None:
+        self._search = search
+        self._args = args
+        self._kwargs = kwargs
+        self._user_progress = on_progress
+        self._user_chunk = on_chunk
+        self._on_done = on_done
+        self._cancel = threading.Event()
+        self._lock = threading.Lock()
+        self._finished = threading.Event()
+        self._chunks: list[pd.DataFrame] = []
+        self._progress = (0, 0, float("inf"))
+        self._result: SearchResult | None = None
+        self.status = "running"
+        self.error: BaseException | None = None
+        self.started = time.monotonic()
+        self.finished_at: float | None = None
+        self._thread = threading.Thread(target=self._main, name="udviz-search", daemon=True)
+
+    def _progress_cb(self, done: int, total: int, best: float) -> None:
+        with self._lock:
+            self._progress = (done, total, best)
+        if self._user_progress is not None:
+            self._user_progress(done, total, best)
+
+    def _chunk_cb(self, frame: pd.DataFrame) -> None:
+        with self._lock:
+            self._chunks.append(frame)
+        if self._user_chunk is not None:
+            self._user_chunk(frame)
+
+    def _main(self) -> None:
+        try:
+            result = self._search(*self._args, **self._kwargs, cancel=self._cancel,
+                                  on_progress=self._progress_cb, on_chunk=self._chunk_cb)
+            with self._lock:
+                self._result = result
+                self.status = "cancelled" if result.info.get("cancelled") else "done"
+        except BaseException as exc:  # reported through .status and .error
+            with self._lock:
+                self.error = exc
+                self.status = "failed"
+        finally:
+            self.finished_at = time.monotonic()
+            self._finished.set()
+            if self._on_done is not None:
+                self._on_done(self)
+
+    @property
+    def progress(self) -> tuple[int, int, float]:
+        """``(runs done, total runs, best cost so far)``."""
+        with self._lock:
+            return self._progress
+
+    @property
+    def elapsed(self) -> float:
+        """Seconds since the start (until the end once finished)."""
+        end = self.finished_at if self.finished_at is not None else time.monotonic()
+        return end - self.started
+
+    def chunks(self) -> list[pd.DataFrame]:
+        """The rows delivered so far, chunk by chunk."""
+        with self._lock:
+            return list(self._chunks)
+
+    def done(self) -> bool:
+        """Whether the search has ended (done, cancelled or failed)."""
+        return self._finished.is_set()
+
+    def cancel(self) -> None:
+        """Ask the search to stop after the chunk in flight."""
+        self._cancel.set()
+
+    def result(self, timeout: float | None = None) -> SearchResult:
+        """Wait for the end and return the (possibly partial) result.
+
+        Raises
+        ------
+        TimeoutError
+            If it has not ended within ``timeout`` seconds.
+        Exception
+            The search's own error, if it failed.
+        """
+        if not self._finished.wait(timeout):
+            raise TimeoutError(f"search still running after {timeout} s")
+        if self.error is not None:
+            raise self.error
+        assert self._result is not None
+        return self._result
+
+
+def start(search: Callable[..., SearchResult], *args: Any,
+          on_progress: Callable | None = None, on_chunk: Callable | None = None,
+          on_done: Callable | None = None, **kwargs: Any) -> SearchRun:
+    """Run ``search(*args, **kwargs)`` in a worker thread and return at once.
+
+    Parameters
+    ----------
+    search : callable
+        One of the search functions (``ud_search``, ``sequential_ud``, ...).
+    *args, **kwargs
+        Its arguments (``cancel``, ``on_progress`` and ``on_chunk`` are supplied here).
+    on_progress : callable, optional
+        ``on_progress(done, total, best)``, called in the worker thread.
+    on_chunk : callable, optional
+        ``on_chunk(frame)`` with each chunk of rows, in the worker thread.
+    on_done : callable, optional
+        ``on_done(run)`` when it ends, in the worker thread.
+
+    Returns
+    -------
+    SearchRun
+    """
+    for name in ("cancel",):
+        if name in kwargs:
+            raise ValueError(f"{name} is supplied by start(); use SearchRun.cancel()")
+    run = SearchRun(search, args, kwargs, on_progress, on_chunk, on_done)
+    run._thread.start()
+    return run
