@@ -145,9 +145,11 @@ def test_bad_search_input():
     p = helicopter_pid()
     with pytest.raises(ValueError, match="n must be >= 2"):
         ud_search(p, 1)
+    with pytest.raises(ValueError, match=r"n must be >= 7 \(gains \+ 1\) for 6 gains, got 5"):
+        ud_search(p, 5)
     with pytest.raises(ValueError, match="shrink must be in"):
         sequential_ud(p, 50, shrink=1.5)
-    with pytest.raises(ValueError, match="budget must be >= 2"):
+    with pytest.raises(ValueError, match="budget must be >= 7"):
         sequential_ud(p, 1)
     with pytest.raises(ValueError, match="problem must be a udviz Problem"):
         ud_search("helicopter", 10)

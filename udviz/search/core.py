@@ -259,6 +259,10 @@ def ud_search(problem: Problem, n: int, *, design: str = "auto", seed: int = 0,
     SearchResult
     """
     seed, constraints = _common(problem, seed, constraints)
+    n = check_int("n", n, minimum=2)
+    if n < problem.space.s + 1:
+        raise ValueError(f"n must be >= {problem.space.s + 1} (gains + 1) for "
+                         f"{problem.space.s} gains, got {n}")
     t0 = time.perf_counter()
     d = uniform_design(n, problem.space.s, method=design, seed=seed)
     t_design = time.perf_counter() - t0
@@ -306,10 +310,11 @@ def sequential_ud(problem: Problem, budget: int, *, n_per_stage: int | None = No
     SearchResult
     """
     seed, constraints = _common(problem, seed, constraints)
-    budget = check_int("budget", budget, minimum=2)
+    budget = check_int("budget", budget, minimum=problem.space.s + 1)
     if n_per_stage is None:
         n_per_stage = max(2, problem.space.s + 1, budget // 6)
-    n_per_stage = check_int("n_per_stage", n_per_stage, minimum=2, maximum=budget)
+    n_per_stage = check_int("n_per_stage", n_per_stage, minimum=problem.space.s + 1,
+                            maximum=budget)
     n_first = n_per_stage if n_first is None else check_int("n_first", n_first, minimum=2,
                                                             maximum=budget)
     shrink = check_real("shrink", shrink, positive=True)
@@ -326,8 +331,8 @@ def sequential_ud(problem: Problem, budget: int, *, n_per_stage: int | None = No
     while used < budget and not cancelled:
         stage += 1
         n = min(n_first if stage == 1 else n_per_stage, budget - used)
-        if n < 2:
-            break
+        if budget - used - n < max(2, space.s + 1):
+            n = budget - used  # a remainder too small for a stage of its own joins this one
         lo = np.maximum(lows, np.minimum(center - half, highs - 2 * half))
         hi = lo + 2 * half
         sub = ParameterSpace(Factor(f.name, a, b, f.unit)

@@ -1,0 +1,69 @@
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from udviz import helicopter_pid, uniform_design
+from udviz.cli import main
+from udviz.search import read_report, ud_search
+
+
+def test_design_prints_table_and_cd2(capsys):
+    assert main(["design", "13", "4"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    d = uniform_design(13, 4)
+    table = np.array([[int(v) for v in line.split()] for line in out[:13]])
+    np.testing.assert_array_equal(table, d.table)
+    assert f"CD2 = {d.cd2:.8g}" in out[13] and f"CD2 squared = {d.cd2_squared:.8g}" in out[13]
+
+
+def test_search_writes_the_report_and_prints_the_best(tmp_path):
+    path = tmp_path / "report.csv"
+    proc = subprocess.run([sys.executable, "-m", "udviz.cli", "search", "helicopter", "--n",
+                           "101", "--csv", str(path), "--range", "k_ele_i=0:30",
+                           "--constraint", "overshoot_pit<=5"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "101/101 runs" in proc.stderr  # the progress bar
+    report = read_report(path)
+    direct = ud_search(helicopter_pid(), 101, constraints=["overshoot_pit<=5"])
+    assert report.best["cost"] == direct.best["cost"]
+    assert f"{direct.best['k_ele_p']:.6g}" in proc.stdout
+    assert "itae_ele" in proc.stdout and "overshoot_pit" in proc.stdout
+
+
+@pytest.mark.parametrize("method", ["sequd", "ga", "random", "lhs", "sobol", "de"])
+def test_every_method_runs(method, capsys):
+    assert main(["search", "helicopter", "--method", method, "--budget", "60", "--quiet",
+                 "--seed", "2"]) == 0
+    assert f"method {method}, 60 runs of 60" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["search", "heli"], "unknown problem 'heli'"),
+    (["search", "helicopter", "--range", "k_ele_i=0-30"], "--range must look like"),
+    (["search", "helicopter", "--range", "k_x=0:1"], "unknown gains"),
+    (["search", "helicopter", "--range", "k_ele_i=5:1"], "low < high"),
+    (["search", "helicopter", "--n", "5"], "--n 5 is too small for 6 gains"),
+    (["search", "helicopter", "--method", "ga", "--budget", "3"], "too small for 6 gains"),
+    (["search", "helicopter", "--index", "rms"], "index must be one of"),
+    (["search", "helicopter", "--horizon", "-1"], "horizon must be > 0"),
+    (["search", "helicopter", "--constraint", "overshoot<5%"], "constraint must look like"),
+    (["search", "helicopter", "--method", "nope"], "invalid choice"),
+    (["design", "1", "2"], "n must be >= 2"),
+    (["design", "12", "x"], "invalid int value"),
+])
+def test_bad_input_is_one_line_and_exit_2(argv, message, capsys, tmp_path):
+    target = tmp_path / "out.csv"
+    assert main([*argv, "--csv", str(target)] if argv[0] == "search" else argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err and "Traceback" not in err
+    assert not target.exists()
+
+
+def test_unwritable_report_path(tmp_path, capsys):
+    missing = tmp_path / "no" / "such" / "r.csv"
+    assert main(["search", "helicopter", "--n", "31", "--csv", str(missing)]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert not missing.exists()

@@ -1,0 +1,186 @@
+"""The ``udviz`` command line: ``udviz search ...`` and ``udviz design N S``.
+
+It only parses arguments and calls the library. Bad input is one line on stderr and exit
+code 2, with nothing written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["main"]
+
+PROBLEMS = ("helicopter", "quadrotor")
+METHOD_NAMES = ("ud", "sequd", "ga", "random", "lhs", "sobol", "de")
+
+
+class UsageError(Exception):
+    """Bad command-line input: reported as one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, no usage block
+        raise UsageError(message)
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="udviz", description="Controller gains by uniform-design search.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    s = sub.add_parser("search", help="search the gains of a problem")
+    s.add_argument("problem", help=f"one of {', '.join(PROBLEMS)}")
+    s.add_argument("--method", default="ud", choices=METHOD_NAMES)
+    s.add_argument("--n", type=int, help="runs of the UD (method ud; default 301)")
+    s.add_argument("--budget", type=int, help="runs in all (other methods; default 601)")
+    s.add_argument("--range", action="append", default=[], metavar="GAIN=LOW:HIGH",
+                   help="replace a gain's range, e.g. k_ele_i=0:30 (repeatable)")
+    s.add_argument("--index", help="ise, iae, itae, itse or overshoot")
+    s.add_argument("--horizon", type=float, help="simulated time, s")
+    s.add_argument("--constraint", action="append", default=[],
+                   help='a bound such as "overshoot_pit<=5" (repeatable)')
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--csv", type=Path, help="write the report to this file")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    d = sub.add_parser("design", help="print a uniform design table and its CD2")
+    d.add_argument("n", type=int)
+    d.add_argument("s", type=int)
+    d.add_argument("--method", default="auto", choices=("auto", "glp", "glp-loo", "optimized"))
+    d.add_argument("--seed", type=int, default=0)
+    return parser
+
+
+def _parse_range(text: str) -> tuple[str, tuple[float, float]]:
+    name, sep, rest = text.partition("=")
+    low, sep2, high = rest.partition(":")
+    try:
+        if not (sep and sep2 and name):
+            raise ValueError
+        lo, hi = float(low), float(high)
+    except ValueError:
+        raise UsageError(f"--range must look like GAIN=LOW:HIGH (e.g. k_ele_i=0:30), "
+                         f"got {text!r}") from None
+    return name.strip(), (lo, hi)
+
+
+def _check_writable(path: Path) -> None:
+    folder = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise UsageError(f"--csv {path} is a directory")
+    if not folder.is_dir():
+        raise UsageError(f"--csv {path}: folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise UsageError(f"--csv {path}: folder {folder} is not writable")
+
+
+class _Bar:
+    def __init__(self, stream) -> None:
+        self.stream = stream
+        import time
+
+        self.t0 = time.monotonic()
+        self._time = time.monotonic
+
+    def __call__(self, done: int, total: int, best: float) -> None:
+        width = 30
+        frac = done / total if total else 1.0
+        fill = int(width * frac)
+        best_txt = f"{best:.6g}" if math.isfinite(best) else "-"
+        self.stream.write(f"\r[{'#' * fill}{'.' * (width - fill)}] {done}/{total} runs "
+                          f"{self._time() - self.t0:6.1f} s  best {best_txt}")
+        self.stream.flush()
+
+    def close(self) -> None:
+        self.stream.write("\n")
+        self.stream.flush()
+
+
+def _search(args: argparse.Namespace) -> int:
+    from udviz.problems import helicopter_pid, quadrotor_backstepping
+    from udviz.search import METHODS
+
+    if args.problem not in PROBLEMS:
+        raise UsageError(f"unknown problem {args.problem!r}; choose one of "
+                         f"{', '.join(PROBLEMS)}")
+    if args.csv is not None:
+        _check_writable(args.csv)
+    options = {}
+    if args.range:
+        options["ranges"] = dict(_parse_range(r) for r in args.range)
+    if args.index is not None:
+        options["index"] = args.index
+    if args.horizon is not None:
+        options["horizon"] = args.horizon
+    make = helicopter_pid if args.problem == "helicopter" else quadrotor_backstepping
+    problem = make(**options)
+    s = problem.space.s
+    if args.method == "ud":
+        if args.budget is not None:
+            raise UsageError("--budget is for the other methods; method ud takes --n")
+        n = 301 if args.n is None else args.n
+        if n < s + 1:
+            raise UsageError(f"--n {n} is too small for {s} gains: use at least {s + 1}")
+        call_args, total = (n,), n
+    else:
+        if args.n is not None:
+            raise UsageError(f"--n is for method ud; method {args.method} takes --budget")
+        budget = 601 if args.budget is None else args.budget
+        if budget < s + 1:
+            raise UsageError(f"--budget {budget} is too small for {s} gains: use at least "
+                             f"{s + 1}")
+        call_args, total = (budget,), budget
+    bar = None if args.quiet else _Bar(sys.stderr)
+    result = METHODS[args.method](problem, *call_args, seed=args.seed,
+                                  constraints=args.constraint or None, on_progress=bar)
+    if bar is not None:
+        bar.close()
+    best = result.best
+    print(f"{args.problem}, method {args.method}, {len(result.runs)} runs of {total}, "
+          f"{result.timings['total']:.2f} s")
+    rows = [(g, best[g]) for g in problem.space.names]
+    rows += [("cost", best["cost"])]
+    metric_cols = [c for c in result.runs.columns if c.startswith(("itae_", "overshoot_"))]
+    rows += [(c, best[c]) for c in metric_cols]
+    if args.constraint:
+        rows.append(("feasible", bool(best["feasible"])))
+    width = max(len(r[0]) for r in rows)
+    for name, value in rows:
+        text = f"{value:.6g}" if isinstance(value, float | np.floating) else str(value)
+        print(f"  {name:<{width}}  {text}")
+    if args.csv is not None:
+        result.to_csv(args.csv)
+        print(f"report written to {args.csv}")
+    return 0
+
+
+def _design(args: argparse.Namespace) -> int:
+    from udviz.design import uniform_design
+
+    d = uniform_design(args.n, args.s, method=args.method, seed=args.seed)
+    width = len(str(d.n))
+    for row in d.table:
+        print(" ".join(f"{v:>{width}}" for v in row))
+    print(f"U_{d.n}({d.n}^{d.s}), method {d.method}: CD2 = {d.cd2:.8g}, "
+          f"CD2 squared = {d.cd2_squared:.8g}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit code."""
+    try:
+        args = _parser().parse_args(argv)
+        return _search(args) if args.command == "search" else _design(args)
+    except (UsageError, ValueError) as exc:
+        print(f"udviz: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("udviz: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
