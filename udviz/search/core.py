@@ -277,7 +277,7 @@ def ud_search(problem: Problem, n: int, *, design: str = "auto", seed: int = 0,
 
 
 def sequential_ud(problem: Problem, budget: int, *, n_per_stage: int | None = None,
-                  n_first: int | None = None, shrink: float = 0.5, design: str = "auto",
+                  n_first: int | None = None, shrink: float = 0.6, design: str = "auto",
                   seed: int = 0,
                   constraints: Sequence[str | Constraint] | None = None,
                   executor: Any = None, chunk: int = 256, on_progress: Callable | None = None,
@@ -285,11 +285,12 @@ def sequential_ud(problem: Problem, budget: int, *, n_per_stage: int | None = No
                   cancel: threading.Event | None = None) -> SearchResult:
     """Sequential uniform design: after each UD, zoom in around the best run so far.
 
-    Stage 1 is a UD of ``n_per_stage`` runs over the full ranges. Each later stage lays a
-    new UD over a box centred on the best run so far, each half-width ``shrink`` times the
-    previous one, moved (not cut) to stay inside the original ranges. Gain vectors already
-    run are not run again. Stages continue until ``budget`` runs are spent (the last stage
-    takes what is left, at least 2 runs).
+    Stage 1 is a UD of ``n_first`` runs over the full ranges. Each later stage lays a new
+    UD of ``n_per_stage`` runs over a box centred on the best run so far (feasible runs
+    first), each half-width ``shrink`` times the previous one, cut to the original ranges
+    (so that a best run near a bound gets a box that crowds that bound, where PID optima
+    often lie). Gain vectors already run are not run again. Stages continue until
+    ``budget`` runs are spent; a remainder smaller than gains + 1 joins the last stage.
 
     Parameters
     ----------
@@ -298,10 +299,12 @@ def sequential_ud(problem: Problem, budget: int, *, n_per_stage: int | None = No
     budget : int
         Total runs.
     n_per_stage : int, optional
-        Runs per stage; default ``budget // 6`` (at least 2 and at least the number of
-        gains + 1).
+        Runs per stage; default a quarter of the budget, at most 100 (and at least the
+        number of gains + 1).
+    n_first : int, optional
+        Runs of the first stage; default ``n_per_stage``.
     shrink : float
-        Box half-width factor per stage, in (0, 1).
+        Box half-width factor per stage, in (0, 1); default 0.6.
     design, seed, constraints, executor, chunk, on_progress, on_chunk, cancel
         As for :func:`ud_search`; stage ``k`` uses ``seed + k - 1``.
 
@@ -312,7 +315,7 @@ def sequential_ud(problem: Problem, budget: int, *, n_per_stage: int | None = No
     seed, constraints = _common(problem, seed, constraints)
     budget = check_int("budget", budget, minimum=problem.space.s + 1)
     if n_per_stage is None:
-        n_per_stage = max(2, problem.space.s + 1, budget // 6)
+        n_per_stage = max(problem.space.s + 1, min(100, budget // 4))
     n_per_stage = check_int("n_per_stage", n_per_stage, minimum=problem.space.s + 1,
                             maximum=budget)
     n_first = n_per_stage if n_first is None else check_int("n_first", n_first, minimum=2,
@@ -333,8 +336,8 @@ def sequential_ud(problem: Problem, budget: int, *, n_per_stage: int | None = No
         n = min(n_first if stage == 1 else n_per_stage, budget - used)
         if budget - used - n < max(2, space.s + 1):
             n = budget - used  # a remainder too small for a stage of its own joins this one
-        lo = np.maximum(lows, np.minimum(center - half, highs - 2 * half))
-        hi = lo + 2 * half
+        lo = np.maximum(lows, center - half)
+        hi = np.minimum(highs, center + half)
         sub = ParameterSpace(Factor(f.name, a, b, f.unit)
                              for f, a, b in zip(space.factors, lo, hi, strict=True))
         td = time.perf_counter()
