@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -219,6 +220,18 @@ def uniform_design(n: int, s: int, *, method: str = "auto", seed: int = 0,
     if time_budget is not None:
         time_budget = check_real("time_budget", time_budget, positive=True)
 
+    if time_budget is None:  # deterministic: the same arguments give the same design
+        return _cached_design(n, s, method, seed)
+    return _make_design(n, s, method, seed, time_budget)
+
+
+@functools.lru_cache(maxsize=64)
+def _cached_design(n: int, s: int, method: str, seed: int) -> UniformDesign:
+    return _make_design(n, s, method, seed, None)
+
+
+def _make_design(n: int, s: int, method: str, seed: int,
+                 time_budget: float | None) -> UniformDesign:
     if method == "auto":
         stored = load_table(n, s)
         if stored is not None:
