@@ -67,3 +67,23 @@ def test_unwritable_report_path(tmp_path, capsys):
     assert main(["search", "helicopter", "--n", "31", "--csv", str(missing)]) == 2
     assert "does not exist" in capsys.readouterr().err
     assert not missing.exists()
+
+
+def test_ctrl_c_stops_and_keeps_the_partial_report(tmp_path):
+    import signal
+    import time
+
+    path = tmp_path / "partial.csv"
+    proc = subprocess.Popen([sys.executable, "-m", "udviz.cli", "search", "quadrotor", "--n",
+                             "1001", "--csv", str(path)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    buf = ""
+    while "256/1001" not in buf and time.monotonic() < deadline:
+        buf += proc.stderr.read(1)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    report = read_report(path)
+    assert report.info["cancelled"] is True
+    assert 256 <= len(report.runs) < 1001

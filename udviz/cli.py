@@ -101,7 +101,7 @@ class _Bar:
 
 def _search(args: argparse.Namespace) -> int:
     from udviz.problems import helicopter_pid, quadrotor_backstepping
-    from udviz.search import METHODS
+    from udviz.search import METHODS, start
 
     if args.problem not in PROBLEMS:
         raise UsageError(f"unknown problem {args.problem!r}; choose one of "
@@ -134,10 +134,24 @@ def _search(args: argparse.Namespace) -> int:
                              f"{s + 1}")
         call_args, total = (budget,), budget
     bar = None if args.quiet else _Bar(sys.stderr)
-    result = METHODS[args.method](problem, *call_args, seed=args.seed,
-                                  constraints=args.constraint or None, on_progress=bar)
+    run = start(METHODS[args.method], problem, *call_args, seed=args.seed,
+                constraints=args.constraint or None)
+    interrupted = False
+    try:
+        while not run.done():
+            if bar is not None:
+                bar(*run.progress)
+            run.wait(0.1)
+    except KeyboardInterrupt:  # Ctrl-C: stop after the chunk in flight, keep what is done
+        run.cancel()
+        interrupted = True
+    result = run.result()
     if bar is not None:
+        bar(*run.progress)
         bar.close()
+    if result.runs.empty:
+        print("udviz: interrupted before any run finished", file=sys.stderr)
+        return 130
     best = result.best
     print(f"{args.problem}, method {args.method}, {len(result.runs)} runs of {total}, "
           f"{result.timings['total']:.2f} s")
@@ -154,7 +168,7 @@ def _search(args: argparse.Namespace) -> int:
     if args.csv is not None:
         result.to_csv(args.csv)
         print(f"report written to {args.csv}")
-    return 0
+    return 130 if interrupted else 0
 
 
 def _design(args: argparse.Namespace) -> int:

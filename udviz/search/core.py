@@ -306,7 +306,8 @@ def sequential_ud(problem: Problem, budget: int, *, n_per_stage: int | None = No
     shrink : float
         Box half-width factor per stage, in (0, 1); default 0.6.
     design, seed, constraints, executor, chunk, on_progress, on_chunk, cancel
-        As for :func:`ud_search`; every stage of the same size uses the same table.
+        As for :func:`ud_search`; stage ``k`` uses ``seed + k - 1`` (for sizes with no
+        stored table, each stage then gets its own optimised table).
 
     Returns
     -------
@@ -341,7 +342,7 @@ def sequential_ud(problem: Problem, budget: int, *, n_per_stage: int | None = No
         sub = ParameterSpace(Factor(f.name, a, b, f.unit)
                              for f, a, b in zip(space.factors, lo, hi, strict=True))
         td = time.perf_counter()
-        d = uniform_design(n, space.s, method=design, seed=seed)
+        d = uniform_design(n, space.s, method=design, seed=seed + stage - 1)
         t_design += time.perf_counter() - td
         if cd2_first is None:
             cd2_first = d.cd2_squared

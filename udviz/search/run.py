@@ -96,6 +96,10 @@ class SearchRun:
         """Whether the search has ended (done, cancelled or failed)."""
         return self._finished.is_set()
 
+    def wait(self, timeout: float | None = None) -> bool:
+        """Wait up to ``timeout`` seconds for the end; returns :meth:`done`."""
+        return self._finished.wait(timeout)
+
     def cancel(self) -> None:
         """Ask the search to stop after the chunk in flight."""
         self._cancel.set()
