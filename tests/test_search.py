@@ -6,11 +6,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import udviz
 from udviz import Factor, ParameterSpace, Problem, helicopter_pid, uniform_design
 from udviz.search import (
     METHODS,
     parse_constraint,
-    read_report,
     sequential_ud,
     ud_search,
 )
@@ -95,7 +95,7 @@ def test_report_round_trip_is_exact(tmp_path):
     path = r.to_csv(tmp_path / "report.csv")
     text = path.read_text()
     assert text.startswith("# problem: \"helicopter\"")
-    back = read_report(path)
+    back = udviz.read_report(path)
     pd.testing.assert_frame_equal(back.runs, r.runs, check_exact=True)
     assert back.info == r.info and back.timings == r.timings and back.gains == r.gains
 

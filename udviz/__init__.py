@@ -3,11 +3,13 @@
 The layers, lowest first: :mod:`udviz.design` (uniform design tables and discrepancies),
 :mod:`udviz.space` (gain ranges and levels) and :mod:`udviz.metrics` (performance
 indices), :mod:`udviz.plants`, :mod:`udviz.control` and :mod:`udviz.sim` (models, control
-laws, the batched simulator), and :mod:`udviz.problems` (what a search evaluates).
+laws, the batched simulator), :mod:`udviz.problems` (what a search evaluates) and
+:mod:`udviz.search` (UD search, sequential UD, baselines, background runs, reports).
 """
 
 from udviz.design import UniformDesign, uniform_design
 from udviz.problems import Problem, helicopter_pid, quadrotor_backstepping
+from udviz.search import SearchResult, read_report
 from udviz.space import Factor, ParameterSpace
 
 __version__ = "0.1.0"
@@ -16,9 +18,11 @@ __all__ = [
     "Factor",
     "ParameterSpace",
     "Problem",
+    "SearchResult",
     "UniformDesign",
     "__version__",
     "helicopter_pid",
     "quadrotor_backstepping",
+    "read_report",
     "uniform_design",
 ]
