@@ -1,0 +1,1 @@
+"""The tuning dashboard: state (param) and layout (Panel)."""

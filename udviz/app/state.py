@@ -1,0 +1,193 @@
+"""The tuning dashboard's state: form values, validation, and the search it runs.
+
+Pure ``param``: no Panel import, so it is tested without a browser or a server. One
+``TuneState`` per browser session.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import Any
+
+import pandas as pd
+import param
+
+from udviz.problems import INDICES, Problem, helicopter_pid, quadrotor_backstepping
+from udviz.search import METHODS, SearchResult, SearchRun, parse_constraint, start
+
+__all__ = ["PROBLEMS", "TuneState"]
+
+PROBLEMS = {"helicopter": helicopter_pid, "quadrotor": quadrotor_backstepping}
+_DEFAULT_HORIZON = {"helicopter": 20.0, "quadrotor": 50.0}
+METHOD_LABELS = {"ud": "UD (the paper)", "sequd": "Sequential UD", "ga": "Adaptive GA",
+                 "de": "Differential evolution", "random": "Random", "lhs": "Latin hypercube",
+                 "sobol": "Sobol"}
+
+
+class TuneState(param.Parameterized):
+    """Form values and the state of the search they start."""
+
+    problem = param.Selector(default="helicopter", objects=list(PROBLEMS))
+    method = param.Selector(default="ud", objects=list(METHOD_LABELS))
+    n = param.Integer(default=301, doc="runs of a UD search")
+    budget = param.Integer(default=601, doc="runs of the other methods")
+    n_per_stage = param.Integer(default=0, doc="runs per stage of sequential UD (0: default)")
+    index = param.Selector(default="itae", objects=list(INDICES))
+    horizon = param.Number(default=20.0)
+    constraints = param.String(default="", doc="comma-separated, e.g. overshoot_pit<=5")
+    ranges = param.Dict(default={}, doc="gain -> [low, high]")
+    seed = param.Integer(default=0)
+
+    status = param.String(default="ready", doc="ready, running, done, cancelled, failed")
+    message = param.String(default="")
+    errors = param.List(default=[], doc="form errors; non-empty means Run is refused")
+    progress = param.Tuple(default=(0, 0, math.inf), length=3)
+    elapsed = param.Number(default=0.0)
+    runs = param.DataFrame(default=None, allow_None=True, doc="rows so far")
+    result = param.ClassSelector(class_=SearchResult, default=None, allow_None=True)
+
+    def __init__(self, **params: Any) -> None:
+        super().__init__(**params)
+        self._run: SearchRun | None = None
+        self._seen_chunks = 0
+        self._lock = threading.Lock()
+        if not self.ranges:
+            self._reset_ranges()
+        self.validate()
+
+    # ------------------------------------------------------------------ the form
+
+    @param.depends("problem", watch=True)
+    def _reset_ranges(self) -> None:
+        space = PROBLEMS[self.problem]().space
+        self.ranges = {f.name: [f.low, f.high] for f in space.factors}
+        self.horizon = _DEFAULT_HORIZON[self.problem]
+        if self.problem == "quadrotor" and self.index == "overshoot":
+            self.index = "itae"
+
+    def units(self) -> dict[str, str]:
+        """Units of the current problem's gains."""
+        return {f.name: f.unit for f in PROBLEMS[self.problem]().space.factors}
+
+    @param.depends("problem", "method", "n", "budget", "n_per_stage", "index", "horizon",
+                   "constraints", "ranges", watch=True)
+    def validate(self) -> list[str]:
+        """Check the form; the messages (empty when fine) are kept in :attr:`errors`."""
+        errors = []
+        try:
+            self.make_problem()
+        except (ValueError, TypeError) as exc:
+            errors.append(str(exc))
+        s = len(self.ranges)
+        size = self.n if self.method == "ud" else self.budget
+        label = "n" if self.method == "ud" else "budget"
+        if size is None or size < s + 1:
+            errors.append(f"{label} must be at least {s + 1} for {s} gains, got {size}")
+        if self.method == "sequd" and self.n_per_stage and not (
+                s + 1 <= self.n_per_stage <= (self.budget or 0)):
+            errors.append(f"runs per stage must be between {s + 1} and the budget, "
+                          f"got {self.n_per_stage}")
+        for text in self._constraint_texts():
+            try:
+                parse_constraint(text)
+            except ValueError as exc:
+                errors.append(str(exc))
+        self.errors = errors
+        return errors
+
+    def _constraint_texts(self) -> list[str]:
+        return [c.strip() for c in self.constraints.split(",") if c.strip()]
+
+    def make_problem(self) -> Problem:
+        """The Problem the form describes (raises ValueError for bad values)."""
+        for name, rng in self.ranges.items():
+            low, high = rng
+            if low is None or high is None or (isinstance(low, float) and math.isnan(low)) \
+                    or (isinstance(high, float) and math.isnan(high)):
+                raise ValueError(f"range of {name} is incomplete: give both min and max")
+            if not low < high:
+                raise ValueError(f"range of {name}: min ({low:g}) must be below max ({high:g})")
+        return PROBLEMS[self.problem](ranges={k: tuple(v) for k, v in self.ranges.items()},
+                                      index=self.index, horizon=self.horizon)
+
+    # ------------------------------------------------------------------ running
+
+    @property
+    def running(self) -> bool:
+        """Whether a search is going on."""
+        return self._run is not None and not self._run.done()
+
+    def run(self) -> bool:
+        """Start the search the form describes; False (with a message) if refused."""
+        if self.running:
+            self.message = "a search is already running: cancel it first"
+            return False
+        if self.validate():
+            self.status = "ready"
+            self.message = "fix the form first: " + "; ".join(self.errors)
+            return False
+        problem = self.make_problem()
+        kwargs: dict[str, Any] = {"seed": self.seed,
+                                  "constraints": self._constraint_texts() or None}
+        if self.method == "ud":
+            args: tuple = (self.n,)
+        else:
+            args = (self.budget,)
+            if self.method == "sequd" and self.n_per_stage:
+                kwargs["n_per_stage"] = self.n_per_stage
+        self.result = None
+        self.runs = None
+        self._seen_chunks = 0
+        self.progress = (0, args[0], math.inf)
+        self.status = "running"
+        self.message = f"{METHOD_LABELS[self.method]} on the {self.problem}, {args[0]} runs"
+        self._started = time.monotonic()
+        self._problem = problem
+        self._run = start(METHODS[self.method], problem, *args, **kwargs)
+        return True
+
+    def cancel(self) -> None:
+        """Ask the running search to stop (it keeps the runs done)."""
+        if self.running:
+            self._run.cancel()
+            self.message = "cancelling..."
+
+    def poll(self) -> None:
+        """Pull progress and new rows from the background run (call it periodically)."""
+        run = self._run
+        if run is None:
+            return
+        self.progress = run.progress
+        self.elapsed = run.elapsed
+        chunks = run.chunks()
+        if len(chunks) > self._seen_chunks:
+            self._seen_chunks = len(chunks)
+            self.runs = pd.concat(chunks, ignore_index=True)
+        if run.done() and self.status == "running":
+            if run.status == "failed":
+                self.status = "failed"
+                self.message = f"the search failed: {type(run.error).__name__}: {run.error}"
+            else:
+                self.result = run.result()
+                self.runs = self.result.runs
+                self.status = run.status
+                best = self.result.best if len(self.result.runs) else None
+                self.message = (f"{run.status}: {len(self.result.runs)} runs in "
+                                f"{self.result.timings['total']:.2f} s"
+                                + (f", best cost {best['cost']:.6g}" if best is not None
+                                   else ""))
+
+    def wait(self, timeout: float | None = None) -> None:
+        """Block until the search ends, then :meth:`poll` (for tests and scripts)."""
+        if self._run is not None:
+            self._run.wait(timeout)
+        self.poll()
+
+    def simulate_runs(self, rows: list[int]) -> Any:
+        """Trajectories of the given 0-based rows of :attr:`runs` (for the response view)."""
+        if self.runs is None or not rows:
+            return None
+        K = self.runs.iloc[rows][list(self.ranges)].to_numpy()
+        return self._problem.simulate(K)
