@@ -9,3 +9,16 @@ def slow_sphere(k):
     """A black-box cost that takes a little while per run."""
     time.sleep(0.002)
     return float(np.sum((np.asarray(k) - 0.25) ** 2))
+
+
+def first_order_rhs(t, X, K):
+    """dy/dt = -y + k (1 - y), vectorised over runs."""
+    return -X + K[:, :1] * (1 - X)
+
+
+def output_y(t, X):
+    return X[:, 0]
+
+
+def reference_one(t):
+    return 1.0

@@ -52,6 +52,9 @@ def test_every_method_runs(method, capsys):
     (["search", "helicopter", "--constraint", "overshoot<5%"], "constraint must look like"),
     (["search", "helicopter", "--method", "nope"], "invalid choice"),
     (["design", "1", "2"], "n must be >= 2"),
+    (["search", "helicopter", "--constraint", "nope<=1", "--n", "31"], "unknown metric 'nope'"),
+    (["search", "helicopter", "--seed", "-1"], "--seed must be >= 0"),
+    (["search", "helicopter", "--method", "ga", "--budget", "10"], "population must be <= 10"),
     (["design", "12", "x"], "invalid int value"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, message, capsys, tmp_path):

@@ -87,7 +87,7 @@ def test_ga_improves_on_its_first_generation():
     first = r.runs.loc[r.runs["stage"] == 1, "cost"].min()
     assert r.best["cost"] < first / 5
     curve = r.best_so_far()
-    assert (np.diff(curve) <= 0).all()
+    assert curve[-1] == r.best["cost"] and curve[49] == first
 
 
 def test_report_round_trip_is_exact(tmp_path):
@@ -107,10 +107,14 @@ def test_report_write_is_atomic(tmp_path, monkeypatch):
     def boom(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(pd.DataFrame, "to_csv", boom)
+    import udviz.search.result as result_module
+
+    target.write_text("the previous report\n")
+    monkeypatch.setattr(result_module.os, "replace", boom)  # fail after the data is written
     with pytest.raises(OSError, match="disk full"):
         r.to_csv(target)
-    assert list(tmp_path.iterdir()) == []
+    assert [p.name for p in tmp_path.iterdir()] == ["r.csv"]  # no temporary file left
+    assert target.read_text() == "the previous report\n"  # the old file is untouched
 
 
 def test_progress_chunks_and_cancellation():

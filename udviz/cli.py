@@ -86,6 +86,9 @@ class _Bar:
         self._time = time.monotonic
 
     def __call__(self, done: int, total: int, best: float) -> None:
+        if done == 0 or total == 0:
+            return  # nothing to show before the first chunk
+        self.drawn = True
         width = 30
         frac = done / total if total else 1.0
         fill = int(width * frac)
@@ -94,14 +97,17 @@ class _Bar:
                           f"{self._time() - self.t0:6.1f} s  best {best_txt}")
         self.stream.flush()
 
+    drawn = False
+
     def close(self) -> None:
-        self.stream.write("\n")
-        self.stream.flush()
+        if self.drawn:
+            self.stream.write("\n")
+            self.stream.flush()
 
 
 def _search(args: argparse.Namespace) -> int:
     from udviz.problems import helicopter_pid, quadrotor_backstepping
-    from udviz.search import METHODS, start
+    from udviz.search import METHODS, parse_constraint, start
 
     if args.problem not in PROBLEMS:
         raise UsageError(f"unknown problem {args.problem!r}; choose one of "
@@ -133,6 +139,15 @@ def _search(args: argparse.Namespace) -> int:
             raise UsageError(f"--budget {budget} is too small for {s} gains: use at least "
                              f"{s + 1}")
         call_args, total = (budget,), budget
+    if args.seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    if args.constraint:  # check the metric names before any long run
+        columns = problem.evaluate((problem.space.lows + problem.space.highs) / 2).columns
+        for text in args.constraint:
+            c = parse_constraint(text)
+            if c.metric not in columns:
+                raise UsageError(f"--constraint {text!r}: unknown metric {c.metric!r}; "
+                                 f"metrics are {', '.join(columns[2:])}")
     bar = None if args.quiet else _Bar(sys.stderr)
     run = start(METHODS[args.method], problem, *call_args, seed=args.seed,
                 constraints=args.constraint or None)
@@ -145,10 +160,12 @@ def _search(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:  # Ctrl-C: stop after the chunk in flight, keep what is done
         run.cancel()
         interrupted = True
-    result = run.result()
     if bar is not None:
         bar(*run.progress)
         bar.close()
+    if run.status == "failed" and isinstance(run.error, ValueError):
+        raise UsageError(str(run.error))  # bad arguments found by the search itself
+    result = run.result()
     if result.runs.empty:
         print("udviz: interrupted before any run finished", file=sys.stderr)
         return 130

@@ -62,7 +62,12 @@ def pid_settings(*, r_ele: float = 0.4, r_pit: float = 0.02, derivative_filter: 
     check_real("r_pit", r_pit)
     if derivative_filter != 0:
         check_real("derivative_filter", derivative_filter, positive=True)
-    for name, (lo, hi) in (("u1_limits", u1_limits), ("u2_limits", u2_limits)):
+    for name, lim in (("u1_limits", u1_limits), ("u2_limits", u2_limits)):
+        try:
+            lo, hi = (float(v) for v in lim)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a pair (low, high) of numbers, got "
+                             f"{lim!r}") from None
         if not lo < hi:
             raise ValueError(f"{name} must be (low, high) with low < high, got {(lo, hi)}")
     if not motor_limit > 0:

@@ -175,30 +175,25 @@ class Problem:
         -------
         Problem
         """
-        x0 = np.asarray(x0, dtype=float)
+        try:
+            x0 = np.asarray(x0, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"x0 must be a 1-D sequence of numbers, got {x0!r}") from None
+        if x0.ndim != 1 or x0.size < 1 or not np.all(np.isfinite(x0)):
+            raise ValueError(f"x0 must be a non-empty 1-D array of finite numbers, got {x0!r}")
         names = list(outputs)
+        if not names:
+            raise ValueError("outputs must name at least one output")
         if set(references) != set(names):
             raise ValueError(f"references must name the same outputs as outputs: {names}")
         spec = _CostSpec.make(names, index, weights, steps=None)
-        horizon = check_real("horizon", horizon, positive=True)
-        dt = check_real("dt", dt, positive=True)
+        horizon, dt = _check_time(horizon, dt)
+        bound = check_real("bound", bound, positive=True)
         inputs = dict(inputs or {})
-
-        def run(K: np.ndarray, store: bool):
-            return _numpy_rk4(rhs, x0, K, [outputs[o] for o in names],
-                              [references[o] for o in names], list(inputs.values()),
-                              dt=dt, horizon=horizon, bound=bound, store=store)
-
-        def evaluate(K: np.ndarray) -> pd.DataFrame:
-            metrics, diverged, _ = run(K, False)
-            return spec.frame(metrics, diverged)
-
-        def simulate(K: np.ndarray) -> Trajectories:
-            _, diverged, tr = run(K, True)
-            t, ys, rs, us = tr
-            return Trajectories(t, ys, rs, us, tuple(names), tuple(inputs), diverged)
-
-        return cls(name, space, evaluate, simulate, strict,
+        ev = _RhsEvaluator(rhs, x0, tuple(outputs[o] for o in names),
+                           tuple(references[o] for o in names), tuple(inputs.values()),
+                           tuple(inputs), spec, dt, horizon, bound)
+        return cls(name, space, ev, ev.simulate, strict,
                    {"kind": "rhs", "horizon": horizon, "dt": dt, "index": index,
                     "weights": spec.weights})
 
@@ -250,6 +245,35 @@ class _CostSpec:
 
 
 @dataclass(frozen=True)
+class _RhsEvaluator:
+    """Evaluator of a user's vectorised closed loop (pickles when its callables do)."""
+
+    rhs: Callable
+    x0: np.ndarray
+    outputs: tuple[Callable, ...]
+    references: tuple[Callable, ...]
+    inputs: tuple[Callable, ...]
+    input_names: tuple[str, ...]
+    spec: _CostSpec
+    dt: float
+    horizon: float
+    bound: float
+
+    def _run(self, K: np.ndarray, store: bool):
+        return _numpy_rk4(self.rhs, self.x0, K, list(self.outputs), list(self.references),
+                          list(self.inputs), dt=self.dt, horizon=self.horizon,
+                          bound=self.bound, store=store)
+
+    def __call__(self, K: np.ndarray) -> pd.DataFrame:
+        metrics, diverged, _ = self._run(K, False)
+        return self.spec.frame(metrics, diverged)
+
+    def simulate(self, K: np.ndarray) -> Trajectories:
+        _, diverged, (t, ys, rs, us) = self._run(K, True)
+        return Trajectories(t, ys, rs, us, self.spec.outputs, self.input_names, diverged)
+
+
+@dataclass(frozen=True)
 class _FunctionEvaluator:
     """Evaluator of a black-box function (a class, so that it pickles with ``func``)."""
 
@@ -258,21 +282,32 @@ class _FunctionEvaluator:
 
     def __call__(self, K: np.ndarray) -> pd.DataFrame:
         func = self.func
-        if self.vectorized:
-            out = func(K)
-            frame = pd.DataFrame(dict(out) if isinstance(out, Mapping)
-                                 else {"cost": np.asarray(out, dtype=float)})
-        else:
-            rows = [func(k) for k in K]
-            frame = pd.DataFrame([dict(r) if isinstance(r, Mapping) else {"cost": r}
-                                  for r in rows])
+        allowed = ("func must return a cost (a number, or with vectorized=True an array of "
+                   "one per run) or a mapping of such with a 'cost' entry")
+        try:
+            if self.vectorized:
+                out = func(K)
+                data = ({k: np.broadcast_to(np.asarray(v), (len(K),)) for k, v in out.items()}
+                        if isinstance(out, Mapping) else {"cost": np.asarray(out)})
+                frame = pd.DataFrame(data)
+            else:
+                frame = pd.DataFrame([dict(r) if isinstance(r, Mapping) else {"cost": r}
+                                      for r in (func(k) for k in K)])
+        except ValueError as exc:
+            raise ValueError(f"{allowed}: {exc}") from None
         if "cost" not in frame or len(frame) != len(K):
-            raise ValueError(f"func must return one cost per gain vector ({len(K)}), "
-                             f"got {len(frame)} rows with columns {list(frame.columns)}")
-        cost = frame["cost"].to_numpy(dtype=float)
+            raise ValueError(f"{allowed}; one per gain vector ({len(K)}), got {len(frame)} "
+                             f"rows with columns {list(frame.columns)}")
+        if "diverged" in frame:
+            raise ValueError(f"{allowed}; 'diverged' is udviz's own column (a non-finite "
+                             "cost marks a diverged run)")
+        try:
+            cost = frame.pop("cost").to_numpy(dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{allowed}; got non-numeric costs") from None
         diverged = ~np.isfinite(cost)
-        frame["cost"] = np.where(diverged, np.inf, cost)
-        frame.insert(1, "diverged", diverged)
+        frame.insert(0, "diverged", diverged)
+        frame.insert(0, "cost", np.where(diverged, np.inf, cost))
         return frame.reset_index(drop=True)
 
 
@@ -393,6 +428,9 @@ def helicopter_pid(*, ranges: Mapping[str, Sequence[float]] | None = None,
                             u1_limits=u1_limits, u2_limits=u2_limits,
                             motor_limit=motor_limit, anti_windup=anti_windup)
     steps = (float(r_ele), float(r_pit))
+    if index == "overshoot" and 0.0 in steps:
+        raise ValueError(f"index 'overshoot' needs non-zero steps, got r_ele={r_ele}, "
+                         f"r_pit={r_pit}")
     default_w = ({"ele": 1.0, "pit": 1.0} if index == "overshoot"
                  else {"ele": 1.0 / abs(r_ele) if r_ele else 1.0,
                        "pit": 1.0 / abs(r_pit) if r_pit else 1.0})

@@ -41,6 +41,8 @@ __all__ = ["KINDS", "METRICS", "Trajectories", "simulate_metrics", "simulate_tra
 
 #: Closed loops the compiled simulator knows: name -> (kind id, states, inputs, outputs).
 KINDS = {"helicopter_pid": (0, 8, 2, 2), "quadrotor_backstepping": (1, 16, 4, 6)}
+#: Sizes of the gain, parameter and settings vectors each closed loop reads.
+_SIZES = {"helicopter_pid": (6, 7, 9), "quadrotor_backstepping": (12, 6, 7)}
 METRICS = ("ise", "iae", "itae", "itse", "peak_excess", "max_abs_error", "final_error",
            "t10", "t90", "settling_time")
 #: Settling band, as a fraction of the initial step.
@@ -196,10 +198,17 @@ def _run_batch(kind, K, p, c, x0, dt, n_steps, bounds, n_in, n_out, metrics,
 
 
 def _check(kind: str, K: np.ndarray, x0: np.ndarray, bounds: np.ndarray, dt: float,
-           horizon: float) -> tuple[int, int, int, int, int]:
+           horizon: float, params: np.ndarray,
+           settings: np.ndarray) -> tuple[int, int, int, int, int]:
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {sorted(KINDS)}, got {kind!r}")
     kid, nx, nu, ny = KINDS[kind]
+    ns, npar, nset = _SIZES[kind]
+    if K.ndim != 2 or K.shape[1] != ns:
+        raise ValueError(f"K must have shape (runs, {ns}) for {kind}, got {K.shape}")
+    if params.shape != (npar,) or settings.shape != (nset,):
+        raise ValueError(f"params and settings must have shapes ({npar},) and ({nset},) for "
+                         f"{kind}, got {params.shape} and {settings.shape}")
     if x0.shape != (nx,) or bounds.shape != (nx,):
         raise ValueError(f"x0 and bounds must have shape ({nx},) for {kind}, "
                          f"got {x0.shape} and {bounds.shape}")
@@ -242,7 +251,9 @@ def simulate_metrics(kind: str, K: np.ndarray, params: np.ndarray, settings: np.
     K = np.ascontiguousarray(K, dtype=np.float64)
     x0 = np.ascontiguousarray(x0, dtype=np.float64)
     bounds = np.ascontiguousarray(bounds, dtype=np.float64)
-    kid, nu, ny, n_steps, _ = _check(kind, K, x0, bounds, dt, horizon)
+    params = np.ascontiguousarray(params, dtype=np.float64)
+    settings = np.ascontiguousarray(settings, dtype=np.float64)
+    kid, nu, ny, n_steps, _ = _check(kind, K, x0, bounds, dt, horizon, params, settings)
     runs = K.shape[0]
     metrics = np.empty((runs, ny, len(METRICS)))
     diverged = np.zeros(runs, dtype=np.bool_)
@@ -299,7 +310,9 @@ def simulate_trajectories(kind: str, K: np.ndarray, params: np.ndarray, settings
     K = np.ascontiguousarray(K, dtype=np.float64)
     x0 = np.ascontiguousarray(x0, dtype=np.float64)
     bounds = np.ascontiguousarray(bounds, dtype=np.float64)
-    kid, nu, ny, n_steps, _ = _check(kind, K, x0, bounds, dt, horizon)
+    params = np.ascontiguousarray(params, dtype=np.float64)
+    settings = np.ascontiguousarray(settings, dtype=np.float64)
+    kid, nu, ny, n_steps, _ = _check(kind, K, x0, bounds, dt, horizon, params, settings)
     if K.shape[0] > max_runs:
         raise ValueError(f"K has {K.shape[0]} runs; trajectories are kept for at most "
                          f"{max_runs} (use evaluate for metrics of large batches)")

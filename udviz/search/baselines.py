@@ -53,7 +53,7 @@ def _sampled(kind: str, problem: Problem, budget: int, seed: int, constraints, e
 
 def random_search(problem: Problem, budget: int, *, seed: int = 0,
                   constraints: Sequence[str | Constraint] | None = None,
-                  executor: Any = None, chunk: int = 256, on_progress: Callable | None = None,
+                  executor: Any = None, chunk: int = 128, on_progress: Callable | None = None,
                   on_chunk: Callable | None = None,
                   cancel: threading.Event | None = None) -> SearchResult:
     """Uniform random gains over the ranges (``numpy.random.default_rng(seed)``)."""
@@ -63,7 +63,7 @@ def random_search(problem: Problem, budget: int, *, seed: int = 0,
 
 def lhs_search(problem: Problem, budget: int, *, seed: int = 0,
                constraints: Sequence[str | Constraint] | None = None, executor: Any = None,
-               chunk: int = 256, on_progress: Callable | None = None,
+               chunk: int = 128, on_progress: Callable | None = None,
                on_chunk: Callable | None = None,
                cancel: threading.Event | None = None) -> SearchResult:
     """A Latin hypercube sample (``scipy.stats.qmc.LatinHypercube``)."""
@@ -73,7 +73,7 @@ def lhs_search(problem: Problem, budget: int, *, seed: int = 0,
 
 def sobol_search(problem: Problem, budget: int, *, seed: int = 0,
                  constraints: Sequence[str | Constraint] | None = None, executor: Any = None,
-                 chunk: int = 256, on_progress: Callable | None = None,
+                 chunk: int = 128, on_progress: Callable | None = None,
                  on_chunk: Callable | None = None,
                  cancel: threading.Event | None = None) -> SearchResult:
     """A scrambled Sobol sequence (``scipy.stats.qmc.Sobol``), first ``budget`` points."""
@@ -87,7 +87,7 @@ class _Budget(Exception):
 
 def de_search(problem: Problem, budget: int, *, seed: int = 0, popsize: int = 15,
               constraints: Sequence[str | Constraint] | None = None, executor: Any = None,
-              chunk: int = 256, on_progress: Callable | None = None,
+              chunk: int = 128, on_progress: Callable | None = None,
               on_chunk: Callable | None = None,
               cancel: threading.Event | None = None) -> SearchResult:
     """Differential evolution (scipy's, ``vectorized=True``), stopped at the budget.
@@ -148,15 +148,16 @@ def adaptive_ga(problem: Problem, budget: int, *, seed: int = 0, population: int
                 bits: int = 16, k1: float = 1.0, k2: float = 0.5, k3: float = 1.0,
                 k4: float = 0.5, floor: float = 0.005,
                 constraints: Sequence[str | Constraint] | None = None, executor: Any = None,
-                chunk: int = 256, on_progress: Callable | None = None,
+                chunk: int = 128, on_progress: Callable | None = None,
                 on_chunk: Callable | None = None,
                 cancel: threading.Event | None = None) -> SearchResult:
     """The adaptive genetic algorithm of Srinivas and Patnaik (IEEE Trans. SMC 24(4), 1994).
 
     Binary-coded as in the article: each gain is a ``bits``-bit integer mapped linearly
     onto its range. Fitness ``f = 1 / (1 + J)`` of the cost ``J`` (0 for a diverged or
-    constraint-breaking run). Each generation: roulette-wheel selection of parent pairs;
-    single-point crossover with probability ``p_c = k1 (f_max - f') / (f_max - f_avg)`` if
+    constraint-breaking run; costs are shifted by the lowest seen when that is negative).
+    Each generation: roulette-wheel selection of parent pairs; single-point crossover
+    with probability ``p_c = k1 (f_max - f') / (f_max - f_avg)`` if
     ``f' >= f_avg`` else ``k3`` (``f'``: the fitter parent); then every bit of each child
     flips with probability ``p_m = k2 (f_max - f) / (f_max - f_avg)`` if ``f >= f_avg``
     else ``k4``, with ``f`` the fitness of the parent it came from, and at least ``floor``
@@ -187,12 +188,16 @@ def adaptive_ga(problem: Problem, budget: int, *, seed: int = 0, population: int
         ints = B.reshape(len(B), s, bits) @ weights
         return lows + (highs - lows) * ints / (2.0**bits - 1)
 
+    shift = [0.0]  # lowest cost seen, if negative: fitness needs J - shift >= 0
+
     def fitness(out: pd.DataFrame) -> np.ndarray:
         cost = out["cost"].to_numpy(dtype=float)
         ok = np.isfinite(cost)
         for c in constraints:
             ok &= c.holds(out)
-        return np.where(ok, 1.0 / (1.0 + np.where(ok, cost, 0.0)), 0.0)
+        if ok.any():
+            shift[0] = min(shift[0], float(cost[ok].min()))
+        return np.where(ok, 1.0 / (1.0 + np.where(ok, cost - shift[0], 0.0)), 0.0)
 
     def adaptive(f: np.ndarray, f_max: float, f_avg: float, ka: float, kb: float):
         spread = f_max - f_avg

@@ -99,7 +99,7 @@ class Evaluator:
     """
 
     def __init__(self, problem: Problem, total: int, *, executor: Any = None,
-                 chunk: int = 256, on_progress: Callable | None = None,
+                 chunk: int = 128, on_progress: Callable | None = None,
                  on_chunk: Callable | None = None, cancel: threading.Event | None = None,
                  constraints: Sequence[Constraint] = ()) -> None:
         self.problem = problem
@@ -114,23 +114,34 @@ class Evaluator:
         self.best = math.inf
         self.seconds = 0.0
 
-    def __call__(self, K: np.ndarray) -> pd.DataFrame:
-        """Evaluate ``K`` (runs, s); raises :class:`Cancelled` if cancelled meanwhile."""
+    def __call__(self, K: np.ndarray, stage: int = 1,
+                 levels: np.ndarray | None = None) -> pd.DataFrame:
+        """Evaluate ``K`` (runs, s); raises :class:`Cancelled` if cancelled meanwhile.
+
+        ``on_chunk`` receives full rows (stage, run, levels, gains, metrics).
+        """
         t0 = time.perf_counter()
         K = self.problem.check_gains(K)
-        parts = [K[a:a + self.chunk] for a in range(0, len(K), self.chunk)]
+        edges = list(range(0, len(K), self.chunk))
+        parts = [K[a:a + self.chunk] for a in edges]
+
+        def got(k: int, frame: pd.DataFrame) -> pd.DataFrame:
+            a = edges[k]
+            lev = None if levels is None else levels[a:a + len(frame)]
+            return self._got(frame, stage, parts[k], lev)
+
         frames = []
         try:
             if self.executor is None:
-                for part in parts:
+                for k, part in enumerate(parts):
                     self._check_cancel()
-                    frames.append(self._got(self.problem.evaluate(part)))
+                    frames.append(got(k, self.problem.evaluate(part)))
             else:
                 futures = [self.executor.submit(self.problem.evaluate, part) for part in parts]
                 try:
-                    for fut in futures:
+                    for k, fut in enumerate(futures):
                         self._check_cancel()
-                        frames.append(self._got(fut.result()))
+                        frames.append(got(k, fut.result()))
                 finally:
                     for f in futures:
                         f.cancel()
@@ -153,7 +164,7 @@ class Evaluator:
         """
         names = self.problem.space.names
         try:
-            out = self(K)
+            out = self(K, stage, levels)
         except Cancelled as exc:
             m = len(exc.partial)
             if m:
@@ -163,7 +174,9 @@ class Evaluator:
         frames.append(_stage_frame(stage, K, names, out, levels))
         return out
 
-    def _got(self, frame: pd.DataFrame) -> pd.DataFrame:
+    def _got(self, frame: pd.DataFrame, stage: int, K: np.ndarray,
+             levels: np.ndarray | None) -> pd.DataFrame:
+        first = self.done + 1
         self.done += len(frame)
         ok = np.ones(len(frame), dtype=bool)
         for c in self.constraints:
@@ -172,7 +185,9 @@ class Evaluator:
         if cost.size:
             self.best = min(self.best, float(cost.min()))
         if self.on_chunk is not None:
-            self.on_chunk(frame)
+            rows = _stage_frame(stage, K, self.problem.space.names, frame, levels)
+            rows["run"] = np.arange(first, first + len(rows))
+            self.on_chunk(rows)
         if self.on_progress is not None:
             self.on_progress(self.done, self.total, self.best)
         return frame
@@ -229,7 +244,7 @@ def _stage_frame(stage: int, K: np.ndarray, names: list[str], out: pd.DataFrame,
 
 def ud_search(problem: Problem, n: int, *, design: str = "auto", seed: int = 0,
               constraints: Sequence[str | Constraint] | None = None, executor: Any = None,
-              chunk: int = 256, on_progress: Callable | None = None,
+              chunk: int = 128, on_progress: Callable | None = None,
               on_chunk: Callable | None = None,
               cancel: threading.Event | None = None) -> SearchResult:
     """The paper's UD search: a U_n(n^s) table over the ranges, every row simulated.
@@ -280,7 +295,7 @@ def sequential_ud(problem: Problem, budget: int, *, n_per_stage: int | None = No
                   n_first: int | None = None, shrink: float = 0.6, design: str = "auto",
                   seed: int = 0,
                   constraints: Sequence[str | Constraint] | None = None,
-                  executor: Any = None, chunk: int = 256, on_progress: Callable | None = None,
+                  executor: Any = None, chunk: int = 128, on_progress: Callable | None = None,
                   on_chunk: Callable | None = None,
                   cancel: threading.Event | None = None) -> SearchResult:
     """Sequential uniform design: after each UD, zoom in around the best run so far.
@@ -333,6 +348,8 @@ def sequential_ud(problem: Problem, budget: int, *, n_per_stage: int | None = No
     t_design, frames, seen, cancelled = 0.0, [], set(), False
     stage, used, cd2_first = 0, 0, None
     while used < budget and not cancelled:
+        if np.all(half <= 1e-9 * (highs - lows)):
+            break  # the box has shrunk to a point: nothing new can be run
         stage += 1
         n = min(n_first if stage == 1 else n_per_stage, budget - used)
         if budget - used - n < max(2, space.s + 1):
@@ -342,7 +359,7 @@ def sequential_ud(problem: Problem, budget: int, *, n_per_stage: int | None = No
         sub = ParameterSpace(Factor(f.name, a, b, f.unit)
                              for f, a, b in zip(space.factors, lo, hi, strict=True))
         td = time.perf_counter()
-        d = uniform_design(n, space.s, method=design, seed=seed + stage - 1)
+        d = uniform_design(n, space.s, method=design, seed=(seed + stage - 1) % 2**63)
         t_design += time.perf_counter() - td
         if cd2_first is None:
             cd2_first = d.cd2_squared

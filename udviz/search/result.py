@@ -85,6 +85,9 @@ class SearchResult:
             with os.fdopen(fd, "w", newline="") as fh:
                 fh.write(text)
                 fh.write(body)
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)  # as an ordinary new file would be
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)

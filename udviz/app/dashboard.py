@@ -1,0 +1,175 @@
+"""The tuning dashboard's layout: a Panel ``Viewer`` over a :class:`TuneState`."""
+
+from __future__ import annotations
+
+import io
+import math
+import tempfile
+from pathlib import Path
+
+import holoviews as hv
+import panel as pn
+import param
+
+from udviz.app import views
+from udviz.app.state import METHOD_LABELS, TuneState
+
+__all__ = ["TuneApp"]
+
+_POLL_MS = 300  # throttle: views refresh at most this often while a search runs
+
+
+class TuneApp(pn.viewable.Viewer):
+    """The dashboard: controls on the left, design / results / responses / export tabs."""
+
+    state = param.ClassSelector(class_=TuneState)
+
+    def __init__(self, **params) -> None:
+        params.setdefault("state", TuneState())
+        super().__init__(**params)
+        s = self.state
+        self._problem = pn.widgets.Select.from_param(s.param.problem, name="Problem")
+        self._method = pn.widgets.Select(name="Method", value=s.method,
+                                         options={v: k for k, v in METHOD_LABELS.items()})
+        self._method.link(s, value="method")
+        self._n = pn.widgets.IntInput.from_param(s.param.n, name="n (UD runs)")
+        self._budget = pn.widgets.IntInput.from_param(s.param.budget, name="Budget (runs)")
+        self._stage = pn.widgets.IntInput.from_param(s.param.n_per_stage,
+                                                     name="Runs per stage (0: default)")
+        self._index = pn.widgets.Select.from_param(s.param.index, name="Performance index")
+        self._horizon = pn.widgets.FloatInput.from_param(s.param.horizon, name="Horizon (s)")
+        self._constraints = pn.widgets.TextInput.from_param(
+            s.param.constraints, name="Constraints", placeholder="overshoot_pit<=5")
+        self._ranges = pn.Column(sizing_mode="stretch_width")
+        self._run = pn.widgets.Button(name="Run", button_type="primary")
+        self._cancel = pn.widgets.Button(name="Cancel", button_type="warning", disabled=True)
+        self._run.on_click(lambda _: self.run())
+        self._cancel.on_click(lambda _: self.state.cancel())
+        self._bar = pn.indicators.Progress(value=0, max=1, sizing_mode="stretch_width")
+        self._status = pn.pane.Markdown("", sizing_mode="stretch_width")
+        self._errors = pn.pane.Alert("", alert_type="danger", visible=False)
+        self._design = pn.pane.HoloViews(views.design_matrix(None, list(s.ranges)))
+        self._costs = pn.pane.HoloViews(views.cost_bars(None))
+        self._overshoot = pn.pane.HoloViews(views.overshoot_bars(None, []))
+        self._table = pn.widgets.Tabulator(None, pagination="remote", page_size=15,
+                                           header_filters=True, selectable="checkbox",
+                                           disabled=True, sizing_mode="stretch_width")
+        self._table.param.watch(self._on_select, "selection")
+        self._responses = pn.pane.HoloViews(views.responses(None, []))
+        self._download = pn.widgets.FileDownload(callback=self._report, filename="udviz.csv",
+                                                 label="Download the CSV report",
+                                                 disabled=True, button_type="success")
+        self._periodic = None
+        self._build_ranges()
+        s.param.watch(lambda e: self._build_ranges(), "problem")
+        s.param.watch(self._show_errors, "errors")
+        s.param.watch(self._refresh, ["runs", "status", "progress", "message"])
+        self._show_errors()
+        self._refresh()
+        if pn.state.curdoc is not None:
+            pn.state.on_session_destroyed(lambda ctx: self.state.cancel())
+
+    # ------------------------------------------------------------------ controls
+
+    def _build_ranges(self) -> None:
+        units = self.state.units()
+        rows = []
+        for name, (low, high) in self.state.ranges.items():
+            lo = pn.widgets.FloatInput(name=f"{name} min", value=low, width=110)
+            hi = pn.widgets.FloatInput(name=f"max {units.get(name, '')}".strip(), value=high,
+                                       width=110)
+            for w in (lo, hi):
+                w.param.watch(lambda e, n=name, a=lo, b=hi: self._set_range(n, a, b), "value")
+            rows.append(pn.Row(lo, hi))
+        self._ranges.objects = rows
+
+    def _set_range(self, name: str, lo, hi) -> None:
+        ranges = dict(self.state.ranges)
+        ranges[name] = [lo.value, hi.value]
+        self.state.ranges = ranges
+
+    def _show_errors(self, *_) -> None:
+        errs = self.state.errors
+        self._errors.object = "<br>".join(errs)
+        self._errors.visible = bool(errs)
+        self._run.disabled = bool(errs) or self.state.running
+
+    # ------------------------------------------------------------------ running
+
+    def run(self) -> None:
+        """Start the search (the Run button)."""
+        if not self.state.run():
+            self._refresh()
+            return
+        self._run.disabled = True
+        self._cancel.disabled = False
+        self._download.disabled = True
+        if self._periodic is None and pn.state.curdoc is not None:
+            self._periodic = pn.state.add_periodic_callback(self._tick, period=_POLL_MS)
+
+    def _tick(self) -> None:
+        self.state.poll()
+        if not self.state.running and self._periodic is not None:
+            self._periodic.stop()
+            self._periodic = None
+
+    def _refresh(self, *_) -> None:
+        s = self.state
+        done, total, best = s.progress
+        self._bar.max = max(total, 1)
+        self._bar.value = min(done, max(total, 1))
+        best_txt = f"{best:.6g}" if math.isfinite(best) else "-"
+        self._status.object = (f"**{s.status}** - {done}/{total} runs, {s.elapsed:.1f} s, "
+                               f"best cost {best_txt}<br>{s.message}")
+        if not s.running:
+            self._cancel.disabled = True
+            self._run.disabled = bool(s.errors)
+        self._download.disabled = s.result is None
+        runs = s.runs
+        if runs is not None and (not hasattr(self, "_shown") or self._shown is not runs):
+            self._shown = runs
+            gains = list(s.ranges)
+            cd2 = s.result.cd2 if s.result is not None else None
+            self._design.object = views.design_matrix(runs, gains, cd2=cd2, pair=(
+                tuple(gains[:2]) if len(gains) > 6 else None))
+            self._costs.object = views.cost_bars(runs)
+            outputs = [c[10:] for c in runs.columns if c.startswith("overshoot_")]
+            self._overshoot.object = views.overshoot_bars(runs, outputs)
+            self._table.value = runs
+            if s.result is not None and len(runs):
+                self._show_responses([int(s.result.runs["rank"].idxmin())])
+
+    def _on_select(self, event) -> None:
+        rows = list(event.new)
+        if rows:
+            self._show_responses(rows[:6])
+
+    def _show_responses(self, rows: list[int]) -> None:
+        traj = self.state.simulate_runs(rows)
+        labels = [int(self.state.runs.iloc[r]["run"]) for r in rows]
+        self._responses.object = views.responses(traj, labels)
+
+    def _report(self) -> io.BytesIO:
+        """The exact file ``SearchResult.to_csv`` writes, for the download button."""
+        with tempfile.TemporaryDirectory() as tmp:
+            path = self.state.result.to_csv(Path(tmp) / "report.csv")
+            return io.BytesIO(path.read_bytes())
+
+    # ------------------------------------------------------------------ layout
+
+    def __panel__(self) -> pn.viewable.Viewable:
+        controls = pn.Column(
+            "## udviz: tune",
+            self._problem, self._method, self._n, self._budget, self._stage, self._index,
+            self._horizon, self._constraints, "### Gain ranges", self._ranges,
+            pn.Row(self._run, self._cancel), self._bar, self._status, self._errors,
+            width=300)
+        results = pn.Column(self._costs, self._overshoot, self._table,
+                            sizing_mode="stretch_width")
+        tabs = pn.Tabs(("Design", self._design), ("Results", results),
+                       ("Responses", self._responses),
+                       ("Export", pn.Column(self._download)), dynamic=False)
+        return pn.Row(controls, tabs, sizing_mode="stretch_width")
+
+
+hv.extension("bokeh", logo=False)
