@@ -13,7 +13,7 @@ def free_port():
         return sock.getsockname()[1]
 
 
-def test_placeholder_page_is_served():
+def test_dashboard_page_is_served_with_the_helicopter_loaded():
     port = free_port()
     cmd = [sys.executable, "-m", "panel", "serve", str(ROOT / "apps" / "tune.py"),
            "--address", "127.0.0.1", "--port", str(port),
@@ -34,14 +34,19 @@ def test_placeholder_page_is_served():
         # The content travels over the websocket: pull the session's document.
         import html as html_lib
 
-        import panel  # noqa: F401  (registers Panel's models for the client)
+        import panel  # registers Panel's models for the client
+        import panel.models.tabulator  # noqa: F401
         from bokeh.client import pull_session
 
         with pull_session(url=f"http://127.0.0.1:{port}/tune") as session:
-            text = " ".join(html_lib.unescape(getattr(m, "text", "") or "")
-                            for m in session.document.models)
-        assert "under construction" in text
-        assert "helicopter" in text
+            models = list(session.document.models)
+            text = " ".join(html_lib.unescape(t) for m in models
+                            if isinstance(t := getattr(m, "text", None), str))
+            values = {getattr(m, "title", None): getattr(m, "value", None) for m in models}
+        assert "Gain ranges" in text and "ready" in text
+        assert values.get("Problem") == "helicopter"
+        assert values.get("n (UD runs)") == 301
+        assert values.get("k_ele_i min") == 0 and values.get("max V/(rad s)") in (30, 6)
     finally:
         proc.terminate()
         proc.wait(timeout=20)

@@ -28,21 +28,21 @@ class TuneApp(pn.viewable.Viewer):
         params.setdefault("state", TuneState())
         super().__init__(**params)
         s = self.state
-        self._problem = pn.widgets.Select.from_param(s.param.problem, name="Problem")
-        self._method = pn.widgets.Select(name="Method", value=s.method,
+        self._problem = pn.widgets.Select.from_param(s.param.problem, label="Problem")
+        self._method = pn.widgets.Select(label="Method", value=s.method,
                                          options={v: k for k, v in METHOD_LABELS.items()})
         self._method.link(s, value="method")
-        self._n = pn.widgets.IntInput.from_param(s.param.n, name="n (UD runs)")
-        self._budget = pn.widgets.IntInput.from_param(s.param.budget, name="Budget (runs)")
+        self._n = pn.widgets.IntInput.from_param(s.param.n, label="n (UD runs)")
+        self._budget = pn.widgets.IntInput.from_param(s.param.budget, label="Budget (runs)")
         self._stage = pn.widgets.IntInput.from_param(s.param.n_per_stage,
-                                                     name="Runs per stage (0: default)")
-        self._index = pn.widgets.Select.from_param(s.param.index, name="Performance index")
-        self._horizon = pn.widgets.FloatInput.from_param(s.param.horizon, name="Horizon (s)")
+                                                     label="Runs per stage (0: default)")
+        self._index = pn.widgets.Select.from_param(s.param.index, label="Performance index")
+        self._horizon = pn.widgets.FloatInput.from_param(s.param.horizon, label="Horizon (s)")
         self._constraints = pn.widgets.TextInput.from_param(
-            s.param.constraints, name="Constraints", placeholder="overshoot_pit<=5")
+            s.param.constraints, label="Constraints", placeholder="overshoot_pit<=5")
         self._ranges = pn.Column(sizing_mode="stretch_width")
-        self._run = pn.widgets.Button(name="Run", button_type="primary")
-        self._cancel = pn.widgets.Button(name="Cancel", button_type="warning", disabled=True)
+        self._run = pn.widgets.Button(label="Run", color="primary")
+        self._cancel = pn.widgets.Button(label="Cancel", color="warning", disabled=True)
         self._run.on_click(lambda _: self.run())
         self._cancel.on_click(lambda _: self.state.cancel())
         self._bar = pn.indicators.Progress(value=0, max=1, sizing_mode="stretch_width")
@@ -50,7 +50,8 @@ class TuneApp(pn.viewable.Viewer):
         self._errors = pn.pane.Alert("", alert_type="danger", visible=False)
         self._design = pn.pane.HoloViews(views.design_matrix(None, list(s.ranges)))
         self._costs = pn.pane.HoloViews(views.cost_bars(None))
-        self._overshoot = pn.pane.HoloViews(views.overshoot_bars(None, []))
+        self._overshoot = pn.Column(*[pn.pane.HoloViews(f)
+                                      for f in views.overshoot_bars(None, [])])
         self._table = pn.widgets.Tabulator(None, pagination="remote", page_size=15,
                                            header_filters=True, selectable="checkbox",
                                            disabled=True, sizing_mode="stretch_width")
@@ -58,7 +59,7 @@ class TuneApp(pn.viewable.Viewer):
         self._responses = pn.pane.HoloViews(views.responses(None, []))
         self._download = pn.widgets.FileDownload(callback=self._report, filename="udviz.csv",
                                                  label="Download the CSV report",
-                                                 disabled=True, button_type="success")
+                                                 disabled=True, color="success")
         self._periodic = None
         self._build_ranges()
         s.param.watch(lambda e: self._build_ranges(), "problem")
@@ -75,8 +76,8 @@ class TuneApp(pn.viewable.Viewer):
         units = self.state.units()
         rows = []
         for name, (low, high) in self.state.ranges.items():
-            lo = pn.widgets.FloatInput(name=f"{name} min", value=low, width=110)
-            hi = pn.widgets.FloatInput(name=f"max {units.get(name, '')}".strip(), value=high,
+            lo = pn.widgets.FloatInput(label=f"{name} min", value=low, width=110)
+            hi = pn.widgets.FloatInput(label=f"max {units.get(name, '')}".strip(), value=high,
                                        width=110)
             for w in (lo, hi):
                 w.param.watch(lambda e, n=name, a=lo, b=hi: self._set_range(n, a, b), "value")
@@ -134,7 +135,8 @@ class TuneApp(pn.viewable.Viewer):
                 tuple(gains[:2]) if len(gains) > 6 else None))
             self._costs.object = views.cost_bars(runs)
             outputs = [c[10:] for c in runs.columns if c.startswith("overshoot_")]
-            self._overshoot.object = views.overshoot_bars(runs, outputs)
+            self._overshoot.objects = [pn.pane.HoloViews(f)
+                                       for f in views.overshoot_bars(runs, outputs)]
             self._table.value = runs
             if s.result is not None and len(runs):
                 self._show_responses([int(s.result.runs["rank"].idxmin())])

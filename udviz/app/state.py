@@ -159,25 +159,26 @@ class TuneState(param.Parameterized):
         run = self._run
         if run is None:
             return
-        self.progress = run.progress
-        self.elapsed = run.elapsed
+        finished = run.done()  # read before the progress, so the progress is final
+        update: dict[str, Any] = {"progress": run.progress, "elapsed": run.elapsed}
         chunks = run.chunks()
         if len(chunks) > self._seen_chunks:
             self._seen_chunks = len(chunks)
-            self.runs = pd.concat(chunks, ignore_index=True)
-        if run.done() and self.status == "running":
+            update["runs"] = pd.concat(chunks, ignore_index=True)
+        if finished and self.status == "running":
             if run.status == "failed":
-                self.status = "failed"
-                self.message = f"the search failed: {type(run.error).__name__}: {run.error}"
+                update["status"] = "failed"
+                update["message"] = (f"the search failed: {type(run.error).__name__}: "
+                                     f"{run.error}")
             else:
-                self.result = run.result()
-                self.runs = self.result.runs
-                self.status = run.status
-                best = self.result.best if len(self.result.runs) else None
-                self.message = (f"{run.status}: {len(self.result.runs)} runs in "
-                                f"{self.result.timings['total']:.2f} s"
-                                + (f", best cost {best['cost']:.6g}" if best is not None
-                                   else ""))
+                result = run.result()
+                best = result.best if len(result.runs) else None
+                update.update(result=result, runs=result.runs, status=run.status,
+                              message=f"{run.status}: {len(result.runs)} runs in "
+                                      f"{result.timings['total']:.2f} s"
+                                      + (f", best cost {best['cost']:.6g}" if best is not None
+                                         else ""))
+        self.param.update(**update)  # one batch: views see a consistent state
 
     def wait(self, timeout: float | None = None) -> None:
         """Block until the search ends, then :meth:`poll` (for tests and scripts)."""

@@ -32,13 +32,17 @@ def design_matrix(runs: pd.DataFrame | None, gains: list[str], *, pair: tuple[st
 
 
 def cost_bars(runs: pd.DataFrame | None, *, column: str = "cost",
-              title: str = "Cost per run") -> hv.Overlay:
+              title: str = "Cost per run", logy: bool = True) -> hv.Overlay:
     """Cost of every run as bars, the best one marked; diverged runs are left out."""
     if runs is None or runs.empty or column not in runs:
         return hv.Overlay([hv.Bars([], "run", column).opts(title=title)])
     data = runs[["run", column]].replace([np.inf, -np.inf], np.nan).dropna()
-    bars = hv.Bars(data, "run", column).opts(color=_RUN, line_alpha=0, width=700, height=260,
-                                             xaxis=None, tools=["hover"], title=title)
+    if logy:
+        data = data[data[column] > 0]
+    ylim = (float(data[column].min()) / 2, None) if logy and len(data) else (None, None)
+    bars = hv.Bars(data, "run", column).opts(color=_RUN, line_alpha=0, width=760, height=260,
+                                             xaxis=None, tools=["hover"], title=title,
+                                             logy=logy, ylim=ylim)
     if data.empty:
         return hv.Overlay([bars])
     best = data.loc[[data[column].idxmin()]]
@@ -47,14 +51,14 @@ def cost_bars(runs: pd.DataFrame | None, *, column: str = "cost",
                                     f"{best[column].iloc[0]:.4g})")
 
 
-def overshoot_bars(runs: pd.DataFrame | None, outputs: list[str]) -> hv.Layout | hv.Overlay:
-    """Overshoot (%) per run for each output that has one."""
+def overshoot_bars(runs: pd.DataFrame | None, outputs: list[str]) -> list[hv.Overlay]:
+    """Overshoot (%) per run, one figure for each output that has one."""
     cols = [f"overshoot_{o}" for o in outputs if runs is not None and f"overshoot_{o}" in runs]
     if not cols:
-        return hv.Overlay([hv.Bars([], "run", "overshoot").opts(
-            title="Overshoot: not defined for tracking problems")])
-    return hv.Layout([cost_bars(runs, column=c, title=f"Overshoot {c[10:]} (%)")
-                      for c in cols]).cols(1)
+        return [hv.Overlay([hv.Bars([], "run", "overshoot").opts(
+            title="Overshoot: defined for step responses only", height=120)])]
+    return [cost_bars(runs, column=c, title=f"Overshoot {c[10:]} (%)", logy=False)
+            for c in cols]
 
 
 def responses(traj, runs: list[int]) -> hv.Layout:

@@ -1,0 +1,112 @@
+"""The dashboard's classes without a browser: parameters, validation, run, cancel."""
+
+import math
+import tempfile
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from udviz.app.dashboard import TuneApp
+from udviz.app.state import TuneState
+from udviz.search import read_report, ud_search
+
+
+def test_opens_on_the_helicopter_with_the_papers_ranges():
+    s = TuneState()
+    assert s.problem == "helicopter" and s.method == "ud" and s.n == 301
+    assert s.ranges["k_ele_i"] == [0.0, 30.0] and s.ranges["k_pit_i"] == [0.0, 6.0]
+    assert s.ranges["k_ele_p"] == [0.0, 60.0]
+    assert s.errors == []
+    s.problem = "quadrotor"
+    assert list(s.ranges) == [f"k{i}" for i in range(1, 13)] and s.horizon == 50.0
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"n": 5}, "n must be at least 7 for 6 gains"),
+    ({"ranges": "k_ele_p=10:5"}, "min (10) must be below max (5)"),
+    ({"ranges": "k_ele_p=none"}, "incomplete"),
+    ({"constraints": "overshoot<5%"}, "constraint must look like"),
+    ({"horizon": -1.0}, "horizon must be > 0"),
+    ({"method": "sequd", "budget": 3}, "budget must be at least 7"),
+])
+def test_bad_form_input_blocks_the_run(change, message):
+    s = TuneState()
+    if "ranges" in change:
+        name, _, spec = change["ranges"].partition("=")
+        low, high = (None, None) if spec == "none" else map(float, spec.split(":"))
+        s.ranges = {**s.ranges, name: [low, high]}
+    else:
+        s.param.update(**change)
+    assert any(message in e for e in s.errors), s.errors
+    assert s.run() is False
+    assert s.status == "ready" and "fix the form first" in s.message
+    assert s.result is None
+
+
+def test_run_poll_and_result_match_the_library():
+    s = TuneState(n=101)
+    assert s.run() is True and s.status == "running"
+    s.wait(120)
+    assert s.status == "done" and len(s.runs) == 101
+    direct = ud_search(s.make_problem(), 101)
+    pd.testing.assert_frame_equal(s.result.runs, direct.runs)
+    assert s.progress[0] == 101 and s.progress[2] == pytest.approx(direct.best["cost"])
+
+
+def test_new_run_is_refused_while_one_is_going_and_cancel_keeps_partial():
+    s = TuneState(problem="quadrotor", n=1001)
+    assert s.run()
+    assert s.run() is False and "already running" in s.message
+    deadline = time.monotonic() + 120
+    while s.progress[0] == 0 and time.monotonic() < deadline:  # let a chunk finish
+        time.sleep(0.05)
+        s.poll()
+    s.cancel()
+    s.wait(120)
+    assert s.status == "cancelled"
+    assert 0 < len(s.result.runs) < 1001
+
+
+def test_failed_search_is_a_message_not_a_crash(monkeypatch):
+    import udviz.app.state as state_module
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("solver exploded")
+
+    monkeypatch.setitem(state_module.METHODS, "ud", broken)
+    s = TuneState(n=31)
+    assert s.run()
+    s.wait(60)
+    assert s.status == "failed" and "RuntimeError: solver exploded" in s.message
+    s.n = 41  # the form still works afterwards
+    assert s.errors == []
+
+
+def test_dashboard_views_and_export_are_the_report():
+    app = TuneApp(state=TuneState(n=61))
+    app.run()
+    app.state.wait(120)
+    app._refresh()
+    assert len(app._table.value) == 61
+    assert not app._download.disabled
+    data = app._report().read()
+    path = app.state.result.to_csv(Path(tempfile.mkdtemp()) / "r.csv")
+    assert data == path.read_bytes()
+    back = read_report(path)
+    assert len(back.runs) == 61
+    app._on_select(type("Event", (), {"new": [0, 3]})())
+    assert len(app._responses.object) > 0
+    assert app.__panel__() is not None
+
+
+def test_range_widgets_follow_the_problem():
+    app = TuneApp()
+    assert len(app._ranges.objects) == 6
+    lo = app._ranges.objects[2][0]
+    lo.value = 5.0
+    assert app.state.ranges["k_ele_i"] == [5.0, 30.0]
+    app.state.problem = "quadrotor"
+    assert len(app._ranges.objects) == 12
+    assert not math.isnan(app.state.horizon)
