@@ -25,7 +25,14 @@ run: $(VENV)/.installed
 	$(BIN)/panel serve apps/tune.py --address $(HOST) --port $(PORT) \
 		--allow-websocket-origin=$(HOST):$(PORT) --allow-websocket-origin=localhost:$(PORT)
 
+# The browser tests drive Debian's Chromium; install it when it is missing and we may.
+CHROMIUM ?= /usr/bin/chromium
+
 test: $(VENV)/.installed-test
+	@if [ ! -x "$(CHROMIUM)" ] && [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+		echo "installing chromium for the browser tests"; \
+		apt-get update -qq && apt-get install -y -qq chromium; \
+	fi
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
 

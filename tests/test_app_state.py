@@ -110,3 +110,10 @@ def test_range_widgets_follow_the_problem():
     app.state.problem = "quadrotor"
     assert len(app._ranges.objects) == 12
     assert not math.isnan(app.state.horizon)
+
+
+def test_large_unstored_designs_are_refused_with_a_reason():
+    s = TuneState(problem="quadrotor", n=3001)
+    assert any("no stored design for 12 gains" in e for e in s.errors)
+    s.n = 1001  # stored
+    assert s.errors == []

@@ -46,16 +46,18 @@ class TuneApp(pn.viewable.Viewer):
         self._run.on_click(lambda _: self.run())
         self._cancel.on_click(lambda _: self.state.cancel())
         self._bar = pn.indicators.Progress(value=0, max=1, sizing_mode="stretch_width")
-        self._status = pn.pane.Markdown("", sizing_mode="stretch_width")
+        self._status = pn.pane.Markdown("", sizing_mode="stretch_width",
+                                        css_classes=["udviz-status"])
         self._errors = pn.pane.Alert("", alert_type="danger", visible=False)
         self._design = pn.pane.HoloViews(views.design_matrix(None, list(s.ranges)))
         self._costs = pn.pane.HoloViews(views.cost_bars(None))
         self._overshoot = pn.Column(*[pn.pane.HoloViews(f)
                                       for f in views.overshoot_bars(None, [])])
-        self._table = pn.widgets.Tabulator(None, pagination="remote", page_size=15,
+        self._table = pn.widgets.Tabulator(None, pagination="local", page_size=15,
                                            header_filters=True, selectable="checkbox",
                                            disabled=True, sizing_mode="stretch_width")
         self._table.param.watch(self._on_select, "selection")
+        self._caption = pn.pane.Markdown("", css_classes=["udviz-table-caption"])
         self._responses = pn.pane.HoloViews(views.responses(None, []))
         self._download = pn.widgets.FileDownload(callback=self._report, filename="udviz.csv",
                                                  label="Download the CSV report",
@@ -110,7 +112,8 @@ class TuneApp(pn.viewable.Viewer):
 
     def _tick(self) -> None:
         self.state.poll()
-        if not self.state.running and self._periodic is not None:
+        # Stop only once poll() has seen the end (the run may end between the two lines).
+        if self.state.status != "running" and self._periodic is not None:
             self._periodic.stop()
             self._periodic = None
 
@@ -138,6 +141,9 @@ class TuneApp(pn.viewable.Viewer):
             self._overshoot.objects = [pn.pane.HoloViews(f)
                                        for f in views.overshoot_bars(runs, outputs)]
             self._table.value = runs
+            self._caption.object = (f"**Every run: {len(runs)} runs.** Click a header to "
+                                    "sort, type in the boxes to filter, tick rows to see "
+                                    "their responses.")
             if s.result is not None and len(runs):
                 self._show_responses([int(s.result.runs["rank"].idxmin())])
 
@@ -166,7 +172,7 @@ class TuneApp(pn.viewable.Viewer):
             self._horizon, self._constraints, "### Gain ranges", self._ranges,
             pn.Row(self._run, self._cancel), self._bar, self._status, self._errors,
             width=300)
-        results = pn.Column(self._costs, self._overshoot, self._table,
+        results = pn.Column(self._costs, self._overshoot, self._caption, self._table,
                             sizing_mode="stretch_width")
         tabs = pn.Tabs(("Design", self._design), ("Results", results),
                        ("Responses", self._responses),

@@ -14,12 +14,15 @@ from typing import Any
 import pandas as pd
 import param
 
+from udviz.design.tables import stored_sizes
 from udviz.problems import INDICES, Problem, helicopter_pid, quadrotor_backstepping
 from udviz.search import METHODS, SearchResult, SearchRun, parse_constraint, start
 
 __all__ = ["PROBLEMS", "TuneState"]
 
 PROBLEMS = {"helicopter": helicopter_pid, "quadrotor": quadrotor_backstepping}
+#: Largest n for which the dashboard builds a design that is not stored.
+MAX_DASHBOARD_RUNS = 1001
 _DEFAULT_HORIZON = {"helicopter": 20.0, "quadrotor": 50.0}
 METHOD_LABELS = {"ud": "UD (the paper)", "sequd": "Sequential UD", "ga": "Adaptive GA",
                  "de": "Differential evolution", "random": "Random", "lhs": "Latin hypercube",
@@ -85,6 +88,11 @@ class TuneState(param.Parameterized):
         label = "n" if self.method == "ud" else "budget"
         if size is None or size < s + 1:
             errors.append(f"{label} must be at least {s + 1} for {s} gains, got {size}")
+        elif self.method == "ud" and size > MAX_DASHBOARD_RUNS and \
+                stored_sizes().get((size, s)) is None:
+            errors.append(f"{label} = {size} has no stored design for {s} gains and building "
+                          f"one takes minutes; use at most {MAX_DASHBOARD_RUNS} here (or the "
+                          "library)")
         if self.method == "sequd" and self.n_per_stage and not (
                 s + 1 <= self.n_per_stage <= (self.budget or 0)):
             errors.append(f"runs per stage must be between {s + 1} and the budget, "

@@ -1,0 +1,147 @@
+"""The dashboard in a real browser: Playwright driving Debian's Chromium.
+
+Skipped where Chromium or Playwright is missing, except under CI=true, where that fails.
+"""
+
+import os
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT
+
+CHROMIUM = Path(os.environ.get("UDVIZ_CHROMIUM", "/usr/bin/chromium"))
+SHOTS = ROOT / "reports" / "screenshots"
+ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+def _need_browser():
+    missing = []
+    if not CHROMIUM.exists():
+        missing.append(f"Chromium at {CHROMIUM}")
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        missing.append("the playwright package")
+    if missing:
+        reason = "browser tests need " + " and ".join(missing)
+        if os.environ.get("CI") == "true":
+            pytest.fail(reason + " (CI=true: make test installs them)")
+        pytest.skip(reason)
+
+
+@pytest.fixture(scope="module")
+def server():
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    app = str(ROOT / "apps" / "tune.py")
+    proc = subprocess.Popen([sys.executable, "-m", "panel", "serve", app,
+                             "--address", "127.0.0.1", "--port", str(port),
+                             f"--allow-websocket-origin=127.0.0.1:{port}"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    url = f"http://127.0.0.1:{port}/tune"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        try:
+            urllib.request.urlopen(url, timeout=5).close()
+            break
+        except OSError:
+            time.sleep(0.3)
+    yield url
+    proc.terminate()
+    proc.wait(timeout=20)
+
+
+@pytest.fixture
+def page(server):
+    _need_browser()
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
+        pg = browser.new_page(viewport={"width": 1500, "height": 1100}, accept_downloads=True)
+        pg.goto(server)
+        pg.wait_for_selector("text=Gain ranges", timeout=60_000)
+        yield pg
+        browser.close()
+
+
+SHADOW_TEXT = """el => Array.from((el.shadowRoot || el).children)
+    .filter(c => !["STYLE", "LINK"].includes(c.tagName)).map(c => c.textContent).join(" ")"""
+
+
+def status_text(page):
+    return page.locator(".udviz-status").first.evaluate(SHADOW_TEXT).strip()
+
+
+def wait_status(page, word, timeout=120):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        text = status_text(page)
+        if text.startswith(word):
+            return text
+        time.sleep(0.2)
+    raise AssertionError(f"status never became {word!r}: {status_text(page)!r}")
+
+
+def set_number(page, label, value):
+    box = page.get_by_label(label, exact=True)
+    box.fill(str(value))
+    box.press("Enter")
+
+
+def test_run_plots_table_and_download(page, tmp_path):
+    from udviz.search import read_report
+
+    set_number(page, "n (UD runs)", 61)
+    page.get_by_role("button", name="Run").click()
+    text = wait_status(page, "done")
+    assert "61/61 runs" in text
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(SHOTS / "design.png"))
+    page.locator(".bk-tab", has_text="Results").click()
+    page.wait_for_timeout(1000)
+    assert page.locator("canvas").count() > 0  # bokeh plots rendered
+    page.get_by_text("Every run: 61 runs.").wait_for(timeout=10_000)
+    assert page.locator(".tabulator-row").count() == 15  # the first page of 15
+    page.screenshot(path=str(SHOTS / "results.png"), full_page=True)
+    page.locator(".bk-tab", has_text="Export").click()
+    with page.expect_download() as info:
+        page.locator("a", has_text="Download the CSV report").click()
+    path = tmp_path / "report.csv"
+    info.value.save_as(path)
+    report = read_report(path)
+    assert len(report.runs) == 61 and report.info["n"] == 61
+
+
+def test_cancel_a_long_run(page):
+    page.get_by_label("Problem", exact=True).select_option("quadrotor")
+    page.get_by_label("Method", exact=True).select_option(label="Sequential UD")
+    set_number(page, "Budget (runs)", 3000)  # about 30 s of work: long enough to cancel
+    page.get_by_role("button", name="Run").click()
+    deadline = time.monotonic() + 60
+    while not status_text(page).startswith("running") or " 0/" in status_text(page) \
+            or "0/0" in status_text(page):
+        assert time.monotonic() < deadline, status_text(page)
+        time.sleep(0.1)
+    page.get_by_role("button", name="Cancel").click()
+    text = wait_status(page, "cancelled")
+    done = int(text.split(" - ")[1].split("/")[0])
+    assert 0 < done < 3000
+
+
+def test_bad_input_shows_a_message_and_blocks_run(page):
+    set_number(page, "n (UD runs)", 3)
+    deadline = time.monotonic() + 10
+    alert = page.locator(".alert").first
+    while "n must be at least 7" not in alert.evaluate(SHADOW_TEXT):
+        assert time.monotonic() < deadline, "no inline message for n = 3"
+        time.sleep(0.1)
+    assert page.get_by_role("button", name="Run").is_disabled()
