@@ -248,11 +248,8 @@ def simulate_metrics(kind: str, K: np.ndarray, params: np.ndarray, settings: np.
         NaN for diverged runs.
     diverged : numpy.ndarray of bool, shape (runs,)
     """
-    K = np.ascontiguousarray(K, dtype=np.float64)
-    x0 = np.ascontiguousarray(x0, dtype=np.float64)
-    bounds = np.ascontiguousarray(bounds, dtype=np.float64)
-    params = np.ascontiguousarray(params, dtype=np.float64)
-    settings = np.ascontiguousarray(settings, dtype=np.float64)
+    K, params, settings, x0, bounds = (np.ascontiguousarray(a, dtype=np.float64)
+                                       for a in (K, params, settings, x0, bounds))
     kid, nu, ny, n_steps, _ = _check(kind, K, x0, bounds, dt, horizon, params, settings)
     runs = K.shape[0]
     metrics = np.empty((runs, ny, len(METRICS)))
@@ -307,11 +304,8 @@ def simulate_trajectories(kind: str, K: np.ndarray, params: np.ndarray, settings
                           output_names: tuple[str, ...], input_names: tuple[str, ...],
                           max_runs: int = 1000) -> Trajectories:
     """Simulate a few runs and keep every sample (see :func:`simulate_metrics`)."""
-    K = np.ascontiguousarray(K, dtype=np.float64)
-    x0 = np.ascontiguousarray(x0, dtype=np.float64)
-    bounds = np.ascontiguousarray(bounds, dtype=np.float64)
-    params = np.ascontiguousarray(params, dtype=np.float64)
-    settings = np.ascontiguousarray(settings, dtype=np.float64)
+    K, params, settings, x0, bounds = (np.ascontiguousarray(a, dtype=np.float64)
+                                       for a in (K, params, settings, x0, bounds))
     kid, nu, ny, n_steps, _ = _check(kind, K, x0, bounds, dt, horizon, params, settings)
     if K.shape[0] > max_runs:
         raise ValueError(f"K has {K.shape[0]} runs; trajectories are kept for at most "
