@@ -117,3 +117,19 @@ def test_large_unstored_designs_are_refused_with_a_reason():
     assert any("no stored design for 12 gains" in e for e in s.errors)
     s.n = 1001  # stored
     assert s.errors == []
+
+
+def test_comparison_runs_every_method_on_the_same_budget():
+    app = TuneApp(state=TuneState(budget=90, compare_methods=["ud", "random", "ga"]))
+    assert app.state.compare()
+    assert app.state.compare() is False  # one at a time
+    deadline = time.monotonic() + 120
+    while app.state.comparing and time.monotonic() < deadline:
+        time.sleep(0.05)
+        app.state.poll_comparison()
+    table = app.state.comparison_table()
+    assert list(table["method"]) == ["UD (the paper)", "Random", "Adaptive GA"]
+    assert (table["runs"] <= 90).all()
+    direct = ud_search(app.state.make_problem(), 90)
+    assert table.loc[0, "best cost"] == direct.best["cost"]
+    assert len(app._compare_table.value) == 3

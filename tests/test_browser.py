@@ -145,3 +145,14 @@ def test_bad_input_shows_a_message_and_blocks_run(page):
         assert time.monotonic() < deadline, "no inline message for n = 3"
         time.sleep(0.1)
     assert page.get_by_role("button", name="Run").is_disabled()
+
+
+def test_comparison_view(page):
+    page.locator(".bk-tab", has_text="Comparison").click()
+    page.locator("button", has_text="Compare at the budget").click()
+    page.locator(".tabulator-cell", has_text="Adaptive GA").first.wait_for(timeout=120_000)
+    page.locator(".tabulator-cell", has_text="Sequential UD").first.wait_for(timeout=60_000)
+    page.wait_for_timeout(500)
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(SHOTS / "comparison.png"), full_page=True)
+    assert page.locator("canvas").count() > 0

@@ -62,6 +62,14 @@ class TuneApp(pn.viewable.Viewer):
         self._download = pn.widgets.FileDownload(callback=self._report, filename="udviz.csv",
                                                  label="Download the CSV report",
                                                  disabled=True, color="success")
+        self._compare_pick = pn.widgets.CheckBoxGroup.from_param(
+            s.param.compare_methods, inline=True)
+        self._compare = pn.widgets.Button(label="Compare at the budget", color="primary")
+        self._compare.on_click(lambda _: self.compare())
+        self._compare_table = pn.widgets.Tabulator(s.comparison_table(), disabled=True,
+                                                   show_index=False, sizing_mode="stretch_width")
+        self._compare_plot = pn.pane.HoloViews(views.best_so_far({}))
+        s.param.watch(self._refresh_comparison, ["comparison", "comparing"])
         self._periodic = None
         self._build_ranges()
         s.param.watch(lambda e: self._build_ranges(), "problem")
@@ -110,10 +118,25 @@ class TuneApp(pn.viewable.Viewer):
         if self._periodic is None and pn.state.curdoc is not None:
             self._periodic = pn.state.add_periodic_callback(self._tick, period=_POLL_MS)
 
+    def compare(self) -> None:
+        """Start the comparison (the Compare button)."""
+        if self.state.compare():
+            self._compare.disabled = True
+            if self._periodic is None and pn.state.curdoc is not None:
+                self._periodic = pn.state.add_periodic_callback(self._tick, period=_POLL_MS)
+
+    def _refresh_comparison(self, *_) -> None:
+        self._compare_table.value = self.state.comparison_table()
+        labels = {METHOD_LABELS[m]: r for m, r in self.state.comparison.items()}
+        self._compare_plot.object = views.best_so_far(labels)
+        self._compare.disabled = self.state.comparing
+
     def _tick(self) -> None:
         self.state.poll()
+        self.state.poll_comparison()
         # Stop only once poll() has seen the end (the run may end between the two lines).
-        if self.state.status != "running" and self._periodic is not None:
+        if self.state.status != "running" and not self.state.comparing and \
+                self._periodic is not None:
             self._periodic.stop()
             self._periodic = None
 
@@ -176,6 +199,10 @@ class TuneApp(pn.viewable.Viewer):
                             sizing_mode="stretch_width")
         tabs = pn.Tabs(("Design", self._design), ("Results", results),
                        ("Responses", self._responses),
+                       ("Comparison", pn.Column(
+                           "Every method on the same problem and budget (UD with n = budget):",
+                           self._compare_pick, self._compare, self._compare_table,
+                           self._compare_plot)),
                        ("Export", pn.Column(self._download)), dynamic=False)
         return pn.Row(controls, tabs, sizing_mode="stretch_width")
 

@@ -50,6 +50,10 @@ class TuneState(param.Parameterized):
     elapsed = param.Number(default=0.0)
     runs = param.DataFrame(default=None, allow_None=True, doc="rows so far")
     result = param.ClassSelector(class_=SearchResult, default=None, allow_None=True)
+    compare_methods = param.ListSelector(default=["ud", "sequd", "ga"],
+                                         objects=list(METHOD_LABELS))
+    comparison = param.Dict(default={}, doc="method -> SearchResult, same budget")
+    comparing = param.Boolean(default=False)
 
     def __init__(self, **params: Any) -> None:
         super().__init__(**params)
@@ -193,6 +197,69 @@ class TuneState(param.Parameterized):
         if self._run is not None:
             self._run.wait(timeout)
         self.poll()
+
+    def compare(self) -> bool:
+        """Run :attr:`compare_methods` one after another on the same budget, in the background.
+
+        UD uses ``n = budget``; the others their default settings and :attr:`seed`. The
+        results arrive in :attr:`comparison` as they finish (call :meth:`poll`).
+        """
+        if self.comparing or self.running:
+            self.message = "wait for the running search or comparison to end"
+            return False
+        if self.validate():
+            self.message = "fix the form first: " + "; ".join(self.errors)
+            return False
+        problem, budget = self.make_problem(), self.budget
+        methods = list(self.compare_methods)
+        self._compare_cancel = threading.Event()
+        self._compare_results: dict[str, SearchResult] = {}
+        self.comparison = {}
+        self.comparing = True
+        self.message = f"comparing {', '.join(methods)} at a budget of {budget} runs"
+
+        def work() -> None:
+            try:
+                for m in methods:
+                    if self._compare_cancel.is_set():
+                        break
+                    r = METHODS[m](problem, budget, seed=self.seed,
+                                   cancel=self._compare_cancel)
+                    with self._lock:
+                        self._compare_results[m] = r
+            except Exception as exc:  # shown as a message by poll()
+                self._compare_error = exc
+            finally:
+                self._compare_done = True
+
+        self._compare_done = False
+        self._compare_error: BaseException | None = None
+        self._compare_thread = threading.Thread(target=work, daemon=True)
+        self._compare_thread.start()
+        return True
+
+    def poll_comparison(self) -> None:
+        """Pull finished comparison results (call it periodically)."""
+        if not self.comparing:
+            return
+        with self._lock:
+            results = dict(self._compare_results)
+        update: dict[str, Any] = {}
+        if len(results) != len(self.comparison):
+            update["comparison"] = results
+        if self._compare_done:
+            update["comparing"] = False
+            update["message"] = (f"comparison failed: {self._compare_error}"
+                                 if self._compare_error else "comparison done")
+        if update:
+            self.param.update(**update)
+
+    def comparison_table(self) -> pd.DataFrame:
+        """Best cost, runs and seconds of each compared method."""
+        rows = [{"method": METHOD_LABELS[m], "best cost": float(r.best["cost"]),
+                 "runs": len(r.runs), "seconds": r.timings["total"]}
+                for m, r in self.comparison.items() if len(r.runs)]
+        return pd.DataFrame(rows, columns=["method", "best cost", "runs", "seconds"])
 
     def simulate_runs(self, rows: list[int]) -> Any:
         """Trajectories of the given 0-based rows of :attr:`runs` (for the response view)."""

@@ -11,7 +11,7 @@ import holoviews as hv
 import numpy as np
 import pandas as pd
 
-__all__ = ["cost_bars", "design_matrix", "overshoot_bars", "responses"]
+__all__ = ["best_so_far", "cost_bars", "design_matrix", "overshoot_bars", "responses"]
 
 _BEST = "#d62728"
 _RUN = "#1f77b4"
@@ -79,3 +79,17 @@ def responses(traj, runs: list[int]) -> hv.Layout:
                   for k, run in enumerate(runs)]
         plots.append(hv.Overlay(curves).opts(title=f"input {name}", width=460, height=200))
     return hv.Layout(plots).cols(2)
+
+
+def best_so_far(results: dict) -> hv.Overlay:
+    """Best cost after each run, one curve per method (a log scale)."""
+    curves = []
+    for name, r in results.items():
+        y = r.best_so_far()
+        ok = np.isfinite(y) & (y > 0)
+        x = np.arange(1, len(y) + 1)
+        curves.append(hv.Curve((x[ok], y[ok]), "runs", "best cost", label=name))
+    if not curves:
+        curves = [hv.Curve([], "runs", "best cost")]
+    return hv.Overlay(curves).opts(title="Best cost so far", logy=True, width=700, height=320,
+                                   legend_position="top_right")
