@@ -357,6 +357,13 @@ def _check_time(horizon: float, dt: float) -> tuple[float, float]:
     return horizon, dt
 
 
+def _check_rate(name: str, rate: float, dt: float, limit: float) -> None:
+    """Refuse a filter whose bandwidth (rad/s) times the step exceeds what RK4 handles."""
+    if rate * dt > limit:
+        raise ValueError(f"{name} = {rate} rad/s is too fast for dt = {dt} s (RK4 needs "
+                         f"{name} * dt <= {limit:g}); lower it or the step")
+
+
 def _space_with(defaults: Mapping[str, tuple[float, float]], units: Mapping[str, str],
                 ranges: Mapping[str, Sequence[float]] | None) -> ParameterSpace:
     ranges = dict(ranges or {})
@@ -420,9 +427,7 @@ def helicopter_pid(*, ranges: Mapping[str, Sequence[float]] | None = None,
     Problem
     """
     horizon, dt = _check_time(horizon, dt)
-    if derivative_filter * dt > 2.0:
-        raise ValueError(f"derivative_filter = {derivative_filter} rad/s is too fast for "
-                         f"dt = {dt} s (RK4 needs N dt <= 2); lower it or the step")
+    _check_rate("derivative_filter", derivative_filter, dt, 2.0)
     space = _space_with(HELICOPTER_RANGES, HELICOPTER_UNITS, ranges)
     settings = pid_settings(r_ele=r_ele, r_pit=r_pit, derivative_filter=derivative_filter,
                             u1_limits=u1_limits, u2_limits=u2_limits,
@@ -494,9 +499,7 @@ def quadrotor_backstepping(*, ranges: Mapping[str, Sequence[float]] | None = Non
     Problem
     """
     horizon, dt = _check_time(horizon, dt)
-    if filter_bandwidth * dt > 1.0:
-        raise ValueError(f"filter_bandwidth = {filter_bandwidth} rad/s is too fast for "
-                         f"dt = {dt} s (keep wf dt <= 1); lower it or the step")
+    _check_rate("filter_bandwidth", filter_bandwidth, dt, 1.0)
     space = _space_with(QUADROTOR_RANGES, {}, ranges)
     settings = backstepping_settings(radius=radius, period=period, climb=climb,
                                      filter_bandwidth=filter_bandwidth,

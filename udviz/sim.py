@@ -37,7 +37,8 @@ from udviz.control import (
     quadrotor_outputs,
 )
 
-__all__ = ["KINDS", "METRICS", "Trajectories", "simulate_metrics", "simulate_trajectories"]
+__all__ = ["KINDS", "METRICS", "Trajectories", "simulate_metrics", "simulate_trajectories",
+           "warm_up"]
 
 #: Closed loops the compiled simulator knows: name -> (kind id, states, inputs, outputs).
 KINDS = {"helicopter_pid": (0, 8, 2, 2), "quadrotor_backstepping": (1, 16, 4, 6)}
@@ -321,3 +322,17 @@ def simulate_trajectories(kind: str, K: np.ndarray, params: np.ndarray, settings
                                      nu, ny, metrics, True, ys[run], rs[run], us[run])
     return Trajectories(np.arange(m) * dt, ys, rs, us, tuple(output_names),
                         tuple(input_names), diverged)
+
+
+def warm_up() -> None:
+    """Compile every kernel once so that later processes load them from numba's cache.
+
+    ``make`` runs it after installing; without it the first call in a fresh install
+    compiles (several seconds).
+    """
+    from udviz.problems import helicopter_pid, quadrotor_backstepping
+
+    for problem in (helicopter_pid(), quadrotor_backstepping(horizon=0.01)):
+        K = problem.space.scale(np.full((2, problem.space.s), 0.5))
+        problem.evaluate(K)
+        problem.simulate(K[:1])
