@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 import pandas as pd
+import holoviews as hv
 import pytest
 
 from udviz.app.dashboard import TuneApp
@@ -99,6 +100,30 @@ def test_dashboard_views_and_export_are_the_report():
     app._on_select(type("Event", (), {"new": [0, 3]})())
     assert len(app._responses.object) > 0
     assert app.__panel__() is not None
+
+
+def test_selecting_runs_in_a_figure_ticks_them_in_the_table_and_plots_them():
+    app = TuneApp(state=TuneState(n=31))
+    app.run()
+    app.state.wait(120)
+    app._refresh()
+    runs = app.state.runs
+    # One stream per selectable figure: the design pairs (15 for 6 gains), cost, overshoots.
+    assert len(app._streams) == 15 + 1 + 2
+    for stream in app._streams:  # render each figure once, as the page does
+        stream.source[()]
+    cost_stream = app._streams[15]
+    bars = cost_stream.source.last.dframe()
+    assert len(bars) == int((~runs["diverged"]).sum())  # the pipe delivered every run
+    pick = [2, 5]  # positions in the bar data (diverged runs are not drawn)
+    cost_stream.event(index=pick)
+    wanted = bars["run"].iloc[pick].tolist()
+    assert sorted(runs.iloc[app._table.selection]["run"]) == sorted(wanted)
+    labels = {c.label for c in app._responses.object.traverse(lambda e: e, [hv.Curve])}
+    assert {f"run {r}" for r in wanted} <= labels
+    # A box over the design scatter: its positions are rows of the runs table.
+    app._streams[0].event(index=[0, 1, 2])
+    assert sorted(app._table.selection) == [0, 1, 2]
 
 
 def test_range_widgets_follow_the_problem():

@@ -139,11 +139,7 @@ def test_cancel_a_long_run(page):
 
 def test_bad_input_shows_a_message_and_blocks_run(page):
     set_number(page, "n (UD runs)", 3)
-    deadline = time.monotonic() + 10
-    alert = page.locator(".alert").first
-    while "n must be at least 7" not in alert.evaluate(SHADOW_TEXT):
-        assert time.monotonic() < deadline, "no inline message for n = 3"
-        time.sleep(0.1)
+    page.locator(".udviz-errors", has_text="n must be at least 7").wait_for(timeout=10_000)
     assert page.get_by_role("button", name="Run").is_disabled()
 
 
@@ -156,3 +152,52 @@ def test_comparison_view(page):
     SHOTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(SHOTS / "comparison.png"), full_page=True)
     assert page.locator("canvas").count() > 0
+
+
+def test_widgets_answer_during_a_run_in_this_and_another_session(page, server):
+    from playwright.sync_api import sync_playwright  # noqa: F401  (the fixture has a browser)
+
+    other = page.context.browser.new_page()
+    other.goto(server)
+    other.wait_for_selector("text=Gain ranges", timeout=60_000)
+    page.get_by_label("Problem", exact=True).select_option("quadrotor")
+    page.get_by_label("Method", exact=True).select_option(label="Sequential UD")
+    set_number(page, "Budget (runs)", 3000)
+    page.get_by_role("button", name="Run").click()
+    deadline = time.monotonic() + 60
+    while not status_text(page).startswith("running") or "0/0" in status_text(page):
+        assert time.monotonic() < deadline, status_text(page)
+        time.sleep(0.1)
+    for pg in (other, page):  # another session, then the one running the search
+        set_number(pg, "Horizon (s)", -1)
+        pg.locator(".udviz-errors", has_text="horizon must be > 0").wait_for(timeout=10_000)
+        running = status_text(page)
+        done, total = (int(x) for x in running.split(" - ")[1].split(" runs")[0].split("/"))
+        assert running.startswith("running") and done < total, running  # answered mid-run
+        set_number(pg, "Horizon (s)", 50 if pg is page else 20)
+    page.get_by_role("button", name="Cancel").click()
+    wait_status(page, "cancelled")
+    other.close()
+
+
+def test_tapping_a_bar_selects_that_run_in_the_table(page):
+    set_number(page, "n (UD runs)", 31)
+    page.locator(".bk-tab", has_text="Results").click()
+    page.get_by_role("button", name="Run").click()
+    wait_status(page, "done")
+    page.get_by_text("Every run: 31 runs.").wait_for(timeout=10_000)
+    page.wait_for_timeout(1000)
+    assert page.locator(".tabulator-row.tabulator-selected").count() == 0
+    plot = max((c for c in page.locator("canvas").all() if c.is_visible()),
+               key=lambda c: c.bounding_box()["width"])  # the cost bars, the widest plot
+    box = plot.bounding_box()
+    selected = page.locator(".tabulator-row.tabulator-selected")
+    # Tap just above the bars' common base, moving right until a tap lands on a bar.
+    for k in range(20):
+        page.mouse.click(box["x"] + box["width"] * (0.4 + 0.01 * k),
+                         box["y"] + box["height"] - 50)
+        page.wait_for_timeout(400)
+        if selected.count():
+            break
+    selected.first.wait_for(timeout=10_000)
+    assert page.locator(".tabulator-row.tabulator-selected").count() == 1

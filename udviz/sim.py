@@ -52,7 +52,7 @@ _CHUNK = 4096
 _KERNEL_LOCK = threading.Lock()
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _closed_loop(kind, t, x, K, p, c, dx, u):  # pragma: no cover - compiled
     if kind == 0:
         helicopter_pid_closed_loop(t, x, K, p, c, dx, u)
@@ -60,14 +60,14 @@ def _closed_loop(kind, t, x, K, p, c, dx, u):  # pragma: no cover - compiled
         quadrotor_backstepping_closed_loop(t, x, K, p, c, dx, u)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _init(kind, x, K, p, c):  # pragma: no cover - compiled
     """Controller states that depend on the gains (the quadrotor's command filters)."""
     if kind == 1:
         quadrotor_init(0.0, x, K, p, c)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _outputs(kind, t, x, c, y, r):  # pragma: no cover - compiled
     if kind == 0:
         helicopter_outputs(t, x, c, y, r)
@@ -75,7 +75,7 @@ def _outputs(kind, t, x, c, y, r):  # pragma: no cover - compiled
         quadrotor_outputs(t, x, c, y, r)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _crossings(m, t, dt, f0, f1, d0, d1):  # pragma: no cover - compiled
     """Update rise (10 %, 90 %) and settling times from the step between t and t + dt.
 
@@ -92,7 +92,7 @@ def _crossings(m, t, dt, f0, f1, d0, d1):  # pragma: no cover - compiled
         m[9] = t + (d0 - band) / (d0 - d1) * dt
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _run_one(kind, K, p, c, x0, dt, n_steps, bounds, n_in, n_out, metrics,
              store, ys, rs, us):  # pragma: no cover - compiled
     """Integrate one run; returns False if it diverged (metrics then NaN)."""
@@ -187,7 +187,7 @@ def _run_one(kind, K, p, c, x0, dt, n_steps, bounds, n_in, n_out, metrics,
     return True
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def _run_batch(kind, K, p, c, x0, dt, n_steps, bounds, n_in, n_out, metrics,
                diverged):  # pragma: no cover - compiled
     literally(kind)  # one specialisation per closed loop: the other's branch is pruned

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import html
 import io
 import math
 import tempfile
+import time
 from pathlib import Path
 
 import holoviews as hv
+import numpy as np
 import panel as pn
 import param
 
@@ -16,7 +19,8 @@ from udviz.app.state import METHOD_LABELS, TuneState
 
 __all__ = ["TuneApp"]
 
-_POLL_MS = 300  # throttle: views refresh at most this often while a search runs
+_POLL_MS = 300  # the status line and progress bar refresh this often while a search runs
+_FIGURE_S = 1.0  # the figures and the table at most this often (seconds)
 
 
 class TuneApp(pn.viewable.Viewer):
@@ -48,13 +52,19 @@ class TuneApp(pn.viewable.Viewer):
         self._bar = pn.indicators.Progress(value=0, max=1, sizing_mode="stretch_width")
         self._status = pn.pane.Markdown("", sizing_mode="stretch_width",
                                         css_classes=["udviz-status"])
-        self._errors = pn.pane.Alert("", alert_type="danger", visible=False)
-        self._design = pn.pane.HoloViews(views.design_matrix(None, list(s.ranges)))
-        self._costs = pn.pane.HoloViews(views.cost_bars(None))
-        self._overshoot = pn.Column(*[pn.pane.HoloViews(f)
-                                      for f in views.overshoot_bars(None, [])])
-        self._table = pn.widgets.Tabulator(None, pagination="local", page_size=15,
-                                           header_filters=True, selectable="checkbox",
+        # Always in the layout (showing or hiding a pane re-lays the whole page out): the
+        # form's errors are its HTML, empty when the form is fine.
+        self._errors = pn.pane.HTML("", sizing_mode="stretch_width",
+                                    css_classes=["udviz-errors"])
+        # The figures are DynamicMaps fed by one Pipe: an update sends new data only, never
+        # new plots, so it is cheap enough to do while the search runs.
+        self._pipe = hv.streams.Pipe(data=None)
+        self._design_title = pn.pane.Markdown("", css_classes=["udviz-design-title"])
+        self._design = pn.pane.HoloViews(None, linked_axes=False)
+        self._costs = pn.pane.HoloViews(None, linked_axes=False)
+        self._streams: list[hv.streams.Selection1D] = []
+        self._table = pn.widgets.Tabulator(None, pagination="remote", page_size=15,
+                                           header_filters=True, selectable="checkbox", show_index=False,
                                            disabled=True, sizing_mode="stretch_width")
         self._table.param.watch(self._on_select, "selection")
         self._caption = pn.pane.Markdown("", css_classes=["udviz-table-caption"])
@@ -71,10 +81,12 @@ class TuneApp(pn.viewable.Viewer):
         self._compare_plot = pn.pane.HoloViews(views.best_so_far({}))
         s.param.watch(self._refresh_comparison, ["comparison", "comparing"])
         self._periodic = None
+        self._shown, self._shown_at = None, 0.0
         self._build_ranges()
-        s.param.watch(lambda e: self._build_ranges(), "problem")
+        self._build_figures()
+        s.param.watch(lambda e: (self._build_ranges(), self._build_figures()), "problem")
         s.param.watch(self._show_errors, "errors")
-        s.param.watch(self._refresh, ["runs", "status", "progress", "message"])
+        s.param.watch(self._refresh, ["runs", "status", "progress", "message", "elapsed"])
         self._show_errors()
         self._refresh()
         if pn.state.curdoc is not None:
@@ -94,6 +106,39 @@ class TuneApp(pn.viewable.Viewer):
             rows.append(pn.Row(lo, hi))
         self._ranges.objects = rows
 
+    def _build_figures(self) -> None:
+        """Design, cost and overshoot figures of the current problem, fed by the pipe."""
+        gains = list(self.state.ranges)
+        # A compact matrix up to 6 gains (15 pairs); beyond that one larger pair.
+        pairs = views.design_pairs(gains) if len(gains) <= 6 else [tuple(gains[:2])]
+        size = 170 if len(pairs) > 1 else 420
+        self._streams = []
+        design = [self._dynamic(lambda data, p=p: views.design_points(data, p, size=size))
+                  for p in pairs]
+        self._design.object = hv.Layout(design).cols(5)
+        cost = self._dynamic(lambda data: views.run_bars(
+            data, title="Cost per run (best in red)")) * hv.DynamicMap(
+            lambda data: views.best_bar(data), streams=[self._pipe])
+        overshoot = [self._dynamic(lambda data, c=f"overshoot_{o}": views.run_bars(
+            data, column=c, title=f"Overshoot {c[10:]} (%)", logy=False)) * hv.DynamicMap(
+            lambda data, c=f"overshoot_{o}": views.best_bar(data, column=c, logy=False),
+            streams=[self._pipe]) for o in self.state.step_outputs()]
+        # One pane and one layout for the bars: they share the run axis. (Two panes of
+        # DynamicMaps on one pipe in a hidden tab kept the page from reporting itself loaded,
+        # and shared_axes=False stops DynamicMap range updates in HoloViews 1.23.)
+        self._costs.object = hv.Layout([cost, *overshoot]).cols(1)
+        self._shown = None
+        self._pipe.send(None)
+
+    def _dynamic(self, figure) -> hv.DynamicMap:
+        """A DynamicMap of ``figure(runs)`` whose tap / box selection ticks runs in the table."""
+        dmap = hv.DynamicMap(figure, streams=[self._pipe])
+        stream = hv.streams.Selection1D(source=dmap)
+        stream.add_subscriber(lambda index, d=dmap: self.select_runs(
+            d.last.dframe()["run"].iloc[list(index)].tolist() if d.last is not None else []))
+        self._streams.append(stream)
+        return dmap
+
     def _set_range(self, name: str, lo, hi) -> None:
         ranges = dict(self.state.ranges)
         ranges[name] = [lo.value, hi.value]
@@ -101,8 +146,10 @@ class TuneApp(pn.viewable.Viewer):
 
     def _show_errors(self, *_) -> None:
         errs = self.state.errors
-        self._errors.object = "<br>".join(errs)
-        self._errors.visible = bool(errs)
+        self._errors.object = (
+            '<div class="alert alert-danger" role="alert" style="color:#842029;'
+            'background:#f8d7da;border:1px solid #f5c2c7;border-radius:4px;padding:8px">'
+            + "<br>".join(html.escape(e) for e in errs) + "</div>") if errs else ""
         self._run.disabled = bool(errs) or self.state.running
 
     # ------------------------------------------------------------------ running
@@ -153,22 +200,33 @@ class TuneApp(pn.viewable.Viewer):
             self._run.disabled = bool(s.errors)
         self._download.disabled = s.result is None
         runs = s.runs
-        if runs is not None and (not hasattr(self, "_shown") or self._shown is not runs):
-            self._shown = runs
-            gains = list(s.ranges)
+        now = time.monotonic()
+        if runs is None and self._shown is not None:  # a new search: clear the last one
+            self._shown = None
+            self._pipe.send(None)
+            self._table.value = None
+        # Throttled: while running, the figures and table follow at most once a second.
+        if runs is not None and runs is not self._shown and (
+                not s.running or now - self._shown_at >= _FIGURE_S):
+            self._shown, self._shown_at = runs, now
+            self._pipe.send(runs)
             cd2 = s.result.cd2 if s.result is not None else None
-            self._design.object = views.design_matrix(runs, gains, cd2=cd2, pair=(
-                tuple(gains[:2]) if len(gains) > 6 else None))
-            self._costs.object = views.cost_bars(runs)
-            outputs = [c[10:] for c in runs.columns if c.startswith("overshoot_")]
-            self._overshoot.objects = [pn.pane.HoloViews(f)
-                                       for f in views.overshoot_bars(runs, outputs)]
+            self._design_title.object = (f"**Design: {len(runs)} runs**" + (
+                f", CD2 = {cd2:.4g}" if cd2 is not None else ""))
             self._table.value = runs
             self._caption.object = (f"**Every run: {len(runs)} runs.** Click a header to "
-                                    "sort, type in the boxes to filter, tick rows to see "
-                                    "their responses.")
+                                    "sort, type in the boxes to filter, tick rows (or tap "
+                                    "or box-select bars and points) to see their responses.")
             if s.result is not None and len(runs):
                 self._show_responses([int(s.result.runs["rank"].idxmin())])
+
+    def select_runs(self, run_numbers: list[int]) -> None:
+        """Select runs by number: they are ticked in the table and shown in the responses."""
+        runs = self.state.runs
+        if runs is None or not run_numbers:
+            return
+        rows = np.flatnonzero(runs["run"].isin(run_numbers).to_numpy()).tolist()
+        self._table.selection = rows
 
     def _on_select(self, event) -> None:
         rows = list(event.new)
@@ -195,15 +253,15 @@ class TuneApp(pn.viewable.Viewer):
             self._horizon, self._constraints, "### Gain ranges", self._ranges,
             pn.Row(self._run, self._cancel), self._bar, self._status, self._errors,
             width=300)
-        results = pn.Column(self._costs, self._overshoot, self._caption, self._table,
+        results = pn.Column(self._costs, self._caption, self._table,
                             sizing_mode="stretch_width")
-        tabs = pn.Tabs(("Design", self._design), ("Results", results),
+        tabs = pn.Tabs(("Design", pn.Column(self._design_title, self._design)), ("Results", results),
                        ("Responses", self._responses),
                        ("Comparison", pn.Column(
                            "Every method on the same problem and budget (UD with n = budget):",
                            self._compare_pick, self._compare, self._compare_table,
                            self._compare_plot)),
-                       ("Export", pn.Column(self._download)), dynamic=False)
+                       ("Export", pn.Column(self._download)), dynamic=True)
         return pn.Row(controls, tabs, sizing_mode="stretch_width")
 
 

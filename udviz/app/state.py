@@ -11,6 +11,7 @@ import threading
 import time
 from typing import Any
 
+import numpy as np
 import pandas as pd
 import param
 
@@ -23,6 +24,7 @@ __all__ = ["PROBLEMS", "TuneState"]
 PROBLEMS = {"helicopter": helicopter_pid, "quadrotor": quadrotor_backstepping}
 #: Largest n for which the dashboard builds a design that is not stored.
 MAX_DASHBOARD_RUNS = 1001
+_STEP_OUTPUTS: dict[str, list[str]] = {}  # problem -> outputs with an overshoot (memo)
 _DEFAULT_HORIZON = {"helicopter": 20.0, "quadrotor": 50.0}
 METHOD_LABELS = {"ud": "UD (the paper)", "sequd": "Sequential UD", "ga": "Adaptive GA",
                  "de": "Differential evolution", "random": "Random", "lhs": "Latin hypercube",
@@ -73,6 +75,15 @@ class TuneState(param.Parameterized):
         self.horizon = _DEFAULT_HORIZON[self.problem]
         if self.problem == "quadrotor" and self.index == "overshoot":
             self.index = "itae"
+
+    def step_outputs(self) -> list[str]:
+        """Outputs of the current problem that follow steps (they have an overshoot)."""
+        if self.problem not in _STEP_OUTPUTS:
+            problem = PROBLEMS[self.problem]()
+            mid = np.array([[(f.low + f.high) / 2 for f in problem.space.factors]])
+            _STEP_OUTPUTS[self.problem] = [c[10:] for c in problem.evaluate(mid).columns
+                                           if c.startswith("overshoot_")]
+        return list(_STEP_OUTPUTS[self.problem])
 
     def units(self) -> dict[str, str]:
         """Units of the current problem's gains."""

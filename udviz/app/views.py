@@ -11,51 +11,92 @@ import holoviews as hv
 import numpy as np
 import pandas as pd
 
-__all__ = ["best_so_far", "cost_bars", "design_matrix", "overshoot_bars", "responses"]
+__all__ = ["best_bar", "best_so_far", "cost_bars", "design_matrix", "design_pairs",
+           "design_points", "overshoot_bars", "responses", "run_bars"]
 
 _BEST = "#d62728"
 _RUN = "#1f77b4"
+#: Tools of the figures whose points or bars select runs (see :func:`selectable`).
+_SELECT_TOOLS = ["hover", "tap", "box_select", "lasso_select"]
+
+
+def design_points(runs: pd.DataFrame | None, pair: tuple[str, str], *,
+                  size: int = 170) -> hv.Points:
+    """One pair of gains of the design as a scatter (hover shows the run number)."""
+    cols = [*pair, "run"]
+    data = runs[cols] if runs is not None and not runs.empty else pd.DataFrame(
+        {c: pd.Series(dtype=float) for c in cols})
+    return hv.Points(data, kdims=list(pair), vdims=["run"]).opts(
+        size=3, width=size, height=size, color=_RUN, alpha=0.6, tools=_SELECT_TOOLS,
+        framewise=True)
+
+
+def design_pairs(gains: list[str], *, max_pairs: int = 15) -> list[tuple[str, str]]:
+    """The pairs of gains a scatter matrix shows: every pair, at most ``max_pairs``."""
+    return list(combinations(gains, 2))[:max_pairs]
 
 
 def design_matrix(runs: pd.DataFrame | None, gains: list[str], *, pair: tuple[str, str]
                   | None = None, cd2: float | None = None, max_pairs: int = 15) -> hv.Layout:
     """The design's gains as a scatter matrix (pairs of gains), titled with its CD2."""
     title = "Design" + (f": CD2 = {cd2:.4g}" if cd2 is not None else "")
-    if runs is None or runs.empty:
-        return hv.Layout([hv.Points([], kdims=list(gains[:2])).opts(title=title)])
-    pairs = [pair] if pair else list(combinations(gains, 2))[:max_pairs]
-    size = 420 if pair else 170
-    plots = [hv.Points(runs, kdims=list(p)).opts(size=3, width=size, height=size,
-                                                 color=_RUN, alpha=0.6, tools=["hover"])
-             for p in pairs]
+    pairs = [pair] if pair else design_pairs(gains, max_pairs=max_pairs)
+    plots = [design_points(runs, p, size=420 if pair else 170) for p in pairs]
     return hv.Layout(plots).opts(title=title).cols(5)
+
+
+def _bar_data(runs: pd.DataFrame | None, column: str, logy: bool) -> pd.DataFrame:
+    """Bars as rectangles on a numeric run axis (it stays numeric while data streams in)."""
+    cols = [*_rect_dims(column), "run", column]
+    if runs is None or runs.empty or column not in runs:
+        return pd.DataFrame({c: pd.Series(dtype=float) for c in cols})
+    data = runs[["run", column]].replace([np.inf, -np.inf], np.nan).dropna()
+    if logy:
+        data = data[data[column] > 0]
+    run = data["run"].to_numpy(dtype=float)
+    value = data[column].to_numpy(dtype=float)
+    # A log axis has no zero: the bars start at half the smallest value.
+    base = (value.min() / 2 if len(value) else 1.0) if logy else 0.0
+    x0, y0, x1, y1 = _rect_dims(column)
+    return pd.DataFrame({x0: run - 0.4, y0: np.full_like(value, base), x1: run + 0.4,
+                         y1: value, "run": data["run"].to_numpy(), column: value})
+
+
+def _rect_dims(column: str) -> list[str]:
+    # The y names differ per column, so figures of one layout share the run axis only.
+    return ["run_from", f"{column}_from", "run_to", f"{column}_to"]
+
+
+def run_bars(runs: pd.DataFrame | None, *, column: str = "cost", title: str = "Cost per run",
+             logy: bool = True) -> hv.Rectangles:
+    """One bar per run (diverged runs, and for a log scale non-positive values, left out)."""
+    data = _bar_data(runs, column, logy)
+    return hv.Rectangles(data, kdims=_rect_dims(column), vdims=["run", column]).opts(
+        color=_RUN, line_alpha=0, width=760, height=260, tools=_SELECT_TOOLS[:3],
+        title=title, logy=logy, framewise=True, xlabel="run", ylabel=column)
+
+
+def best_bar(runs: pd.DataFrame | None, *, column: str = "cost",
+             logy: bool = True) -> hv.Rectangles:
+    """The best run's bar (lowest value), in red; empty when there is none."""
+    data = _bar_data(runs, column, logy)
+    best = data.loc[[data[column].idxmin()]] if len(data) else data
+    return hv.Rectangles(best, kdims=_rect_dims(column), vdims=["run", column]).opts(
+        color=_BEST, line_alpha=0)
 
 
 def cost_bars(runs: pd.DataFrame | None, *, column: str = "cost",
               title: str = "Cost per run", logy: bool = True) -> hv.Overlay:
-    """Cost of every run as bars, the best one marked; diverged runs are left out."""
-    if runs is None or runs.empty or column not in runs:
-        return hv.Overlay([hv.Bars([], "run", column).opts(title=title)])
-    data = runs[["run", column]].replace([np.inf, -np.inf], np.nan).dropna()
-    if logy:
-        data = data[data[column] > 0]
-    ylim = (float(data[column].min()) / 2, None) if logy and len(data) else (None, None)
-    bars = hv.Bars(data, "run", column).opts(color=_RUN, line_alpha=0, width=760, height=260,
-                                             xaxis=None, tools=["hover"], title=title,
-                                             logy=logy, ylim=ylim)
-    if data.empty:
-        return hv.Overlay([bars])
-    best = data.loc[[data[column].idxmin()]]
-    mark = hv.Bars(best, "run", column).opts(color=_BEST, line_alpha=0)
-    return (bars * mark).opts(title=f"{title} (best: run {int(best['run'].iloc[0])}, "
-                                    f"{best[column].iloc[0]:.4g})")
+    """Cost of every run as bars, the best one marked in red; diverged runs are left out."""
+    return run_bars(runs, column=column, title=title + " (best in red)", logy=logy) * \
+        best_bar(runs, column=column, logy=logy)
 
 
 def overshoot_bars(runs: pd.DataFrame | None, outputs: list[str]) -> list[hv.Overlay]:
     """Overshoot (%) per run, one figure for each output that has one."""
     cols = [f"overshoot_{o}" for o in outputs if runs is not None and f"overshoot_{o}" in runs]
     if not cols:
-        return [hv.Overlay([hv.Bars([], "run", "overshoot").opts(
+        return [hv.Overlay([run_bars(None, column="overshoot", logy=False).opts(
             title="Overshoot: defined for step responses only", height=120)])]
     return [cost_bars(runs, column=c, title=f"Overshoot {c[10:]} (%)", logy=False)
             for c in cols]
@@ -93,3 +134,4 @@ def best_so_far(results: dict) -> hv.Overlay:
         curves = [hv.Curve([], "runs", "best cost")]
     return hv.Overlay(curves).opts(title="Best cost so far", logy=True, width=700, height=320,
                                    legend_position="top_right")
+

@@ -26,7 +26,7 @@ def level_kernels(n: int) -> tuple[np.ndarray, np.ndarray]:
     return f, np.ascontiguousarray(C)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def table_cd2_squared(T: np.ndarray, f: np.ndarray, C: np.ndarray) -> float:  # pragma: no cover
     """CD2^2 of a 0-based level table ``T`` (n, s)."""
     n, s = T.shape
@@ -49,7 +49,7 @@ def table_cd2_squared(T: np.ndarray, f: np.ndarray, C: np.ndarray) -> float:  # 
     return (13.0 / 12.0) ** s - 2.0 / n * single + (2.0 * pair + diag) / (n * n)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _glp_table(h: np.ndarray, modulus: int, n_rows: int) -> np.ndarray:  # pragma: no cover
     s = h.shape[0]
     T = np.empty((n_rows, s), dtype=np.int64)
@@ -62,7 +62,7 @@ def _glp_table(h: np.ndarray, modulus: int, n_rows: int) -> np.ndarray:  # pragm
     return T
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def glp_cd2_squared_many(H: np.ndarray, modulus: int, n_rows: int, f: np.ndarray,
                          C: np.ndarray) -> np.ndarray:  # pragma: no cover
     """CD2^2 of the GLP table of every generator row of ``H`` (rows 1..n_rows)."""
@@ -73,7 +73,7 @@ def glp_cd2_squared_many(H: np.ndarray, modulus: int, n_rows: int, f: np.ndarray
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _next(state: np.ndarray) -> np.uint64:  # pragma: no cover
     # splitmix64: small, fast and reproducible on every platform.
     state[0] += np.uint64(0x9E3779B97F4A7C15)
@@ -83,12 +83,12 @@ def _next(state: np.ndarray) -> np.uint64:  # pragma: no cover
     return z ^ (z >> np.uint64(31))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _randint(state: np.ndarray, m: int) -> int:  # pragma: no cover
     return int((_next(state) >> np.uint64(11)) * (1.0 / 9007199254740992.0) * m)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def ta_init(Tt: np.ndarray, f: np.ndarray, C: np.ndarray):  # pragma: no cover
     """Row products ``Q[i] = prod_k f`` and pair products ``P[i, j] = prod_k C``."""
     s, n = Tt.shape
@@ -106,7 +106,7 @@ def ta_init(Tt: np.ndarray, f: np.ndarray, C: np.ndarray):  # pragma: no cover
     return P, Q
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _delta(Tt, P, Q, C, Ci, f, i, j, k):  # pragma: no cover
     n = Tt.shape[1]
     vi = Tt[k, i]
@@ -128,7 +128,7 @@ def _delta(Tt, P, Q, C, Ci, f, i, j, k):  # pragma: no cover
     return -2.0 / n * dq + dp / (n * n)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _apply(Tt, P, Q, C, Ci, f, i, j, k):  # pragma: no cover
     n = Tt.shape[1]
     vi = Tt[k, i]
@@ -149,7 +149,7 @@ def _apply(Tt, P, Q, C, Ci, f, i, j, k):  # pragma: no cover
     Tt[k, j] = vi
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def ta_run(Tt, P, Q, C, Ci, f, thresholds, n_inner, state, best_Tt, values):  # pragma: no cover
     """Threshold accepting over random level swaps within one column.
 
@@ -188,7 +188,7 @@ def ta_run(Tt, P, Q, C, Ci, f, thresholds, n_inner, state, best_Tt, values):  # 
     values[1] = best
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def swap_deltas(Tt, P, Q, C, Ci, f, m, state):  # pragma: no cover
     """Deltas of ``m`` random swaps of the current table (nothing is applied)."""
     s, n = Tt.shape

@@ -1,0 +1,197 @@
+"""The dashboard in a real browser: time from Run to the final results, and widget latency.
+
+Run:  .venv/bin/python benchmarks/bench_dashboard.py [--repeats 3]
+
+Serves ``apps/tune.py`` on 127.0.0.1 and drives Debian's Chromium with Playwright.
+
+1. **Run to results.** For the helicopter at n = 301 and 601 and the quadrotor at n = 301,
+   on the Results tab: the time from clicking Run until the status says done, the table
+   caption counts all n runs and the table shows its rows. The search's own time (from the
+   status line) is printed beside it, so the page's overhead is the difference.
+2. **Widget latency.** The time from typing a bad horizon (Enter) until the inline message
+   shows, and from typing a good one back until it is gone: in the session that runs a long search
+   (the quadrotor, sequential UD, budget 3000), in a second session at the same time, and
+   with nothing running. The ratio to the idle figure is what the running search costs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+import statistics
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CHROMIUM = os.environ.get("UDVIZ_CHROMIUM", "/usr/bin/chromium")
+ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+# The first element matching a selector, searching through shadow roots (Panel uses them).
+FIND = """(sel) => {
+  const find = (root) => {
+    const hit = root.querySelector(sel);
+    if (hit) return hit;
+    for (const el of root.querySelectorAll('*')) {
+      if (el.shadowRoot) { const f = find(el.shadowRoot); if (f) return f; }
+    }
+    return null;
+  };
+  return find(document);
+}"""
+# Its text, without the style sheets.
+DEEP_TEXT = f"""([sel]) => {{
+  const el = ({FIND})(sel);
+  if (!el) return '';
+  const root = el.shadowRoot || el;
+  return Array.from(root.children).filter(c => !['STYLE', 'LINK'].includes(c.tagName))
+    .map(c => c.textContent).join(' ');
+}}"""
+
+
+def serve() -> tuple[subprocess.Popen, str]:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    proc = subprocess.Popen([sys.executable, "-m", "panel", "serve",
+                             str(ROOT / "apps" / "tune.py"), "--address", "127.0.0.1",
+                             "--port", str(port), f"--allow-websocket-origin=127.0.0.1:{port}"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    url = f"http://127.0.0.1:{port}/tune"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        try:
+            urllib.request.urlopen(url, timeout=5).close()
+            return proc, url
+        except OSError:
+            time.sleep(0.3)
+    proc.terminate()
+    raise RuntimeError("panel serve did not answer within 60 s")
+
+
+def text(page, selector: str) -> str:
+    return page.evaluate(DEEP_TEXT, [selector]).strip()
+
+
+def wait_js(page, condition: str, arg, timeout_ms: int = 120_000) -> float:
+    """Wait for a JS condition on the page, polling every 5 ms; returns the time it held."""
+    page.wait_for_function(condition, arg=arg, polling=5, timeout=timeout_ms)
+    return time.perf_counter()
+
+
+STATUS_IS = f"""([word, n]) => {{
+  const t = ({DEEP_TEXT})(['.udviz-status']).trim();
+  return t.startsWith(word) && (n === null || t.includes(n + '/' + n + ' runs'));
+}}"""
+RESULTS_SHOWN = f"""([n]) => {{
+  const caption = ({DEEP_TEXT})(['.udviz-table-caption']);
+  const status = ({DEEP_TEXT})(['.udviz-status']).trim();
+  return status.startsWith('done') && caption.includes('Every run: ' + n + ' runs.')
+         && ({FIND})('.bk-Canvas') !== null;
+}}"""
+ALERT_HAS = f"""([needle, present]) => {{
+  const t = ({DEEP_TEXT})(['.udviz-errors']);
+  return present ? t.includes(needle) : !t.includes(needle);
+}}"""
+
+
+def open_page(browser, url):
+    page = browser.new_page(viewport={"width": 1500, "height": 1100})
+    page.goto(url)
+    page.wait_for_selector("text=Gain ranges", timeout=60_000)
+    return page
+
+
+def set_number(page, label: str, value) -> float:
+    box = page.get_by_label(label, exact=True)
+    box.fill(str(value))
+    t0 = time.perf_counter()
+    box.press("Enter")
+    return t0
+
+
+def run_to_results(browser, url, problem: str, n: int) -> tuple[float, float]:
+    page = open_page(browser, url)
+    if problem != "helicopter":
+        page.get_by_label("Problem", exact=True).select_option(problem)
+        page.wait_for_timeout(500)
+    set_number(page, "n (UD runs)", n)
+    page.wait_for_timeout(500)
+    page.locator(".bk-tab", has_text="Results").click()
+    page.wait_for_timeout(1000)
+    t0 = time.perf_counter()
+    page.get_by_role("button", name="Run").click()
+    t1 = wait_js(page, RESULTS_SHOWN, [n])
+    page.get_by_text(f"Every run: {n} runs.").wait_for()
+    status = text(page, ".udviz-status")
+    search_s = float(status.split(" runs in ")[1].split(" s")[0])
+    page.close()
+    return t1 - t0, search_s
+
+
+def widget_latency(page, horizon_ok: float) -> float:
+    """Seconds from Enter on a bad horizon to the message, and back (the mean of the two)."""
+    t0 = set_number(page, "Horizon (s)", -1)
+    t1 = wait_js(page, ALERT_HAS, ["horizon must be > 0", True], 10_000)
+    t2 = set_number(page, "Horizon (s)", horizon_ok)
+    t3 = wait_js(page, ALERT_HAS, ["horizon must be > 0", False], 10_000)
+    return ((t1 - t0) + (t3 - t2)) / 2
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    from playwright.sync_api import sync_playwright
+
+    proc, url = serve()
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+            run_to_results(browser, url, "helicopter", 61)  # warm the server's imports
+            print("## Run to final results (median of", args.repeats, "runs)\n")
+            print("| case | click Run -> results shown | the search itself | page overhead |")
+            print("|---|---|---|---|")
+            for problem, n in [("helicopter", 301), ("helicopter", 601), ("quadrotor", 301)]:
+                times = [run_to_results(browser, url, problem, n) for _ in range(args.repeats)]
+                total = statistics.median(t for t, _ in times)
+                search = statistics.median(s for _, s in times)
+                print(f"| {problem}, n = {n} | {total:.2f} s | {search:.2f} s | "
+                      f"{total - search:.2f} s |")
+
+            print("\n## Widget latency: bad horizon -> inline message and back\n")
+            a, b = open_page(browser, url), open_page(browser, url)
+            idle = [widget_latency(b, 20) for _ in range(5)]
+            a.get_by_label("Problem", exact=True).select_option("quadrotor")
+            a.get_by_label("Method", exact=True).select_option(label="Sequential UD")
+            set_number(a, "Budget (runs)", 3000)
+            a.wait_for_timeout(500)
+            a.get_by_role("button", name="Run").click()
+            wait_js(a, STATUS_IS, ["running", None])
+            a.wait_for_timeout(1500)  # well into the run
+            same = [widget_latency(a, 50) for _ in range(5)]
+            other = [widget_latency(b, 20) for _ in range(5)]
+            still = text(a, ".udviz-status")
+            a.get_by_role("button", name="Cancel").click()
+            print("| where | median | max | vs idle |")
+            print("|---|---|---|---|")
+            base = statistics.median(idle)
+            for name, xs in [("idle (nothing running)", idle),
+                             ("the session running the search", same),
+                             ("another session, during the search", other)]:
+                med = statistics.median(xs)
+                print(f"| {name} | {med * 1e3:.0f} ms | {max(xs) * 1e3:.0f} ms | "
+                      f"{med / base:.2f} x |")
+            print(f"\n(status when the latency runs ended: {still!r})")
+            browser.close()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+
+
+if __name__ == "__main__":
+    main()
