@@ -5,8 +5,8 @@ import tempfile
 import time
 from pathlib import Path
 
-import pandas as pd
 import holoviews as hv
+import pandas as pd
 import pytest
 
 from udviz.app.dashboard import TuneApp
@@ -158,3 +158,15 @@ def test_comparison_runs_every_method_on_the_same_budget():
     direct = ud_search(app.state.make_problem(), 90)
     assert table.loc[0, "best cost"] == direct.best["cost"]
     assert len(app._compare_table.value) == 3
+
+
+def test_the_run_table_shows_gains_and_key_metrics_and_the_report_keeps_all():
+    s = TuneState(problem="quadrotor", n=31)
+    s.run()
+    s.wait(120)
+    cols = s.table_columns(s.runs)
+    assert cols[:4] == ["stage", "run", "rank", "cost"]
+    assert [f"k{i}" for i in range(1, 13)] == [c for c in cols if c.startswith("k")]
+    assert {"itae_x", "max_error_z"} <= set(cols)
+    assert not any(c.startswith(("level_", "ise_", "final_error_")) for c in cols)
+    assert {"level_k1", "ise_x", "final_error_z"} <= set(s.result.runs.columns)

@@ -195,7 +195,7 @@ def test_tapping_a_bar_selects_that_run_in_the_table(page):
     # Tap just above the bars' common base, moving right until a tap lands on a bar.
     for k in range(20):
         page.mouse.click(box["x"] + box["width"] * (0.4 + 0.01 * k),
-                         box["y"] + box["height"] - 50)
+                         box["y"] + box["height"] * 0.7)
         page.wait_for_timeout(400)
         if selected.count():
             break

@@ -1,4 +1,4 @@
-"""The ``udviz`` command line: ``udviz search ...`` and ``udviz design N S``.
+"""The ``udviz`` command line: ``udviz search ...``, ``udviz scene ...`` and ``udviz design``.
 
 It only parses arguments and calls the library. Bad input is one line on stderr and exit
 code 2, with nothing written.
@@ -46,6 +46,14 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--csv", type=Path, help="write the report to this file")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
+    v = sub.add_parser("scene", help="write a standalone 3D replay (HTML) of a run")
+    v.add_argument("problem", help=f"one of {', '.join(PROBLEMS)}")
+    v.add_argument("--html", type=Path, required=True, help="the HTML file to write")
+    v.add_argument("--gains", help="comma-separated gains in the problem's order (default: "
+                                   "the best of a UD search with --n runs)")
+    v.add_argument("--n", type=int, default=301, help="runs of that UD search (default 301)")
+    v.add_argument("--horizon", type=float, help="simulated time, s")
+    v.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
     d = sub.add_parser("design", help="print a uniform design table and its CD2")
     d.add_argument("n", type=int)
     d.add_argument("s", type=int)
@@ -67,14 +75,14 @@ def _parse_range(text: str) -> tuple[str, tuple[float, float]]:
     return name.strip(), (lo, hi)
 
 
-def _check_writable(path: Path) -> None:
+def _check_writable(path: Path, option: str = "--csv") -> None:
     folder = path.parent if str(path.parent) else Path(".")
     if path.is_dir():
-        raise UsageError(f"--csv {path} is a directory")
+        raise UsageError(f"{option} {path} is a directory")
     if not folder.is_dir():
-        raise UsageError(f"--csv {path}: folder {folder} does not exist")
+        raise UsageError(f"{option} {path}: folder {folder} does not exist")
     if not os.access(folder, os.W_OK):
-        raise UsageError(f"--csv {path}: folder {folder} is not writable")
+        raise UsageError(f"{option} {path}: folder {folder} is not writable")
 
 
 class _Bar:
@@ -188,6 +196,44 @@ def _search(args: argparse.Namespace) -> int:
     return 130 if interrupted else 0
 
 
+def _scene(args: argparse.Namespace) -> int:
+    from udviz.problems import helicopter_pid, quadrotor_backstepping
+    from udviz.search import ud_search
+    from udviz.viz import Replay
+
+    if args.problem not in PROBLEMS:
+        raise UsageError(f"unknown problem {args.problem!r}; choose one of "
+                         f"{', '.join(PROBLEMS)}")
+    _check_writable(args.html, "--html")
+    options = {} if args.horizon is None else {"horizon": args.horizon}
+    make = helicopter_pid if args.problem == "helicopter" else quadrotor_backstepping
+    problem = make(**options)
+    names = problem.space.names
+    if args.gains is not None:
+        try:
+            gains = [float(g) for g in args.gains.split(",")]
+        except ValueError:
+            raise UsageError(f"--gains must be {len(names)} comma-separated numbers "
+                             f"({', '.join(names)}), got {args.gains!r}") from None
+        if len(gains) != len(names):
+            raise UsageError(f"--gains needs {len(names)} numbers ({', '.join(names)}), "
+                             f"got {len(gains)}")
+        label = "given gains"
+    else:
+        if args.n < len(names) + 1:
+            raise UsageError(f"--n {args.n} is too small for {len(names)} gains: use at "
+                             f"least {len(names) + 1}")
+        best = ud_search(problem, args.n).best
+        gains = [float(best[g]) for g in names]
+        label = f"best of UD n={args.n} (run {int(best['run'])}, cost {best['cost']:.4g})"
+    traj = problem.simulate(np.array([gains]))
+    Replay(traj, [label], fps=args.fps).to_html(args.html)
+    print(f"{label}: " + ", ".join(f"{n}={g:g}" for n, g in zip(names, gains, strict=True)))
+    print(f"3D replay written to {args.html}" + (" (the run diverged)"
+                                                 if traj.diverged[0] else ""))
+    return 0
+
+
 def _design(args: argparse.Namespace) -> int:
     from udviz.design import uniform_design
 
@@ -204,7 +250,8 @@ def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
     try:
         args = _parser().parse_args(argv)
-        return _search(args) if args.command == "search" else _design(args)
+        commands = {"search": _search, "scene": _scene, "design": _design}
+        return commands[args.command](args)
     except (UsageError, ValueError) as exc:
         print(f"udviz: error: {exc}", file=sys.stderr)
         return 2

@@ -64,14 +64,29 @@ class TuneApp(pn.viewable.Viewer):
         self._costs = pn.pane.HoloViews(None, linked_axes=False)
         self._streams: list[hv.streams.Selection1D] = []
         self._table = pn.widgets.Tabulator(None, pagination="remote", page_size=15,
-                                           header_filters=True, selectable="checkbox", show_index=False,
-                                           disabled=True, sizing_mode="stretch_width")
+                                           header_filters=True, selectable="checkbox",
+                                           show_index=False, disabled=True,
+                                           sizing_mode="stretch_width")
         self._table.param.watch(self._on_select, "selection")
         self._caption = pn.pane.Markdown("", css_classes=["udviz-table-caption"])
         self._responses = pn.pane.HoloViews(views.responses(None, []))
         self._download = pn.widgets.FileDownload(callback=self._report, filename="udviz.csv",
                                                  label="Download the CSV report",
                                                  disabled=True, color="success")
+        self._viewer = pn.pane.HTML("", sizing_mode="stretch_width", min_height=40,
+                                    css_classes=["udviz-viewer"])
+        self._viewer_note = pn.pane.Markdown(
+            "Run a search: this tab then replays its best run (and the runs ticked in the "
+            "table) in 3D.", css_classes=["udviz-3d-note"], sizing_mode="stretch_width")
+        self._show3d = pn.widgets.Button(label="Show the best and ticked runs in 3D",
+                                         color="primary", disabled=True)
+        self._show3d.on_click(lambda _: self.show_3d())
+        self._export3d = pn.widgets.FileDownload(callback=self._export_3d,
+                                                 filename="udviz-replay.html",
+                                                 label="Export 3D (standalone HTML)",
+                                                 disabled=True, color="success")
+        self._replay = None
+        self._replay_of = None  # the result the 3D view shows
         self._compare_pick = pn.widgets.CheckBoxGroup.from_param(
             s.param.compare_methods, inline=True)
         self._compare = pn.widgets.Button(label="Compare at the budget", color="primary")
@@ -90,7 +105,7 @@ class TuneApp(pn.viewable.Viewer):
         self._show_errors()
         self._refresh()
         if pn.state.curdoc is not None:
-            pn.state.on_session_destroyed(lambda ctx: self.state.cancel())
+            pn.state.on_session_destroyed(lambda ctx: self.close())
 
     # ------------------------------------------------------------------ controls
 
@@ -199,6 +214,7 @@ class TuneApp(pn.viewable.Viewer):
             self._cancel.disabled = True
             self._run.disabled = bool(s.errors)
         self._download.disabled = s.result is None
+        self._show3d.disabled = s.result is None
         runs = s.runs
         now = time.monotonic()
         if runs is None and self._shown is not None:  # a new search: clear the last one
@@ -213,10 +229,12 @@ class TuneApp(pn.viewable.Viewer):
             cd2 = s.result.cd2 if s.result is not None else None
             self._design_title.object = (f"**Design: {len(runs)} runs**" + (
                 f", CD2 = {cd2:.4g}" if cd2 is not None else ""))
-            self._table.value = runs
+            self._table.value = runs[s.table_columns(runs)]
             self._caption.object = (f"**Every run: {len(runs)} runs.** Click a header to "
                                     "sort, type in the boxes to filter, tick rows (or tap "
-                                    "or box-select bars and points) to see their responses.")
+                                    "or box-select bars and points) to see their responses. "
+                                    "Design levels and every other metric are in the CSV "
+                                    "report (Export).")
             if s.result is not None and len(runs):
                 self._show_responses([int(s.result.runs["rank"].idxmin())])
 
@@ -238,6 +256,60 @@ class TuneApp(pn.viewable.Viewer):
         labels = [int(self.state.runs.iloc[r]["run"]) for r in rows]
         self._responses.object = views.responses(traj, labels)
 
+    # ------------------------------------------------------------------ 3D
+
+    def _replay_rows(self) -> list[int]:
+        """The best run first, then the runs ticked in the table (six at most)."""
+        s = self.state
+        rows = []
+        if s.result is not None and len(s.result.runs):
+            rows.append(int(np.flatnonzero(s.result.runs.index == s.result.runs["rank"]
+                                           .idxmin())[0]))
+        rows += [r for r in self._table.selection if r not in rows]
+        return rows[:6]
+
+    def show_3d(self) -> bool:
+        """Replay the best and the ticked runs in the 3D viewer; False (with a note) if not."""
+        rows = self._replay_rows()
+        if not rows:
+            self._viewer_note.object = "Run a search first: there is no run to replay."
+            return False
+        try:
+            replay = self.state.replay(rows)
+            port = replay.show()
+        except Exception as exc:  # shown on the page, never a traceback
+            self._viewer_note.object = f"The 3D view failed: {type(exc).__name__}: {exc}"
+            return False
+        from udviz.viz import viewer_url
+
+        self._replay, self._replay_of = replay, self.state.result
+        url = viewer_url()
+        self._viewer.object = (f'<iframe src="{url}" title="udviz 3D viewer" '
+                               'style="width:100%;height:600px;border:0"></iframe>')
+        self._viewer_note.object = (
+            f"**3D viewer on port {port}** ([{url}]({url})): {', '.join(replay.labels)}. "
+            "Play, scrub, set the speed, pick the run or ghost a second one in the viewer's "
+            "panel. One viewer per server: it shows the last replay any session sent.")
+        self._export3d.disabled = False
+        return True
+
+    def _on_tab(self, event) -> None:
+        if event.obj._names[event.new] == "3D" and self.state.result is not None and \
+                self.state.result is not self._replay_of:
+            self.show_3d()
+
+    def _export_3d(self) -> io.BytesIO:
+        """The standalone HTML replay of what the viewer shows (the first two runs)."""
+        replay = self._replay if self._replay is not None else self.state.replay(
+            self._replay_rows())
+        return io.BytesIO(replay.to_html().encode("utf-8"))
+
+    def close(self) -> None:
+        """The session ended: cancel its search and stop its replay."""
+        self.state.cancel()
+        if self._replay is not None:
+            self._replay.close()
+
     def _report(self) -> io.BytesIO:
         """The exact file ``SearchResult.to_csv`` writes, for the download button."""
         with tempfile.TemporaryDirectory() as tmp:
@@ -255,13 +327,18 @@ class TuneApp(pn.viewable.Viewer):
             width=300)
         results = pn.Column(self._costs, self._caption, self._table,
                             sizing_mode="stretch_width")
-        tabs = pn.Tabs(("Design", pn.Column(self._design_title, self._design)), ("Results", results),
+        tabs = pn.Tabs(("Design", pn.Column(self._design_title, self._design)),
+                       ("Results", results),
                        ("Responses", self._responses),
                        ("Comparison", pn.Column(
                            "Every method on the same problem and budget (UD with n = budget):",
                            self._compare_pick, self._compare, self._compare_table,
                            self._compare_plot)),
+                       ("3D", pn.Column(pn.Row(self._show3d, self._export3d),
+                                        self._viewer_note, self._viewer,
+                                        sizing_mode="stretch_width")),
                        ("Export", pn.Column(self._download)), dynamic=True)
+        tabs.param.watch(self._on_tab, "active")
         return pn.Row(controls, tabs, sizing_mode="stretch_width")
 
 

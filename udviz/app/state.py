@@ -272,6 +272,30 @@ class TuneState(param.Parameterized):
                 for m, r in self.comparison.items() if len(r.runs)]
         return pd.DataFrame(rows, columns=["method", "best cost", "runs", "seconds"])
 
+    def replay(self, rows: list[int]) -> Any:
+        """A 3D :class:`~udviz.viz.Replay` of the given 0-based rows of :attr:`runs`."""
+        from udviz.viz import Replay
+
+        if self.runs is None or not rows:
+            raise ValueError("no runs to replay: run a search first")
+        best = self.result.runs["rank"].idxmin() if self.result is not None else None
+        labels = [f"run {int(self.runs.iloc[r]['run'])}" + (" (best)" if r == best else "")
+                  for r in rows]
+        return Replay(self.simulate_runs(rows), labels)
+
+    def table_columns(self, runs: pd.DataFrame) -> list[str]:
+        """The columns the run table shows: run, rank, cost, gains and the key metrics.
+
+        Design levels and the other metrics are left to the CSV report (a table of 60-odd
+        columns is slow to draw and hard to read).
+        """
+        gains = list(self.ranges)
+        keep_prefix = (f"{self.index}_", "overshoot_", "max_error_")
+        head = [c for c in ("stage", "run", "rank", "cost", "diverged", "feasible")
+                if c in runs]
+        metrics = [c for c in runs.columns if c.startswith(keep_prefix) and c not in head]
+        return head + [g for g in gains if g in runs] + metrics
+
     def simulate_runs(self, rows: list[int]) -> Any:
         """Trajectories of the given 0-based rows of :attr:`runs` (for the response view)."""
         if self.runs is None or not rows:

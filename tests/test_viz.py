@@ -1,0 +1,186 @@
+"""The 3D replays: poses against the simulated states, the viewer's server, the HTML export."""
+
+import socket
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from udviz import helicopter_pid, quadrotor_backstepping
+from udviz.plants import HelicopterParams, QuadrotorParams
+from udviz.viz import Replay, get_server, stop_server, viewer_url
+from udviz.viz import server as viz_server
+from udviz.viz.scene import POST_HEIGHT, Helicopter, compose, quat_from_euler_zyx, rotate
+
+HELI_GAINS = [[55.8, 37.8, 22.5, 38.8, 14.4, 0.0], [30.0, 20.0, 10.0, 30.0, 10.0, 1.0]]
+QUAD_GAINS = [[24.0, 12.8, 20.8, 17.6, 7, 24.0, 7, 7, 7, 7, 7, 7]]
+
+
+@pytest.fixture(scope="module")
+def heli():
+    traj = helicopter_pid().simulate(np.array(HELI_GAINS))
+    return Replay(traj, ["case 1", "other"])
+
+
+@pytest.fixture(scope="module")
+def quad():
+    return Replay(quadrotor_backstepping().simulate(np.array(QUAD_GAINS)))
+
+
+@pytest.fixture
+def server():
+    import viser
+
+    from udviz.viz.server import quiet
+
+    with quiet():
+        srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    yield srv
+    with quiet():
+        srv.stop()
+
+
+def test_helicopter_arm_tip_and_rotors_follow_elevation_and_pitch(heli):
+    p = HelicopterParams()
+    traj = heli.traj
+    ele = traj.outputs[0, heli.frames, 0]
+    pit = traj.outputs[0, heli.frames, 1]
+    assert np.ptp(ele) > 0.2 and np.ptp(pit) > 0.015  # the run moves: the test can fail
+    for k in np.linspace(0, len(heli.frames) - 1, 25).astype(int):
+        poses = heli.poses(0, k)
+        pos, q = compose(poses["pivot"], poses["pivot/body"])
+        a, b = ele[k], pit[k]
+        # The body sits La from the pivot, La sin(alpha) above it.
+        np.testing.assert_allclose(pos, [p.La * np.cos(a), 0, POST_HEIGHT + p.La * np.sin(a)],
+                                   atol=1e-12)
+        front, back = rotate(q, [0, p.Lh, 0]), rotate(q, [0, -p.Lh, 0])
+        # Pitch tilts the rotor line about the arm: the front rotor rises 2 Lh sin(beta)
+        # cos(alpha) above the back one, and positive pitch lifts the front.
+        np.testing.assert_allclose(front[2] - back[2], 2 * p.Lh * np.sin(b) * np.cos(a),
+                                   atol=1e-12)
+        assert np.linalg.norm(front - back) == pytest.approx(2 * p.Lh)
+
+
+def test_quadrotor_body_frame_is_the_simulated_position_and_attitude(quad):
+    traj = quad.traj
+    names = list(traj.output_names)
+    out = traj.outputs[0][quad.frames]
+    arm = QuadrotorParams().l
+    assert np.ptp(out[:, names.index("z")]) > 0.5
+    for k in np.linspace(0, len(quad.frames) - 1, 25).astype(int):
+        pos, q = quad.poses(0, k)["body"]
+        x, y, z, phi, theta, psi = (out[k, names.index(c)]
+                                    for c in ("x", "y", "z", "phi", "theta", "psi"))
+        np.testing.assert_allclose(pos, [x, y, z], atol=1e-12)
+        # scipy's intrinsic Z-Y-X rotation is Rz(psi) Ry(theta) Rx(phi).
+        expected = Rotation.from_euler("ZYX", [psi, theta, phi]).as_matrix()
+        got = Rotation.from_quat(np.roll(q, -1)).as_matrix()  # scipy takes (x, y, z, w)
+        np.testing.assert_allclose(got, expected, atol=1e-12)
+        np.testing.assert_allclose(compose((pos, q), ([arm, 0, 0], [1, 0, 0, 0]))[0],
+                                   [x, y, z] + expected @ [arm, 0, 0], atol=1e-12)
+
+
+def test_euler_quaternion_matches_scipy_for_random_angles():
+    rng = np.random.default_rng(3)
+    angles = rng.uniform(-3, 3, size=(50, 3))
+    q = quat_from_euler_zyx(angles[:, 0], angles[:, 1], angles[:, 2])
+    ref = Rotation.from_euler("ZYX", angles[:, ::-1]).as_quat()  # (x, y, z, w)
+    dots = np.abs(np.sum(np.roll(q, -1, axis=1) * ref, axis=1))
+    np.testing.assert_allclose(dots, 1.0, atol=1e-12)  # the same rotation (q or -q)
+
+
+def test_viewer_handles_carry_the_poses_of_the_chosen_frame(heli, server):
+    port = heli.show(server)
+    try:
+        assert port == server.get_port()
+        for t in (0.0, 2.5, 9.0):
+            heli._seek(t)
+            k = heli.frame
+            assert heli.times[k] == pytest.approx(t, abs=heli.times[1] / 2 + 1e-9)
+            for name, (pos, q) in heli.poses(heli.main, k).items():
+                handle = heli._handles["/main"][name]
+                np.testing.assert_allclose(handle.position, pos, atol=1e-12)
+                np.testing.assert_allclose(handle.wxyz, q, atol=1e-12)
+        heli._pick("other", ghost=True)  # a ghost of the second run, posed at the same time
+        pos, q = heli.poses(1, heli.frame)["pivot"]
+        np.testing.assert_allclose(heli._handles["/ghost"]["pivot"].wxyz, q, atol=1e-12)
+        heli._pick("none", ghost=True)
+        assert "/ghost" not in heli._handles
+    finally:
+        heli.close()
+
+
+def test_one_replay_per_server_the_new_one_replaces_the_old(heli, quad, server):
+    heli.show(server)
+    quad.show(server)
+    try:
+        assert heli.server is None and heli._thread is None  # stopped, off the server
+        assert quad.server is server
+    finally:
+        quad.close()
+
+
+def test_a_taken_port_moves_the_viewer_to_another_and_the_url_says_which(monkeypatch):
+    stop_server()
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        taken = sock.getsockname()[1]
+        monkeypatch.setattr(viz_server, "DEFAULT_PORT", taken)
+        try:
+            port = get_server().get_port()
+            assert port != taken
+            assert viewer_url() == f"http://127.0.0.1:{port}/"
+            assert get_server() is get_server()  # one per process
+        finally:
+            stop_server()
+    assert viewer_url() is None
+
+
+def test_the_dashboard_shows_the_port_the_viewer_really_has(monkeypatch):
+    from udviz.app.dashboard import TuneApp
+    from udviz.app.state import TuneState
+
+    stop_server()
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        taken = sock.getsockname()[1]
+        monkeypatch.setattr(viz_server, "DEFAULT_PORT", taken)
+        app = TuneApp(state=TuneState(n=31))
+        try:
+            assert not app.show_3d()  # nothing to show yet: a note, no viewer
+            assert "Run a search first" in app._viewer_note.object
+            app.run()
+            app.state.wait(120)
+            app._refresh()
+            assert app.show_3d()
+            port = get_server().get_port()
+            assert port != taken
+            assert f'src="http://127.0.0.1:{port}/"' in app._viewer.object
+            assert f"port {port}" in app._viewer_note.object
+            assert "(best)" in app._viewer_note.object
+            html = app._export_3d().read().decode()
+            assert html.startswith("<!doctype html>") and "__VISER_EMBED_DATA__" in html
+        finally:
+            app.close()
+            stop_server()
+
+
+def test_html_export_is_whole_and_validated(heli, tmp_path):
+    path = tmp_path / "replay.html"
+    html = heli.to_html(path, runs=[1])
+    assert path.read_text() == html and not list(tmp_path.glob("*.part"))
+    with pytest.raises(ValueError, match="runs"):
+        heli.to_html(runs=[0, 1, 0])
+    with pytest.raises(ValueError, match="runs"):
+        heli.to_html(runs=[5])
+
+
+def test_bad_replays_are_refused(heli):
+    with pytest.raises(ValueError, match="labels"):
+        Replay(heli.traj, ["only one"])
+    with pytest.raises(ValueError, match="fps"):
+        Replay(heli.traj, fps=0)
+    with pytest.raises(TypeError, match="Trajectories"):
+        Replay(np.zeros((1, 3, 2)))
+    with pytest.raises(ValueError, match="outputs"):
+        Helicopter().poses(np.zeros((3, 1)))
