@@ -201,3 +201,51 @@ def test_tapping_a_bar_selects_that_run_in_the_table(page):
             break
     selected.first.wait_for(timeout=10_000)
     assert page.locator(".tabulator-row.tabulator-selected").count() == 1
+
+
+def test_3d_tab_shows_the_viewer_connected_and_exports_the_replay(page, tmp_path):
+    set_number(page, "n (UD runs)", 31)
+    page.get_by_role("button", name="Run").click()
+    wait_status(page, "done")
+    page.locator(".bk-tab", has_text="3D").click()
+    note = page.locator(".udviz-3d-note", has_text="3D viewer on port")
+    note.wait_for(timeout=30_000)
+    viewer = page.frame_locator("iframe[title='udviz 3D viewer']")
+    viewer.locator("canvas").first.wait_for(timeout=30_000)
+    viewer.locator("svg.tabler-icon-cloud-check").wait_for(timeout=30_000)  # connected
+    viewer.get_by_text("Replay", exact=True).first.wait_for(timeout=10_000)  # our controls
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(SHOTS / "3d.png"))
+    with page.expect_download() as info:
+        page.locator("a", has_text="Export 3D").click()
+    path = tmp_path / "replay.html"
+    info.value.save_as(path)
+    assert "__VISER_EMBED_DATA__" in path.read_text()
+
+
+def test_exported_3d_replay_plays_from_a_file_with_no_network(page, tmp_path):
+    import numpy as np
+
+    from udviz import quadrotor_backstepping
+    from udviz.viz import Replay
+
+    problem = quadrotor_backstepping(horizon=10.0)
+    traj = problem.simulate(np.array([[24.0, 12.8, 20.8, 17.6, 7, 24.0, 7, 7, 7, 7, 7, 7]]))
+    path = tmp_path / "quad.html"
+    Replay(traj).to_html(path)
+    requests = []
+    pg = page.context.browser.new_page()
+    pg.on("request", lambda r: requests.append(r.url))
+    pg.goto(path.as_uri())
+    pg.locator("canvas").first.wait_for(timeout=30_000)
+    clock = pg.locator("input.mantine-NumberInput-input").first  # the playback time
+    clock.wait_for(timeout=30_000)
+    seen = set()
+    deadline = time.monotonic() + 20
+    while len(seen) < 3 and time.monotonic() < deadline:
+        seen.add(clock.input_value())
+        time.sleep(0.3)
+    assert len(seen) >= 3, f"the replay does not play: time stayed at {seen}"
+    outside = [u for u in requests if not u.startswith(("file:", "blob:", "data:"))]
+    assert outside == [], outside
+    pg.close()
