@@ -37,7 +37,7 @@ from udviz.plants import HelicopterParams, QuadrotorParams
 from udviz.sim import Trajectories
 from udviz.viz.server import quiet
 
-__all__ = ["COUNTERWEIGHT_ARM", "POST_HEIGHT", "Helicopter", "Machine", "Quadrotor", "Replay",
+__all__ = ["COUNTERWEIGHT_ARM", "POST_HEIGHT", "Embedded", "Helicopter", "Machine", "Quadrotor", "Replay",
            "compose", "machine_for", "quat_from_axis_angle", "quat_from_euler_zyx", "quat_mul",
            "rotate"]
 
@@ -265,6 +265,21 @@ class Quadrotor(Machine):
         return tuple(eye.tolist()), tuple(centre.tolist())
 
 
+class Embedded:
+    """A standalone replay shown inline in a notebook (an ``iframe`` holding the HTML)."""
+
+    def __init__(self, html: str, height: int) -> None:
+        self.html = html
+        self.height = height
+
+    def _repr_html_(self) -> str:
+        import html as html_lib
+
+        return (f'<iframe srcdoc="{html_lib.escape(self.html, quote=True)}" '
+                f'style="width:100%;height:{self.height}px;border:0" '
+                'title="udviz 3D replay"></iframe>')
+
+
 def _segments(points: np.ndarray) -> np.ndarray:
     return np.stack([points[:-1], points[1:]], axis=1)
 
@@ -475,6 +490,11 @@ class Replay:
         self.playing = False
 
     # ------------------------------------------------------------------ standalone HTML
+
+    def embed(self, *, runs: Sequence[int] | None = None, height: int = 480) -> Embedded:
+        """The standalone replay (:meth:`to_html`) for a notebook cell to show inline."""
+        height = check_int("height", height, minimum=100, maximum=4000)
+        return Embedded(self.to_html(runs=runs), height)
 
     def to_html(self, path: str | Path | None = None, *, runs: Sequence[int] | None = None,
                 dark_mode: bool = False) -> str:
