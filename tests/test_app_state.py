@@ -170,3 +170,18 @@ def test_the_run_table_shows_gains_and_key_metrics_and_the_report_keeps_all():
     assert {"itae_x", "max_error_z"} <= set(cols)
     assert not any(c.startswith(("level_", "ise_", "final_error_")) for c in cols)
     assert {"level_k1", "ise_x", "final_error_z"} <= set(s.result.runs.columns)
+
+
+def test_closing_the_session_stops_its_comparison_too():
+    app = TuneApp(state=TuneState(problem="quadrotor", budget=3000,
+                                  compare_methods=["sequd", "ga", "de"]))
+    assert app.state.compare()
+    time.sleep(0.5)
+    app.close()  # what the server calls when the browser session ends
+    app.state._compare_thread.join(timeout=60)
+    assert not app.state._compare_thread.is_alive()
+    app.state.poll_comparison()
+    assert not app.state.comparing
+    # Stopped early: at most the method in flight ran, and it kept fewer than its budget.
+    done = app.state.comparison
+    assert len(done) <= 1 and all(len(r.runs) < 3000 for r in done.values())

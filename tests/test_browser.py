@@ -176,6 +176,7 @@ def test_widgets_answer_during_a_run_in_this_and_another_session(page, server):
         assert running.startswith("running") and done < total, running  # answered mid-run
         set_number(pg, "Horizon (s)", 50 if pg is page else 20)
     page.get_by_role("button", name="Cancel").click()
+    page.locator(".udviz-status", has_text="cancel").wait_for(timeout=10_000)
     wait_status(page, "cancelled")
     other.close()
 

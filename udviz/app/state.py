@@ -172,10 +172,12 @@ class TuneState(param.Parameterized):
         return True
 
     def cancel(self) -> None:
-        """Ask the running search to stop (it keeps the runs done)."""
+        """Ask the running search, and a running comparison, to stop (runs done are kept)."""
         if self.running:
             self._run.cancel()
             self.message = "cancelling..."
+        if self.comparing:
+            self._compare_cancel.set()
 
     def poll(self) -> None:
         """Pull progress and new rows from the background run (call it periodically)."""

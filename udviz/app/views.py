@@ -126,7 +126,9 @@ def best_so_far(results: dict) -> hv.Overlay:
     """Best cost after each run, one curve per method (a log scale)."""
     curves = []
     for name, r in results.items():
-        y = r.best_so_far()
+        if not len(r.runs):  # cancelled before its first run
+            continue
+        y = np.asarray(r.best_so_far(), dtype=float)
         ok = np.isfinite(y) & (y > 0)
         x = np.arange(1, len(y) + 1)
         curves.append(hv.Curve((x[ok], y[ok]), "runs", "best cost", label=name))

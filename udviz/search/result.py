@@ -61,8 +61,9 @@ class SearchResult:
 
     def best_so_far(self) -> np.ndarray:
         """Best cost after each run (feasible runs only; inf until one is found)."""
-        cost = np.where(self.runs["feasible"].to_numpy(), self.runs["cost"].to_numpy(), np.inf)
-        return np.minimum.accumulate(cost) if len(cost) else cost
+        cost = np.where(self.runs["feasible"].to_numpy(dtype=bool),
+                        self.runs["cost"].to_numpy(dtype=float), np.inf)
+        return np.minimum.accumulate(cost) if len(cost) else cost.astype(float)
 
     def to_frame(self) -> pd.DataFrame:
         """A copy of :attr:`runs`."""
