@@ -120,49 +120,48 @@ def test_one_replay_per_server_the_new_one_replaces_the_old(heli, quad, server):
         quad.close()
 
 
-def test_a_taken_port_moves_the_viewer_to_another_and_the_url_says_which(monkeypatch):
+@pytest.fixture
+def taken_port(monkeypatch):
+    """A port some other program holds, made the viewer's first choice."""
     stop_server()
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
-        taken = sock.getsockname()[1]
-        monkeypatch.setattr(viz_server, "DEFAULT_PORT", taken)
-        try:
-            port = get_server().get_port()
-            assert port != taken
-            assert viewer_url() == f"http://127.0.0.1:{port}/"
-            assert get_server() is get_server()  # one per process
-        finally:
-            stop_server()
+        port = sock.getsockname()[1]
+        monkeypatch.setattr(viz_server, "DEFAULT_PORT", port)
+        yield port
+        stop_server()
+
+
+def test_a_taken_port_moves_the_viewer_to_another_and_the_url_says_which(taken_port):
+    port = get_server().get_port()
+    assert port != taken_port
+    assert viewer_url() == f"http://127.0.0.1:{port}/"
+    assert get_server() is get_server()  # one per process
+    stop_server()
     assert viewer_url() is None
 
 
-def test_the_dashboard_shows_the_port_the_viewer_really_has(monkeypatch):
+def test_the_dashboard_shows_the_port_the_viewer_really_has(taken_port):
     from udviz.app.dashboard import TuneApp
     from udviz.app.state import TuneState
 
-    stop_server()
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        taken = sock.getsockname()[1]
-        monkeypatch.setattr(viz_server, "DEFAULT_PORT", taken)
-        app = TuneApp(state=TuneState(n=31))
-        try:
-            assert not app.show_3d()  # nothing to show yet: a note, no viewer
-            assert "Run a search first" in app._viewer_note.object
-            app.run()
-            app.state.wait(120)
-            app._refresh()
-            assert app.show_3d()
-            port = get_server().get_port()
-            assert port != taken
-            assert f'src="http://127.0.0.1:{port}/"' in app._viewer.object
-            assert f"port {port}" in app._viewer_note.object
-            assert "(best)" in app._viewer_note.object
-            html = app._export_3d().read().decode()
-            assert html.startswith("<!doctype html>") and "__VISER_EMBED_DATA__" in html
-        finally:
-            app.close()
-            stop_server()
+    app = TuneApp(state=TuneState(n=31))
+    try:
+        assert not app.show_3d()  # nothing to show yet: a note, no viewer
+        assert "Run a search first" in app._viewer_note.object
+        app.run()
+        app.state.wait(120)
+        app._refresh()
+        assert app.show_3d()
+        port = get_server().get_port()
+        assert port != taken_port
+        assert f'src="http://127.0.0.1:{port}/"' in app._viewer.object
+        assert f"port {port}" in app._viewer_note.object
+        assert "(best)" in app._viewer_note.object
+        html = app._export_3d().read().decode()
+        assert html.startswith("<!doctype html>") and "__VISER_EMBED_DATA__" in html
+    finally:
+        app.close()
 
 
 def test_html_export_is_whole_and_validated(heli, tmp_path):

@@ -37,9 +37,9 @@ from udviz.plants import HelicopterParams, QuadrotorParams
 from udviz.sim import Trajectories
 from udviz.viz.server import quiet
 
-__all__ = ["COUNTERWEIGHT_ARM", "POST_HEIGHT", "Embedded", "Helicopter", "Machine", "Quadrotor", "Replay",
-           "compose", "machine_for", "quat_from_axis_angle", "quat_from_euler_zyx", "quat_mul",
-           "rotate"]
+__all__ = ["COUNTERWEIGHT_ARM", "POST_HEIGHT", "Embedded", "Helicopter", "Machine", "Quadrotor",
+           "Replay", "compose", "machine_for", "quat_from_axis_angle", "quat_from_euler_zyx",
+           "quat_mul", "rotate"]
 
 #: Height of the helicopter's pivot above the ground, m (a drawing choice).
 POST_HEIGHT = 0.5
