@@ -183,3 +183,10 @@ def test_bad_replays_are_refused(heli):
         Replay(np.zeros((1, 3, 2)))
     with pytest.raises(ValueError, match="outputs"):
         Helicopter().poses(np.zeros((3, 1)))
+
+
+def test_a_diverged_run_holds_its_last_pose_instead_of_jumping():
+    out = np.array([[0.1, 0.01], [0.2, 0.02], [np.nan, np.nan], [np.nan, np.nan]])
+    alpha = Helicopter().poses(out)["pivot"][1]
+    np.testing.assert_allclose(alpha[2], alpha[1])
+    np.testing.assert_allclose(alpha[3], alpha[1])

@@ -4,7 +4,10 @@ The layers, lowest first: :mod:`udviz.design` (uniform design tables and discrep
 :mod:`udviz.space` (gain ranges and levels) and :mod:`udviz.metrics` (performance
 indices), :mod:`udviz.plants`, :mod:`udviz.control` and :mod:`udviz.sim` (models, control
 laws, the batched simulator), :mod:`udviz.problems` (what a search evaluates) and
-:mod:`udviz.search` (UD search, sequential UD, baselines, background runs, reports).
+:mod:`udviz.search` (UD search, sequential UD, baselines, background runs, reports),
+then :mod:`udviz.viz` (3D replays with viser) and :mod:`udviz.paper` (the paper's published
+figures, as data). The dashboard (:mod:`udviz.app`) and the CLI (:mod:`udviz.cli`) sit on
+top and only call these.
 """
 
 from udviz.design import UniformDesign, uniform_design

@@ -24,7 +24,11 @@ _FIGURE_S = 1.0  # the figures and the table at most this often (seconds)
 
 
 class TuneApp(pn.viewable.Viewer):
-    """The dashboard: controls on the left, design / results / responses / export tabs."""
+    """The dashboard: the form on the left, the views in tabs on the right.
+
+    Tabs: design, results, responses, comparison, 3D and export (see the README's "The
+    dashboard").
+    """
 
     state = param.ClassSelector(class_=TuneState)
 

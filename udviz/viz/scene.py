@@ -158,7 +158,16 @@ def _columns(outputs: np.ndarray, names: Sequence[str], want: Sequence[str]) -> 
     missing = [w for w in want if w not in index]
     if missing:
         raise ValueError(f"trajectories lack the outputs {missing}; they have {list(names)}")
-    return [np.nan_to_num(outputs[:, index[w]]) for w in want]
+    return [_hold(outputs[:, index[w]]) for w in want]
+
+
+def _hold(x: np.ndarray) -> np.ndarray:
+    """A diverged run's outputs turn NaN: hold its last finite value (0 before any)."""
+    ok = np.isfinite(x)
+    if ok.all():
+        return x
+    last = np.maximum.accumulate(np.where(ok, np.arange(len(x)), -1))
+    return np.where(last >= 0, x[np.maximum(last, 0)], 0.0)
 
 
 @dataclass(frozen=True)
@@ -522,9 +531,10 @@ class Replay:
             rec.main, rec.ghost = chosen[0], (chosen[1] if len(chosen) > 1 else None)
             rec._draw(server.scene)
             serializer = server.get_scene_serializer()
-            for frame in range(len(self.times)):
+            steps = np.diff(self.times, append=self.times[-1] + 1.0 / self.fps)
+            for frame, step in enumerate(steps):  # played in simulated time
                 rec._apply(frame)
-                serializer.insert_sleep(1.0 / self.fps)
+                serializer.insert_sleep(float(step))
             html = serializer.as_html(dark_mode=dark_mode)
         finally:
             with quiet():
