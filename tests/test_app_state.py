@@ -126,6 +126,21 @@ def test_selecting_runs_in_a_figure_ticks_them_in_the_table_and_plots_them():
     assert sorted(app._table.selection) == [0, 1, 2]
 
 
+def test_twelve_gains_show_the_chosen_pair_of_the_design():
+    app = TuneApp(state=TuneState(problem="quadrotor", n=31))
+    assert all(w.visible for w in app._pair) and len(app._design_streams) == 1
+    def shown():
+        (dmap,) = app._design.object.values()
+        return [d.name for d in dmap[()].kdims]  # the element the view draws now
+
+    app._pair[0].value, app._pair[1].value = "k5", "k9"
+    assert shown() == ["k5", "k9"]
+    app._pair[1].value = "k5"  # the same gain twice: the next one is paired with it
+    assert shown() == ["k5", "k6"]
+    app.state.problem = "helicopter"  # six gains: the whole matrix again, no pair widgets
+    assert not any(w.visible for w in app._pair) and len(app._design_streams) == 15
+
+
 def test_range_widgets_follow_the_problem():
     app = TuneApp()
     assert len(app._ranges.objects) == 6

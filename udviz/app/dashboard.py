@@ -66,7 +66,13 @@ class TuneApp(pn.viewable.Viewer):
         self._design_title = pn.pane.Markdown("", css_classes=["udviz-design-title"])
         self._design = pn.pane.HoloViews(None, linked_axes=False)
         self._costs = pn.pane.HoloViews(None, linked_axes=False)
-        self._streams: list[hv.streams.Selection1D] = []
+        self._design_streams: list[hv.streams.Selection1D] = []
+        self._bar_streams: list[hv.streams.Selection1D] = []
+        # The pair of gains the design view shows when there are too many for a matrix.
+        self._pair = (pn.widgets.Select(name="x gain", width=140),
+                      pn.widgets.Select(name="y gain", width=140))
+        for w in self._pair:
+            w.param.watch(self._build_design, "value")
         self._table = pn.widgets.Tabulator(None, pagination="remote", page_size=15,
                                            header_filters=True, selectable="checkbox",
                                            show_index=False, disabled=True,
@@ -125,21 +131,27 @@ class TuneApp(pn.viewable.Viewer):
             rows.append(pn.Row(lo, hi))
         self._ranges.objects = rows
 
+    @property
+    def _streams(self) -> list[hv.streams.Selection1D]:
+        """The selection streams of the figures: the design's, then the bars'."""
+        return self._design_streams + self._bar_streams
+
     def _build_figures(self) -> None:
         """Design, cost and overshoot figures of the current problem, fed by the pipe."""
         gains = list(self.state.ranges)
-        # A compact matrix up to 6 gains (15 pairs); beyond that one larger pair.
-        pairs = views.design_pairs(gains) if len(gains) <= 6 else [tuple(gains[:2])]
-        size = 170 if len(pairs) > 1 else 420
-        self._streams = []
-        design = [self._dynamic(lambda data, p=p: views.design_points(data, p, size=size))
-                  for p in pairs]
-        self._design.object = hv.Layout(design).cols(5)
+        many = len(gains) > 6
+        self._setting_pair = True  # one build below, not one per widget change
+        for k, w in enumerate(self._pair):
+            w.param.update(options=gains, value=gains[k], visible=many)
+        self._setting_pair = False
+        self._build_design()
+        self._bar_streams = []
+        bars = self._bar_streams
         cost = self._dynamic(lambda data: views.run_bars(
-            data, title="Cost per run (best in red)")) * hv.DynamicMap(
+            data, title="Cost per run (best in red)"), bars) * hv.DynamicMap(
             lambda data: views.best_bar(data), streams=[self._pipe])
         overshoot = [self._dynamic(lambda data, c=f"overshoot_{o}": views.run_bars(
-            data, column=c, title=f"Overshoot {c[10:]} (%)", logy=False)) * hv.DynamicMap(
+            data, column=c, title=f"Overshoot {c[10:]} (%)", logy=False), bars) * hv.DynamicMap(
             lambda data, c=f"overshoot_{o}": views.best_bar(data, column=c, logy=False),
             streams=[self._pipe]) for o in self.state.step_outputs()]
         # One pane and one layout for the bars: they share the run axis. (Two panes of
@@ -149,13 +161,34 @@ class TuneApp(pn.viewable.Viewer):
         self._shown = None
         self._pipe.send(None)
 
-    def _dynamic(self, figure) -> hv.DynamicMap:
-        """A DynamicMap of ``figure(runs)`` whose tap / box selection ticks runs in the table."""
+    def _build_design(self, *_) -> None:
+        """The design's scatter matrix: every pair up to 6 gains, else the chosen pair."""
+        if getattr(self, "_setting_pair", False):
+            return
+        gains = list(self.state.ranges)
+        if len(gains) <= 6:
+            pairs = views.design_pairs(gains)
+        else:
+            x, y = (w.value for w in self._pair)
+            if y == x:  # a gain against itself says nothing: take the next one
+                y = gains[(gains.index(x) + 1) % len(gains)]
+            pairs = [(x, y)]
+        size = 170 if len(pairs) > 1 else 420
+        self._design_streams = []
+        self._design.object = hv.Layout([
+            self._dynamic(lambda data, p=p: views.design_points(data, p, size=size),
+                          self._design_streams) for p in pairs]).cols(5)
+
+    def _dynamic(self, figure, streams: list) -> hv.DynamicMap:
+        """A DynamicMap of ``figure(runs)`` whose tap / box selection ticks runs in the table.
+
+        Its selection stream is appended to ``streams``.
+        """
         dmap = hv.DynamicMap(figure, streams=[self._pipe])
         stream = hv.streams.Selection1D(source=dmap)
         stream.add_subscriber(lambda index, d=dmap: self.select_runs(
             d.last.dframe()["run"].iloc[list(index)].tolist() if d.last is not None else []))
-        self._streams.append(stream)
+        streams.append(stream)
         return dmap
 
     def _set_range(self, name: str, lo, hi) -> None:
@@ -331,7 +364,8 @@ class TuneApp(pn.viewable.Viewer):
             width=300)
         results = pn.Column(self._costs, self._caption, self._table,
                             sizing_mode="stretch_width")
-        tabs = pn.Tabs(("Design", pn.Column(self._design_title, self._design)),
+        tabs = pn.Tabs(("Design", pn.Column(self._design_title, pn.Row(*self._pair),
+                                            self._design)),
                        ("Results", results),
                        ("Responses", self._responses),
                        ("Comparison", pn.Column(
