@@ -200,3 +200,62 @@ def test_closing_the_session_stops_its_comparison_too():
     # Stopped early: at most the method in flight ran, and it kept fewer than its budget.
     done = app.state.comparison
     assert len(done) <= 1 and all(len(r.runs) < 3000 for r in done.values())
+
+
+def _ran(app):
+    app.run()
+    app.state.wait(120)
+    app._refresh()
+
+
+def test_a_new_run_after_ticking_rows_starts_and_clears_the_ticks():
+    app = TuneApp(state=TuneState(n=31))
+    _ran(app)
+    app.select_runs([2, 3])
+    assert len(app._table.selection) == 2
+    app.run()
+    assert app.state.status == "running"  # it started (it used to fail on the old ticks)
+    app.state.wait(120)
+    app._refresh()
+    assert app.state.status == "done" and len(app._table.value) == 31
+    assert app._table.selection == []
+    app.select_runs([])  # a tap beside every point clears the ticks
+    assert app._table.selection == []
+
+
+def test_switching_problem_drops_the_old_search_and_the_page_keeps_working():
+    app = TuneApp(state=TuneState(n=31, budget=30, compare_methods=["random"]))
+    _ran(app)
+    app.state.problem = "quadrotor"
+    assert app.state.result is None and app.state.runs is None
+    assert app.state.status == "ready"
+    app.state.budget = 60
+    app.compare()  # was refused forever once a half-started comparison stuck
+    assert app.state.comparing
+    app.state._compare_thread.join(60)
+    app.state.poll_comparison()
+    assert not app.state.comparing and len(app.state.comparison["random"].runs) == 60
+
+
+def test_switching_problem_mid_run_cancels_it_and_ignores_its_rows():
+    s = TuneState(problem="quadrotor", method="sequd", budget=3000)
+    assert s.run()
+    time.sleep(0.3)
+    old = s._run
+    s.problem = "helicopter"
+    old.wait(60)
+    s.poll()
+    assert old.status == "cancelled" and s.runs is None and s.status == "ready"
+
+
+def test_a_new_search_retires_the_3d_replay_of_the_last_one(monkeypatch):
+    app = TuneApp(state=TuneState(n=31))
+    _ran(app)
+    shown = []
+    monkeypatch.setattr(TuneApp, "show_3d", lambda self: shown.append(self.state.result))
+    app._replay, app._export3d.disabled = object(), False  # as after a replay was shown
+    app._tab = "3D"
+    app.state.n = 41
+    _ran(app)
+    assert app._replay is None and app._export3d.disabled  # the old replay is gone
+    assert shown and shown[-1] is app.state.result  # and the open 3D tab shows the new one

@@ -90,3 +90,53 @@ def test_ctrl_c_stops_and_keeps_the_partial_report(tmp_path):
     report = read_report(path)
     assert report.info["cancelled"] is True
     assert 256 <= len(report.runs) < 1001
+
+
+def _embedded_runs(html):
+    """The recording inside a standalone replay, decoded far enough to see it is there."""
+    import base64
+
+    data = html.split('window.__VISER_EMBED_DATA__="')[1].split('"')[0]
+    return len(base64.b64decode(data))
+
+
+def test_scene_writes_the_replay_of_the_given_gains(tmp_path, capsys):
+    path = tmp_path / "heli.html"
+    assert main(["scene", "helicopter", "--html", str(path), "--horizon", "4",
+                 "--gains", "55.8,37.8,22.5,38.8,14.4,0"]) == 0
+    out = capsys.readouterr().out
+    assert "given gains: k_ele_p=55.8" in out and str(path) in out
+    html = path.read_text()
+    assert html.startswith("<!doctype html>") and _embedded_runs(html) > 1000
+
+
+def test_scene_without_gains_replays_the_best_of_a_ud_search(tmp_path, capsys):
+    path = tmp_path / "quad.html"
+    assert main(["scene", "quadrotor", "--html", str(path), "--n", "31",
+                 "--horizon", "5"]) == 0
+    out = capsys.readouterr().out
+    from udviz import quadrotor_backstepping
+
+    best = ud_search(quadrotor_backstepping(horizon=5.0), 31).best
+    assert f"run {int(best['run'])}," in out and path.exists()
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--gains", "1,2,3"], "--gains needs 6 numbers"),
+    (["--gains", "1,2,x,4,5,6"], "--gains must be 6 comma-separated numbers"),
+    (["--gains=nan,1,1,1,1,1"], "--gains must be finite"),
+    (["--n", "3"], "--n 3 is too small for 6 gains"),
+    (["--fps", "0"], "--fps must be in (0, 120], got 0"),
+    (["--fps", "1000"], "--fps must be in (0, 120], got 1000"),
+])
+def test_scene_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, args, message):
+    path = tmp_path / "x.html"
+    assert main(["scene", "helicopter", "--html", str(path), "--horizon", "2", *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_scene_refuses_a_missing_folder(tmp_path, capsys):
+    assert main(["scene", "helicopter", "--html", str(tmp_path / "no" / "x.html")]) == 2
+    assert "does not exist" in capsys.readouterr().err

@@ -16,13 +16,13 @@ HELI_GAINS = [[55.8, 37.8, 22.5, 38.8, 14.4, 0.0], [30.0, 20.0, 10.0, 30.0, 10.0
 QUAD_GAINS = [[24.0, 12.8, 20.8, 17.6, 7, 24.0, 7, 7, 7, 7, 7, 7]]
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def heli():
     traj = helicopter_pid().simulate(np.array(HELI_GAINS))
     return Replay(traj, ["case 1", "other"])
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def quad():
     return Replay(quadrotor_backstepping().simulate(np.array(QUAD_GAINS)))
 
@@ -112,10 +112,12 @@ def test_viewer_handles_carry_the_poses_of_the_chosen_frame(heli, server):
 
 def test_one_replay_per_server_the_new_one_replaces_the_old(heli, quad, server):
     heli.show(server)
+    thread = heli._thread
     quad.show(server)
+    assert not thread.is_alive()  # the old replay's playback thread has ended
     try:
-        assert heli.server is None and heli._thread is None  # stopped, off the server
-        assert quad.server is server
+        assert heli.server is None and heli._stop.is_set()  # stopped, off the server
+        assert quad.server is server and quad._thread.is_alive()
     finally:
         quad.close()
 
@@ -170,6 +172,8 @@ def test_html_export_is_whole_and_validated(heli, tmp_path):
     assert path.read_text() == html and not list(tmp_path.glob("*.part"))
     with pytest.raises(ValueError, match="runs"):
         heli.to_html(runs=[0, 1, 0])
+    with pytest.raises(ValueError, match="different"):
+        heli.to_html(runs=[1, 1])
     with pytest.raises(ValueError, match="runs"):
         heli.to_html(runs=[5])
 
@@ -179,6 +183,8 @@ def test_bad_replays_are_refused(heli):
         Replay(heli.traj, ["only one"])
     with pytest.raises(ValueError, match="fps"):
         Replay(heli.traj, fps=0)
+    with pytest.raises(ValueError, match="at most 120"):
+        Replay(heli.traj, fps=500)
     with pytest.raises(TypeError, match="Trajectories"):
         Replay(np.zeros((1, 3, 2)))
     with pytest.raises(ValueError, match="outputs"):
@@ -190,3 +196,32 @@ def test_a_diverged_run_holds_its_last_pose_instead_of_jumping():
     alpha = Helicopter().poses(out)["pivot"][1]
     np.testing.assert_allclose(alpha[2], alpha[1])
     np.testing.assert_allclose(alpha[3], alpha[1])
+
+
+def test_playback_advances_at_the_chosen_speed_and_loops(heli, server):
+    import time
+
+    heli.show(server)
+    try:
+        heli._speed.value = "4x"
+        heli.toggle()
+        assert heli.playing and heli._play.label == "Pause"
+        t0, w0 = heli._time.value, time.monotonic()
+        time.sleep(1.0)
+        t1, w1 = heli._time.value, time.monotonic()
+        assert 2.0 < (t1 - t0) / (w1 - w0) < 4.5  # about 4 s of simulation a second
+        heli.toggle()  # pause, then the viewer shows exactly the frame it stopped on
+        _, q = heli.poses(heli.main, heli.frame)["pivot"]
+        np.testing.assert_allclose(heli._handles["/main"]["pivot"].wxyz, q, atol=1e-12)
+        heli.toggle()
+        heli._time.value = heli.times[-1] - 0.05  # near the end: it wraps to the start
+        time.sleep(0.5)
+        assert heli._time.value < 2.5
+        heli.toggle()
+        paused = heli._time.value
+        time.sleep(0.3)
+        assert heli._time.value == paused and heli._play.label == "Play"
+    finally:
+        heli.close()
+    with pytest.raises(RuntimeError, match="show"):
+        heli.toggle()  # off the viewer: a clear error

@@ -49,7 +49,8 @@ def _parser() -> argparse.ArgumentParser:
     v = sub.add_parser("scene", help="write a standalone 3D replay (HTML) of a run")
     v.add_argument("problem", help=f"one of {', '.join(PROBLEMS)}")
     v.add_argument("--html", type=Path, required=True, help="the HTML file to write")
-    v.add_argument("--gains", help="comma-separated gains in the problem's order (default: "
+    v.add_argument("--gains", help="comma-separated gains in the problem's order, e.g. "
+                                   "--gains=-1,2,... when the first is negative (default: "
                                    "the best of a UD search with --n runs)")
     v.add_argument("--n", type=int, default=301, help="runs of that UD search (default 301)")
     v.add_argument("--horizon", type=float, help="simulated time, s")
@@ -205,6 +206,10 @@ def _scene(args: argparse.Namespace) -> int:
         raise UsageError(f"unknown problem {args.problem!r}; choose one of "
                          f"{', '.join(PROBLEMS)}")
     _check_writable(args.html, "--html")
+    from udviz.viz.scene import MAX_FPS
+
+    if not (math.isfinite(args.fps) and 0 < args.fps <= MAX_FPS):
+        raise UsageError(f"--fps must be in (0, {MAX_FPS:g}], got {args.fps:g}")
     options = {} if args.horizon is None else {"horizon": args.horizon}
     make = helicopter_pid if args.problem == "helicopter" else quadrotor_backstepping
     problem = make(**options)
@@ -218,6 +223,10 @@ def _scene(args: argparse.Namespace) -> int:
         if len(gains) != len(names):
             raise UsageError(f"--gains needs {len(names)} numbers ({', '.join(names)}), "
                              f"got {len(gains)}")
+        if not all(math.isfinite(g) for g in gains):
+            raise UsageError(f"--gains must be finite numbers, got {args.gains!r}")
+        # Given gains are replayed as they are, inside the default ranges or not.
+        problem = make(**options, strict=False)
         label = "given gains"
     else:
         if args.n < len(names) + 1:
@@ -255,6 +264,9 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, ValueError) as exc:
         print(f"udviz: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a file that could not be written after all (disk full, ...)
+        print(f"udviz: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("udviz: interrupted", file=sys.stderr)
         return 130

@@ -23,12 +23,12 @@ responses the times at which ``y`` first reaches 10 % and 90 % of the initial st
 from __future__ import annotations
 
 import math
-import threading
 from dataclasses import dataclass
 
 import numpy as np
 from numba import literally, njit, prange
 
+from udviz._parallel import PARALLEL_LOCK
 from udviz.control import (
     helicopter_outputs,
     helicopter_pid_closed_loop,
@@ -49,7 +49,7 @@ METRICS = ("ise", "iae", "itae", "itse", "peak_excess", "max_abs_error", "final_
 #: Settling band, as a fraction of the initial step.
 SETTLING_BAND = 0.02
 _CHUNK = 4096
-_KERNEL_LOCK = threading.Lock()
+_KERNEL_LOCK = PARALLEL_LOCK  # shared with udviz.design's parallel kernel
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

@@ -21,6 +21,7 @@ __all__ = ["TuneApp"]
 
 _POLL_MS = 300  # the status line and progress bar refresh this often while a search runs
 _FIGURE_S = 1.0  # the figures and the table at most this often (seconds)
+_TAB_NAMES = ("Design", "Results", "Responses", "Comparison", "3D", "Export")
 
 
 class TuneApp(pn.viewable.Viewer):
@@ -97,6 +98,7 @@ class TuneApp(pn.viewable.Viewer):
                                                  disabled=True, color="success")
         self._replay = None
         self._replay_of = None  # the result the 3D view shows
+        self._tab = _TAB_NAMES[0]  # the tab open in the browser
         self._compare_pick = pn.widgets.CheckBoxGroup.from_param(
             s.param.compare_methods, inline=True)
         self._compare = pn.widgets.Button(label="Compare at the budget", color="primary")
@@ -257,7 +259,10 @@ class TuneApp(pn.viewable.Viewer):
         if runs is None and self._shown is not None:  # a new search: clear the last one
             self._shown = None
             self._pipe.send(None)
+            self._table.selection = []  # before the rows they point at go
             self._table.value = None
+            self._replay = None
+            self._export3d.disabled = True
         # Throttled: while running, the figures and table follow at most once a second.
         if runs is not None and runs is not self._shown and (
                 not s.running or now - self._shown_at >= _FIGURE_S):
@@ -274,12 +279,15 @@ class TuneApp(pn.viewable.Viewer):
                                     "report (Export).")
             if s.result is not None and len(runs):
                 self._show_responses([int(s.result.runs["rank"].idxmin())])
+                if self._tab == "3D":  # the 3D tab is open: replay the new best run now
+                    self.show_3d()
 
     def select_runs(self, run_numbers: list[int]) -> None:
         """Select runs by number: they are ticked in the table and shown in the responses."""
         runs = self.state.runs
-        if runs is None or not run_numbers:
+        if runs is None:
             return
+        # An empty selection (a tap beside the points) clears the ticks.
         rows = np.flatnonzero(runs["run"].isin(run_numbers).to_numpy()).tolist()
         self._table.selection = rows
 
@@ -307,11 +315,11 @@ class TuneApp(pn.viewable.Viewer):
 
     def show_3d(self) -> bool:
         """Replay the best and the ticked runs in the 3D viewer; False (with a note) if not."""
-        rows = self._replay_rows()
-        if not rows:
-            self._viewer_note.object = "Run a search first: there is no run to replay."
-            return False
         try:
+            rows = self._replay_rows()
+            if not rows:
+                self._viewer_note.object = "Run a search first: there is no run to replay."
+                return False
             replay = self.state.replay(rows)
             port = replay.show()
         except Exception as exc:  # shown on the page, never a traceback
@@ -331,15 +339,20 @@ class TuneApp(pn.viewable.Viewer):
         return True
 
     def _on_tab(self, event) -> None:
-        if event.obj._names[event.new] == "3D" and self.state.result is not None and \
+        self._tab = _TAB_NAMES[event.new]
+        if self._tab == "3D" and self.state.result is not None and \
                 self.state.result is not self._replay_of:
             self.show_3d()
 
     def _export_3d(self) -> io.BytesIO:
         """The standalone HTML replay of what the viewer shows (the first two runs)."""
-        replay = self._replay if self._replay is not None else self.state.replay(
-            self._replay_rows())
-        return io.BytesIO(replay.to_html().encode("utf-8"))
+        try:
+            replay = self._replay if self._replay is not None else self.state.replay(
+                self._replay_rows())
+            return io.BytesIO(replay.to_html().encode("utf-8"))
+        except Exception as exc:  # a note on the page, an empty download, no traceback
+            self._viewer_note.object = f"Export 3D failed: {type(exc).__name__}: {exc}"
+            return io.BytesIO(b"")
 
     def close(self) -> None:
         """The session ended: cancel its search and stop its replay."""
@@ -364,18 +377,18 @@ class TuneApp(pn.viewable.Viewer):
             width=300)
         results = pn.Column(self._costs, self._caption, self._table,
                             sizing_mode="stretch_width")
-        tabs = pn.Tabs(("Design", pn.Column(self._design_title, pn.Row(*self._pair),
-                                            self._design)),
-                       ("Results", results),
-                       ("Responses", self._responses),
-                       ("Comparison", pn.Column(
-                           "Every method on the same problem and budget (UD with n = budget):",
-                           self._compare_pick, self._compare, self._compare_table,
-                           self._compare_plot)),
-                       ("3D", pn.Column(pn.Row(self._show3d, self._export3d),
-                                        self._viewer_note, self._viewer,
-                                        sizing_mode="stretch_width")),
-                       ("Export", pn.Column(self._download)), dynamic=True)
+        views_ = [
+            pn.Column(self._design_title, pn.Row(*self._pair), self._design),
+            results,
+            self._responses,
+            pn.Column("Every method on the same problem and budget (UD with n = budget):",
+                      self._compare_pick, self._compare, self._compare_table,
+                      self._compare_plot),
+            pn.Column(pn.Row(self._show3d, self._export3d), self._viewer_note, self._viewer,
+                      sizing_mode="stretch_width"),
+            pn.Column(self._download),
+        ]
+        tabs = pn.Tabs(*zip(_TAB_NAMES, views_, strict=True), dynamic=True)
         tabs.param.watch(self._on_tab, "active")
         return pn.Row(controls, tabs, sizing_mode="stretch_width")
 

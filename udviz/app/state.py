@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -18,6 +18,9 @@ import param
 from udviz.design.tables import stored_sizes
 from udviz.problems import INDICES, Problem, helicopter_pid, quadrotor_backstepping
 from udviz.search import METHODS, SearchResult, SearchRun, parse_constraint, start
+
+if TYPE_CHECKING:
+    from udviz.viz import Replay
 
 __all__ = ["PROBLEMS", "TuneState"]
 
@@ -70,6 +73,13 @@ class TuneState(param.Parameterized):
 
     @param.depends("problem", watch=True)
     def _reset_ranges(self) -> None:
+        # A new problem: the last search (and one still running) belongs to the old one.
+        if self.running:
+            self._run.cancel()
+        if self._run is not None or self.runs is not None:
+            self._run = None
+            self.param.update(result=None, runs=None, status="ready",
+                              progress=(0, 0, math.inf), message="")
         space = PROBLEMS[self.problem]().space
         self.ranges = {f.name: [f.low, f.high] for f in space.factors}
         self.horizon = _DEFAULT_HORIZON[self.problem]
@@ -228,8 +238,8 @@ class TuneState(param.Parameterized):
         self._compare_cancel = threading.Event()
         self._compare_results: dict[str, SearchResult] = {}
         self.comparison = {}
-        self.comparing = True
-        self.message = f"comparing {', '.join(methods)} at a budget of {budget} runs"
+        self._compare_done = False
+        self._compare_error: BaseException | None = None
 
         def work() -> None:
             try:
@@ -245,10 +255,10 @@ class TuneState(param.Parameterized):
             finally:
                 self._compare_done = True
 
-        self._compare_done = False
-        self._compare_error: BaseException | None = None
         self._compare_thread = threading.Thread(target=work, daemon=True)
         self._compare_thread.start()
+        self.comparing = True
+        self.message = f"comparing {', '.join(methods)} at a budget of {budget} runs"
         return True
 
     def poll_comparison(self) -> None:
@@ -274,7 +284,7 @@ class TuneState(param.Parameterized):
                 for m, r in self.comparison.items() if len(r.runs)]
         return pd.DataFrame(rows, columns=["method", "best cost", "runs", "seconds"])
 
-    def replay(self, rows: list[int]) -> Any:
+    def replay(self, rows: list[int]) -> Replay:
         """A 3D :class:`~udviz.viz.Replay` of the given 0-based rows of :attr:`runs`."""
         from udviz.viz import Replay
 
@@ -302,5 +312,6 @@ class TuneState(param.Parameterized):
         """Trajectories of the given 0-based rows of :attr:`runs` (for the response view)."""
         if self.runs is None or not rows:
             return None
-        K = self.runs.iloc[rows][list(self.ranges)].to_numpy()
+        # The gains of the problem that made the runs (the form may have moved on).
+        K = self.runs.iloc[rows][list(self._problem.space.names)].to_numpy()
         return self._problem.simulate(K)

@@ -28,6 +28,7 @@ from itertools import combinations
 
 import numpy as np
 
+from udviz._parallel import PARALLEL_LOCK
 from udviz._validation import check_int
 from udviz.design._kernels import glp_cd2_squared_many, level_kernels
 
@@ -199,7 +200,8 @@ def best_glp(n: int, s: int, *, leave_one_out: bool = False) -> tuple[np.ndarray
             H = _sampled_subsets(modulus, s, n)
             search = "sampled"
     f, C = level_kernels(n)
-    values = glp_cd2_squared_many(np.ascontiguousarray(H), modulus, n, f, C)
+    with PARALLEL_LOCK:
+        values = glp_cd2_squared_many(np.ascontiguousarray(H), modulus, n, f, C)
     best = int(np.argmin(values))
     h = H[best].copy()
     return glp_table(n, h, leave_one_out=leave_one_out), h, float(values[best]), search

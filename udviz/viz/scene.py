@@ -29,6 +29,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -36,6 +37,9 @@ from udviz._validation import check_int, check_real
 from udviz.plants import HelicopterParams, QuadrotorParams
 from udviz.sim import Trajectories
 from udviz.viz.server import quiet
+
+if TYPE_CHECKING:
+    import viser
 
 __all__ = ["COUNTERWEIGHT_ARM", "POST_HEIGHT", "Embedded", "Helicopter", "Machine", "Quadrotor",
            "Replay", "compose", "machine_for", "quat_from_axis_angle", "quat_from_euler_zyx",
@@ -45,6 +49,11 @@ __all__ = ["COUNTERWEIGHT_ARM", "POST_HEIGHT", "Embedded", "Helicopter", "Machin
 POST_HEIGHT = 0.5
 #: Distance from the pivot to the counterweight, m (the Quanser rig's; a drawing choice).
 COUNTERWEIGHT_ARM = 0.47
+
+#: Highest playback rate, frames per second.
+MAX_FPS = 120.0
+# Showing and closing replays on the shared server, one session at a time.
+_SHOW_LOCK = threading.RLock()
 
 _GREY = (90, 90, 90)
 _DARK = (40, 40, 40)
@@ -59,9 +68,18 @@ _FLOWN = (214, 39, 40)
 
 
 def quat_from_axis_angle(axis: Sequence[float], angle: np.ndarray | float) -> np.ndarray:
-    """Unit quaternions ``(w, x, y, z)`` of rotations by ``angle`` (rad) about ``axis``.
+    """Unit quaternions ``(w, x, y, z)`` of rotations by ``angle`` about ``axis``.
 
-    ``angle`` may be an array; the result has shape ``angle.shape + (4,)``.
+    Parameters
+    ----------
+    axis : sequence of 3 floats
+        The rotation axis (any length but zero).
+    angle : float or numpy.ndarray
+        Angles, rad.
+
+    Returns
+    -------
+    numpy.ndarray, shape ``angle.shape + (4,)``
     """
     a = np.asarray(axis, dtype=float)
     a = a / np.linalg.norm(a)
@@ -70,7 +88,17 @@ def quat_from_axis_angle(axis: Sequence[float], angle: np.ndarray | float) -> np
 
 
 def quat_mul(q: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Hamilton product ``q r`` (broadcast over leading axes)."""
+    """Hamilton product ``q r`` of quaternions ``(w, x, y, z)``.
+
+    Parameters
+    ----------
+    q, r : numpy.ndarray, shape (..., 4)
+        Broadcast over the leading axes.
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., 4)
+    """
     w1, x1, y1, z1 = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
     w2, x2, y2, z2 = np.moveaxis(np.asarray(r, dtype=float), -1, 0)
     return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
@@ -80,7 +108,18 @@ def quat_mul(q: np.ndarray, r: np.ndarray) -> np.ndarray:
 
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """The vector(s) ``v`` rotated by the unit quaternion(s) ``q``."""
+    """The vector(s) ``v`` rotated by the unit quaternion(s) ``q``.
+
+    Parameters
+    ----------
+    q : numpy.ndarray, shape (..., 4)
+        Unit quaternions ``(w, x, y, z)``.
+    v : numpy.ndarray, shape (..., 3)
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., 3)
+    """
     q = np.asarray(q, dtype=float)
     v = np.asarray(v, dtype=float)
     u, w = q[..., 1:], q[..., :1]
@@ -89,7 +128,18 @@ def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def quat_from_euler_zyx(phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> np.ndarray:
-    """Quaternions of ``Rz(psi) Ry(theta) Rx(phi)`` (roll, pitch, yaw in rad)."""
+    """Quaternions of ``Rz(psi) Ry(theta) Rx(phi)``.
+
+    Parameters
+    ----------
+    phi, theta, psi : float or numpy.ndarray
+        Roll, pitch and yaw, rad (broadcast together).
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., 4)
+        ``(w, x, y, z)``.
+    """
     return quat_mul(quat_mul(quat_from_axis_angle((0, 0, 1), psi),
                              quat_from_axis_angle((0, 1, 0), theta)),
                     quat_from_axis_angle((1, 0, 0), phi))
@@ -99,6 +149,15 @@ def compose(*poses: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarr
     """World pose of a chain of ``(position, wxyz)`` poses, each relative to the one before.
 
     ``compose(parent, child)`` is where viser draws a node named ``parent/child``.
+
+    Parameters
+    ----------
+    *poses : tuple of (array_like, array_like)
+        Positions (3,) and unit quaternions ``(w, x, y, z)``, outermost first.
+
+    Returns
+    -------
+    position, wxyz : numpy.ndarray
     """
     pos, q = (np.asarray(a, dtype=float) for a in poses[0])
     for p, r in poses[1:]:
@@ -116,7 +175,7 @@ class Machine:
 
     outputs: tuple[str, ...] = ()
 
-    def build(self, scene, root: str, *, color: tuple[int, int, int] = _BODY,
+    def build(self, scene: viser.SceneApi, root: str, *, color: tuple[int, int, int] = _BODY,
               opacity: float | None = None) -> dict:
         """Add the machine's primitives under ``root``; returns the moving nodes' handles."""
         raise NotImplementedError
@@ -137,11 +196,11 @@ class Machine:
         """
         raise NotImplementedError
 
-    def paths(self, scene, root: str, traj: Trajectories, run: int,
+    def paths(self, scene: viser.SceneApi, root: str, traj: Trajectories, run: int,
               color: tuple[int, int, int]) -> None:
         """Draw the path a run took, under ``root`` (nothing by default)."""
 
-    def reference(self, scene, traj: Trajectories) -> None:
+    def reference(self, scene: viser.SceneApi, traj: Trajectories) -> None:
         """Draw what the runs track (nothing by default)."""
 
     def camera(self, traj: Trajectories) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -177,7 +236,7 @@ class Helicopter(Machine):
     params: HelicopterParams = field(default_factory=HelicopterParams)
     outputs: tuple[str, ...] = ("ele", "pit")
 
-    def build(self, scene, root: str, *, color: tuple[int, int, int] = _BODY,
+    def build(self, scene: viser.SceneApi, root: str, *, color: tuple[int, int, int] = _BODY,
               opacity: float | None = None) -> dict:
         """Base, post, arm with counterweight, and the pitching body with its two rotors."""
         p = self.params
@@ -226,7 +285,7 @@ class Quadrotor(Machine):
     params: QuadrotorParams = field(default_factory=QuadrotorParams)
     outputs: tuple[str, ...] = ("phi", "theta", "psi", "x", "y", "z")
 
-    def build(self, scene, root: str, *, color: tuple[int, int, int] = _BODY,
+    def build(self, scene: viser.SceneApi, root: str, *, color: tuple[int, int, int] = _BODY,
               opacity: float | None = None) -> dict:
         """Body, two crossed arms and four rotors, all in the body frame."""
         arm = self.params.l
@@ -249,7 +308,7 @@ class Quadrotor(Machine):
                                             ("phi", "theta", "psi", "x", "y", "z"))
         return {"body": (np.stack([x, y, z], axis=1), quat_from_euler_zyx(phi, theta, psi))}
 
-    def paths(self, scene, root: str, traj: Trajectories, run: int,
+    def paths(self, scene: viser.SceneApi, root: str, traj: Trajectories, run: int,
               color: tuple[int, int, int]) -> None:
         """The path flown, under ``root``."""
         flown = _xyz(traj.outputs[run], traj.output_names)
@@ -258,7 +317,7 @@ class Quadrotor(Machine):
             scene.add_line_segments(f"{root}/flown", _segments(_thin(flown)), colors=color,
                                     thickness=0.01)
 
-    def reference(self, scene, traj: Trajectories) -> None:
+    def reference(self, scene: viser.SceneApi, traj: Trajectories) -> None:
         """The reference path, the climbing circle (the same for every run)."""
         ref = np.nan_to_num(_xyz(traj.references[0], traj.output_names))
         scene.add_line_segments("/reference", _segments(_thin(ref)), colors=_REF,
@@ -329,8 +388,9 @@ class Replay:
     machine : Machine, optional
         How to draw it; chosen from the output names by default.
     fps : float
-        Frames per second of playback and of the HTML recording (the simulation's samples
-        are subsampled to it).
+        Frames per second of playback and of the HTML recording, ``0 < fps <= 120``. Every
+        k-th sample is a frame, k = round(1 / (fps dt)) (at least 1), so the rate played is
+        1 / (k dt): 33.3 for fps = 30 at dt = 0.01 s, and at most one frame per sample.
     """
 
     def __init__(self, traj: Trajectories, labels: Sequence[str] | None = None, *,
@@ -347,6 +407,8 @@ class Replay:
             raise ValueError(f"labels must be {runs} distinct names, got {self.labels}")
         self.machine = machine if machine is not None else machine_for(traj)
         self.fps = check_real("fps", fps, positive=True)
+        if self.fps > MAX_FPS:
+            raise ValueError(f"fps must be at most {MAX_FPS:g}, got {fps!r}")
         dt = float(traj.t[1] - traj.t[0]) if len(traj.t) > 1 else 1.0
         self._stride = max(1, round(1.0 / (self.fps * dt)))
         self.frames = np.arange(0, len(traj.t), self._stride)
@@ -368,7 +430,7 @@ class Replay:
         """Pose of each moving node of ``run`` at ``frame``, relative to its parent."""
         return {name: (pos[frame], q[frame]) for name, (pos, q) in self._poses[run].items()}
 
-    def _build(self, scene, run: int, root: str, ghost: bool) -> None:
+    def _build(self, scene: viser.SceneApi, run: int, root: str, ghost: bool) -> None:
         self._roots[root] = scene.add_frame(root, show_axes=False)
         color = _GHOST if ghost else _BODY
         self._handles[root] = self.machine.build(scene, root, color=color,
@@ -381,7 +443,7 @@ class Replay:
             handle.remove()  # and everything under it
         self._handles.pop(root, None)
 
-    def _draw(self, scene) -> None:
+    def _draw(self, scene: viser.SceneApi) -> None:
         """The scene of the current main (and ghost) run at the current frame."""
         self.machine.reference(scene, self.traj)
         self._build(scene, self.main, "/main", ghost=False)
@@ -400,7 +462,7 @@ class Replay:
 
     # ------------------------------------------------------------------ live viewer
 
-    def show(self, server=None) -> int:
+    def show(self, server: viser.ViserServer | None = None) -> int:
         """Put the replay on a viser server (default :func:`udviz.viz.get_server`).
 
         Replaces what the server showed, adds playback controls to viser's panel (play /
@@ -408,8 +470,11 @@ class Replay:
         """
         from udviz.viz.server import get_server
 
+        with _SHOW_LOCK:
+            return self._show(server if server is not None else get_server())
+
+    def _show(self, server: viser.ViserServer) -> int:
         self.close()
-        server = server if server is not None else get_server()
         previous = getattr(server, "_udviz_replay", None)
         if previous is not None and previous is not self:
             previous.close()  # one replay per server: the new one replaces it
@@ -450,11 +515,15 @@ class Replay:
 
     def _seek(self, t: float) -> None:
         with self._lock:
-            self.frame = int(np.clip(np.searchsorted(self.times, t - 1e-9), 0,
-                                     len(self.times) - 1))
+            self.frame = int(np.argmin(np.abs(self.times - t)))  # the nearest frame
             self._apply(self.frame)
 
+    def _need_viewer(self) -> None:
+        if self.server is None:
+            raise RuntimeError("the replay is not on a viewer: call show() first")
+
     def _pick(self, label: str, ghost: bool) -> None:
+        self._need_viewer()
         with self._lock:
             root = "/ghost" if ghost else "/main"
             self._unbuild(root)
@@ -469,7 +538,8 @@ class Replay:
             self._info.content = self._caption()
 
     def toggle(self) -> None:
-        """Play or pause."""
+        """Play or pause (on the viewer :meth:`show` put it on)."""
+        self._need_viewer()
         self.playing = not self.playing
         self._play.label = "Pause" if self.playing else "Play"
 
@@ -485,10 +555,15 @@ class Replay:
 
     def close(self) -> None:
         """Stop playback and take the replay off its server (the server keeps running)."""
+        with _SHOW_LOCK:
+            self._close()
+
+    def _close(self) -> None:
         self._stop.set()
         if self._thread is not None:
-            self._thread.join(timeout=2)
-            self._thread = None
+            self._thread.join(timeout=5)
+            if not self._thread.is_alive():
+                self._thread = None
         if self.server is not None:
             if getattr(self.server, "_udviz_replay", None) is self:
                 self.server._udviz_replay = None
@@ -519,8 +594,8 @@ class Replay:
         chosen = list(runs) if runs is not None else list(range(min(2, len(self.labels))))
         for r in chosen:
             check_int("runs", r, minimum=0, maximum=len(self.labels) - 1)
-        if not 1 <= len(chosen) <= 2:
-            raise ValueError(f"runs must name one or two runs, got {chosen}")
+        if not 1 <= len(chosen) <= 2 or len(set(chosen)) != len(chosen):
+            raise ValueError(f"runs must name one or two different runs, got {chosen}")
         with quiet():
             server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
         try:
@@ -542,6 +617,9 @@ class Replay:
         if path is not None:
             path = Path(path)
             tmp = path.with_name(path.name + ".part")
-            tmp.write_text(html, encoding="utf-8")
-            tmp.replace(path)
+            try:
+                tmp.write_text(html, encoding="utf-8")
+                tmp.replace(path)
+            finally:
+                tmp.unlink(missing_ok=True)  # nothing half-written is left behind
         return html

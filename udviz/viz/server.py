@@ -11,8 +11,12 @@ import contextlib
 import io
 import threading
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 from udviz._validation import check_int
+
+if TYPE_CHECKING:
+    import viser
 
 __all__ = ["DEFAULT_PORT", "get_server", "quiet", "stop_server", "viewer_url"]
 
@@ -23,7 +27,7 @@ _lock = threading.Lock()
 _server = None
 
 
-def get_server(port: int | None = None, host: str = "127.0.0.1"):
+def get_server(port: int | None = None, host: str = "127.0.0.1") -> viser.ViserServer:
     """The process's :class:`viser.ViserServer`, started on first call.
 
     Parameters
@@ -34,6 +38,11 @@ def get_server(port: int | None = None, host: str = "127.0.0.1"):
         whatever they ask.
     host : str
         Where to bind; 127.0.0.1 unless you mean to serve other machines.
+
+    Returns
+    -------
+    viser.ViserServer
+        The running server; :func:`viewer_url` says where it is.
     """
     global _server
     port = check_int("port", DEFAULT_PORT if port is None else port, minimum=0,
