@@ -20,13 +20,14 @@ import time
 import numpy as np
 
 from udviz import helicopter_pid, quadrotor_backstepping
+from udviz.paper import HELICOPTER_RESULTS, QUADROTOR_GAINS
 from udviz.search import METHODS, start, ud_search
 
+_QUAD_FLIES = "paper gains, pairing of its commented text (phi 24/12.8, theta 20.8/17.6, ...)"
 PAPER = {
-    "helicopter": {"paper UD case 2 (n=601)": [58.1, 43.5, 18.35, 48.9, 15.3, 0.13],
-                   "paper UD case 1 (n=301)": [55.8, 37.8, 22.5, 38.8, 14.4, 0.0]},
-    "quadrotor": {"paper gains (commented-text pairing)":
-                  [24.0, 12.8, 20.8, 17.6, 7, 24.0, 7, 7, 7, 7, 7, 7]},
+    "helicopter": {f"paper {k}": HELICOPTER_RESULTS[k][0]
+                   for k in ("UD case 2 (n=601)", "UD case 1 (n=301)")},
+    "quadrotor": {"paper gains (commented-text pairing)": QUADROTOR_GAINS[_QUAD_FLIES]},
 }
 ORDER = ["ud", "sequd", "ga", "de", "random", "lhs", "sobol"]
 
