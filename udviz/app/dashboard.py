@@ -70,8 +70,8 @@ class TuneApp(pn.viewable.Viewer):
         self._design_streams: list[hv.streams.Selection1D] = []
         self._bar_streams: list[hv.streams.Selection1D] = []
         # The pair of gains the design view shows when there are too many for a matrix.
-        self._pair = (pn.widgets.Select(name="x gain", width=140),
-                      pn.widgets.Select(name="y gain", width=140))
+        self._pair = (pn.widgets.Select(label="x gain", width=140),
+                      pn.widgets.Select(label="y gain", width=140))
         for w in self._pair:
             w.param.watch(self._build_design, "value")
         self._table = pn.widgets.Tabulator(None, pagination="remote", page_size=15,
