@@ -225,3 +225,25 @@ def test_playback_advances_at_the_chosen_speed_and_loops(heli, server):
         heli.close()
     with pytest.raises(RuntimeError, match="show"):
         heli.toggle()  # off the viewer: a clear error
+
+
+def test_a_modified_plant_is_drawn_to_its_own_scale():
+    from udviz.viz import machine_for_problem
+
+    p = HelicopterParams(La=0.9, Lh=0.25)
+    problem = helicopter_pid(params=p, horizon=5.0)
+    replay = Replay.from_problem(problem, HELI_GAINS[0])
+    assert replay.machine.params == p
+    ele = replay.traj.outputs[0, replay.frames, 0]
+    k = len(replay.frames) - 1
+    poses = replay.poses(0, k)
+    pos, _ = compose(poses["pivot"], poses["pivot/body"])
+    np.testing.assert_allclose(pos[2], POST_HEIGHT + 0.9 * np.sin(ele[k]), atol=1e-12)
+    quad = quadrotor_backstepping(params=QuadrotorParams(l=0.4), horizon=2.0)
+    assert machine_for_problem(quad).params.l == 0.4
+    from udviz import Factor, ParameterSpace
+    from udviz.problems import Problem
+
+    own = Problem.from_function(lambda k: k[0], ParameterSpace([Factor("a", 0, 1)]))
+    with pytest.raises(ValueError, match="no 3D model"):
+        machine_for_problem(own)

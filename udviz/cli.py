@@ -235,8 +235,9 @@ def _scene(args: argparse.Namespace) -> int:
         best = ud_search(problem, args.n).best
         gains = [float(best[g]) for g in names]
         label = f"best of UD n={args.n} (run {int(best['run'])}, cost {best['cost']:.4g})"
-    traj = problem.simulate(np.array([gains]))
-    Replay(traj, [label], fps=args.fps).to_html(args.html)
+    replay = Replay.from_problem(problem, np.array([gains]), [label], fps=args.fps)
+    traj = replay.traj
+    replay.to_html(args.html)
     print(f"{label}: " + ", ".join(f"{n}={g:g}" for n, g in zip(names, gains, strict=True)))
     print(f"3D replay written to {args.html}" + (" (the run diverged)"
                                                  if traj.diverged[0] else ""))

@@ -293,7 +293,8 @@ class TuneState(param.Parameterized):
         best = self.result.runs["rank"].idxmin() if self.result is not None else None
         labels = [f"run {int(self.runs.iloc[r]['run'])}" + (" (best)" if r == best else "")
                   for r in rows]
-        return Replay(self.simulate_runs(rows), labels)
+        K = self.runs.iloc[rows][list(self._problem.space.names)].to_numpy()
+        return Replay.from_problem(self._problem, K, labels)
 
     def table_columns(self, runs: pd.DataFrame) -> list[str]:
         """The columns the run table shows: run, rank, cost, gains and the key metrics.

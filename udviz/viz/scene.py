@@ -42,8 +42,8 @@ if TYPE_CHECKING:
     import viser
 
 __all__ = ["COUNTERWEIGHT_ARM", "POST_HEIGHT", "Embedded", "Helicopter", "Machine", "Quadrotor",
-           "Replay", "compose", "machine_for", "quat_from_axis_angle", "quat_from_euler_zyx",
-           "quat_mul", "rotate"]
+           "Replay", "compose", "machine_for", "machine_for_problem", "quat_from_axis_angle",
+           "quat_from_euler_zyx", "quat_mul", "rotate"]
 
 #: Height of the helicopter's pivot above the ground, m (a drawing choice).
 POST_HEIGHT = 0.5
@@ -363,6 +363,28 @@ def _thin(points: np.ndarray, most: int = 400) -> np.ndarray:
     return np.concatenate([points[::step], points[-1:]])
 
 
+def machine_for_problem(problem) -> Machine:
+    """The machine of one of udviz's problems, drawn with that problem's plant parameters.
+
+    Parameters
+    ----------
+    problem : udviz.problems.Problem
+        From :func:`~udviz.problems.helicopter_pid` or
+        :func:`~udviz.problems.quadrotor_backstepping` (their ``options["params"]``).
+
+    Returns
+    -------
+    Machine
+    """
+    params = problem.options.get("params")
+    if problem.name == "helicopter" and params is not None:
+        return Helicopter(params=HelicopterParams(**params))
+    if problem.name == "quadrotor" and params is not None:
+        return Quadrotor(params=QuadrotorParams(**params))
+    raise ValueError(f"no 3D model for the problem {problem.name!r}: udviz draws the "
+                     "helicopter and the quadrotor problems")
+
+
 def machine_for(traj: Trajectories) -> Machine:
     """The machine whose outputs the trajectories have (helicopter or quadrotor)."""
     names = set(traj.output_names)
@@ -423,6 +445,17 @@ class Replay:
         self.server = None
         self.main, self.ghost = 0, None
         self.frame = 0
+
+    @classmethod
+    def from_problem(cls, problem, K: np.ndarray, labels: Sequence[str] | None = None, *,
+                     fps: float = 25.0) -> Replay:
+        """Simulate the gain vectors ``K`` (runs x gains) of ``problem`` and replay them.
+
+        The machine is drawn with the problem's own plant parameters (its ``La``, ``Lh`` or
+        arm length), so a modified plant is still to scale.
+        """
+        machine = machine_for_problem(problem)
+        return cls(problem.simulate(np.atleast_2d(K)), labels, machine=machine, fps=fps)
 
     # ------------------------------------------------------------------ poses
 
