@@ -29,22 +29,17 @@ from udviz.problems import helicopter_pid, quadrotor_backstepping
 
 HP = HelicopterParams()
 
-# The paper's Tables 3-4 and its quadrotor gains.
-PAPER = HELICOPTER_RESULTS
-QUAD = QUADROTOR_GAINS
-
-
 def paper_table() -> None:
     p = helicopter_pid()
-    names = list(PAPER)
-    out = p.evaluate(np.array([PAPER[k][0] for k in names]))
+    names = list(HELICOPTER_RESULTS)
+    out = p.evaluate(np.array([HELICOPTER_RESULTS[k][0] for k in names]))
     print("Helicopter, the paper's own gains evaluated by udviz (20 s, RK4 0.01 s):\n")
     print("| gains | os ele % paper / udviz | os pit % paper / udviz | ITAE ele paper / "
           "udviz x100 | ITAE pit paper / udviz x100 | udviz cost | udviz rank |")
     print("|---|---|---|---|---|---|---|")
     ranks = out["cost"].rank().astype(int)
     for i, k in enumerate(names):
-        _, ose, osp, ie, ip = PAPER[k]
+        _, ose, osp, ie, ip = HELICOPTER_RESULTS[k]
         r = out.iloc[i]
         print(f"| {k} | {ose:.2f} / {r.overshoot_ele:.2f} | {osp:.2f} / {r.overshoot_pit:.2f} | "
               f"{ie:.2f} / {100 * r.itae_ele:.2f} | {ip:.2f} / {100 * r.itae_pit:.2f} | "
@@ -59,11 +54,11 @@ def paper_table() -> None:
     print("- Elevation overshoot: couples to pitch only through cos(beta) ~ 1 and depends on "
           "the integral gain's windup from rest at 0, which the paper does not describe.")
     q = quadrotor_backstepping()
-    qo = q.evaluate(np.array(list(QUAD.values())))
+    qo = q.evaluate(np.array(list(QUADROTOR_GAINS.values())))
     print("\nQuadrotor, the paper's gains (50 s, RK4 0.005 s):\n")
     print("| gains | diverged | cost (sum of six ITAE) | max |x err| m | max |z err| m |")
     print("|---|---|---|---|---|")
-    for i, k in enumerate(QUAD):
+    for i, k in enumerate(QUADROTOR_GAINS):
         r = qo.iloc[i]
         print(f"| {k} | {bool(r.diverged)} | {r.cost:.5g} | {r.max_error_x:.4g} | "
               f"{r.max_error_z:.4g} |")
@@ -119,7 +114,6 @@ FIRST_CALL = """
 import time, numpy as np
 t0 = time.perf_counter()
 from udviz import uniform_design
-from udviz.paper import HELICOPTER_RESULTS, QUADROTOR_GAINS
 from udviz.problems import helicopter_pid
 p = helicopter_pid()
 K = p.space.candidates(uniform_design(601, 6)).to_numpy()

@@ -49,7 +49,6 @@ METRICS = ("ise", "iae", "itae", "itse", "peak_excess", "max_abs_error", "final_
 #: Settling band, as a fraction of the initial step.
 SETTLING_BAND = 0.02
 _CHUNK = 4096
-_KERNEL_LOCK = PARALLEL_LOCK  # shared with udviz.design's parallel kernel
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -257,7 +256,7 @@ def simulate_metrics(kind: str, K: np.ndarray, params: np.ndarray, settings: np.
     diverged = np.zeros(runs, dtype=np.bool_)
     for a in range(0, runs, _CHUNK):  # chunks keep the working set bounded
         b = min(a + _CHUNK, runs)
-        with _KERNEL_LOCK:  # numba's parallel layers are not all safe for concurrent launches
+        with PARALLEL_LOCK:  # numba's parallel layers are not all safe for concurrent launches
             _run_batch(kid, K[a:b], params, settings, x0, dt, n_steps, bounds, nu, ny,
                        metrics[a:b], diverged[a:b])
     return metrics, diverged

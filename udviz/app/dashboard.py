@@ -70,6 +70,7 @@ class TuneApp(pn.viewable.Viewer):
         self._design_streams: list[hv.streams.Selection1D] = []
         self._bar_streams: list[hv.streams.Selection1D] = []
         # The pair of gains the design view shows when there are too many for a matrix.
+        self._setting_pair = False  # True while the problem's gains fill the pair selects
         self._pair = (pn.widgets.Select(label="x gain", width=140),
                       pn.widgets.Select(label="y gain", width=140))
         for w in self._pair:
@@ -165,7 +166,7 @@ class TuneApp(pn.viewable.Viewer):
 
     def _build_design(self, *_) -> None:
         """The design's scatter matrix: every pair up to 6 gains, else the chosen pair."""
-        if getattr(self, "_setting_pair", False):
+        if self._setting_pair:
             return
         gains = list(self.state.ranges)
         if len(gains) <= 6:

@@ -293,8 +293,7 @@ class TuneState(param.Parameterized):
         best = self.result.runs["rank"].idxmin() if self.result is not None else None
         labels = [f"run {int(self.runs.iloc[r]['run'])}" + (" (best)" if r == best else "")
                   for r in rows]
-        K = self.runs.iloc[rows][list(self._problem.space.names)].to_numpy()
-        return Replay.from_problem(self._problem, K, labels)
+        return Replay.from_problem(self._problem, self._gains(rows), labels)
 
     def table_columns(self, runs: pd.DataFrame) -> list[str]:
         """The columns the run table shows: run, rank, cost, gains and the key metrics.
@@ -313,6 +312,8 @@ class TuneState(param.Parameterized):
         """Trajectories of the given 0-based rows of :attr:`runs` (for the response view)."""
         if self.runs is None or not rows:
             return None
+        return self._problem.simulate(self._gains(rows))
+
+    def _gains(self, rows: list[int]) -> Any:
         # The gains of the problem that made the runs (the form may have moved on).
-        K = self.runs.iloc[rows][list(self._problem.space.names)].to_numpy()
-        return self._problem.simulate(K)
+        return self.runs.iloc[rows][list(self._problem.space.names)].to_numpy()

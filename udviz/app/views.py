@@ -11,8 +11,8 @@ import holoviews as hv
 import numpy as np
 import pandas as pd
 
-__all__ = ["best_bar", "best_so_far", "cost_bars", "design_matrix", "design_pairs",
-           "design_points", "overshoot_bars", "responses", "run_bars"]
+__all__ = ["best_bar", "best_so_far", "design_pairs", "design_points", "responses",
+           "run_bars"]
 
 _BEST = "#d62728"
 _RUN = "#1f77b4"
@@ -34,15 +34,6 @@ def design_points(runs: pd.DataFrame | None, pair: tuple[str, str], *,
 def design_pairs(gains: list[str], *, max_pairs: int = 15) -> list[tuple[str, str]]:
     """The pairs of gains a scatter matrix shows: every pair, at most ``max_pairs``."""
     return list(combinations(gains, 2))[:max_pairs]
-
-
-def design_matrix(runs: pd.DataFrame | None, gains: list[str], *, pair: tuple[str, str]
-                  | None = None, cd2: float | None = None, max_pairs: int = 15) -> hv.Layout:
-    """The design's gains as a scatter matrix (pairs of gains), titled with its CD2."""
-    title = "Design" + (f": CD2 = {cd2:.4g}" if cd2 is not None else "")
-    pairs = [pair] if pair else design_pairs(gains, max_pairs=max_pairs)
-    plots = [design_points(runs, p, size=420 if pair else 170) for p in pairs]
-    return hv.Layout(plots).opts(title=title).cols(5)
 
 
 def _bar_data(runs: pd.DataFrame | None, column: str, logy: bool) -> pd.DataFrame:
@@ -83,23 +74,6 @@ def best_bar(runs: pd.DataFrame | None, *, column: str = "cost",
     best = data.loc[[data[column].idxmin()]] if len(data) else data
     return hv.Rectangles(best, kdims=_rect_dims(column), vdims=["run", column]).opts(
         color=_BEST, line_alpha=0)
-
-
-def cost_bars(runs: pd.DataFrame | None, *, column: str = "cost",
-              title: str = "Cost per run", logy: bool = True) -> hv.Overlay:
-    """Cost of every run as bars, the best one marked in red; diverged runs are left out."""
-    return run_bars(runs, column=column, title=title + " (best in red)", logy=logy) * \
-        best_bar(runs, column=column, logy=logy)
-
-
-def overshoot_bars(runs: pd.DataFrame | None, outputs: list[str]) -> list[hv.Overlay]:
-    """Overshoot (%) per run, one figure for each output that has one."""
-    cols = [f"overshoot_{o}" for o in outputs if runs is not None and f"overshoot_{o}" in runs]
-    if not cols:
-        return [hv.Overlay([run_bars(None, column="overshoot", logy=False).opts(
-            title="Overshoot: defined for step responses only", height=120)])]
-    return [cost_bars(runs, column=c, title=f"Overshoot {c[10:]} (%)", logy=False)
-            for c in cols]
 
 
 def responses(traj, runs: list[int]) -> hv.Layout:

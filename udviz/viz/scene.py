@@ -24,6 +24,7 @@ Geometry. Z is up, lengths are metres and to scale where the model has them:
 
 from __future__ import annotations
 
+import copy
 import threading
 import time
 from collections.abc import Sequence
@@ -635,7 +636,10 @@ class Replay:
             position, look_at = self.machine.camera(self.traj)
             server.initial_camera.position = position
             server.initial_camera.look_at = look_at
-            rec = Replay(self.traj, self.labels, machine=self.machine, fps=self.fps)
+            # A shallow copy shares the computed poses; it gets its own handles on the
+            # recording server and leaves a live viewer of this replay alone.
+            rec = copy.copy(self)
+            rec._handles, rec._roots, rec.frame = {}, {}, 0
             rec.main, rec.ghost = chosen[0], (chosen[1] if len(chosen) > 1 else None)
             rec._draw(server.scene)
             serializer = server.get_scene_serializer()
