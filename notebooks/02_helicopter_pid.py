@@ -122,19 +122,7 @@ hv.Overlay([hv.Curve((np.arange(1, len(r.runs) + 1), r.best_so_far()), "runs", "
 ud601 = results["UD n=601"].best
 K2 = np.array([[ud601[g] for g in heli.space.names], HELICOPTER_RESULTS["UD case 2 (n=601)"][0]])
 traj = heli.simulate(K2)
-labels = ["udviz UD n=601 best", "paper UD case 2"]
-plots = []
-for j, name in enumerate(traj.output_names):
-    curves = [hv.Curve((traj.t, traj.references[0, :, j]), "t (s)", f"{name} (rad)",
-                       label="reference").opts(color="black", line_dash="dashed")]
-    curves += [hv.Curve((traj.t, traj.outputs[k, :, j]), "t (s)", f"{name} (rad)",
-                        label=labels[k]) for k in range(2)]
-    plots.append(hv.Overlay(curves).opts(width=450, height=260, title=name))
-for j, name in enumerate(traj.input_names):
-    plots.append(hv.Overlay([hv.Curve((traj.t, traj.inputs[k, :, j]), "t (s)", f"{name} (V)",
-                                      label=labels[k]) for k in range(2)]).opts(
-        width=450, height=220, title=f"input {name}"))
-hv.Layout(plots).cols(2)
+traj.plot(labels=["udviz UD n=601 best", "paper UD case 2"], width=450, height=240)
 
 # %% [markdown]
 # ## The CSV report

@@ -62,15 +62,11 @@ quad.evaluate(np.array(list(QUADROTOR_GAINS.values())))[["cost", "diverged", "it
 best = seq.best
 K = np.array([[best[g] for g in quad.space.names]])
 traj = quad.simulate(K)
-plots = []
-for j, name in enumerate(traj.output_names):
-    unit = "m" if name in ("x", "y", "z") else "rad"
-    plots.append(hv.Overlay([
-        hv.Curve((traj.t, traj.references[0, :, j]), "t (s)", f"{name} ({unit})",
-                 label="reference").opts(color="black", line_dash="dashed"),
-        hv.Curve((traj.t, traj.outputs[0, :, j]), "t (s)", f"{name} ({unit})",
-                 label="flown")]).opts(width=420, height=220, title=name))
-hv.Layout(plots).cols(3)
+traj.to_pandas(0).head(3)
+
+# %%
+# Outputs against references, with units; the four inputs come after them.
+traj.plot(labels=["flown"], width=420, height=220, cols=3)
 
 # %% [markdown]
 # The path in the horizontal plane:

@@ -59,7 +59,8 @@ space = ParameterSpace([Factor("kp", 0.0, 20.0, unit="V s/rad"),
 motor = Problem.from_rhs(motor_pid, [0.0, 0.0, 0.0], space,
                          outputs={"w": lambda t, X: X[:, 1]},
                          references={"w": lambda t: W_REF},
-                         horizon=3.0, dt=0.001, index="itae", name="dc motor")
+                         units={"w": "rad/s"}, horizon=3.0, dt=0.001, index="itae",
+                         name="dc motor")
 motor.evaluate([[5.0, 10.0, 0.05], [15.0, 40.0, 0.2]])
 
 # %% [markdown]
@@ -83,11 +84,8 @@ bars = hv.Bars(runs[["run", "cost"]], "run", "cost").opts(
 order = runs.sort_values("cost")
 K = order[list(space.names)].to_numpy()[[0, len(order) // 2, -1]]
 traj = motor.simulate(K)
-curves = [hv.Curve((traj.t, traj.references[0, :, 0]), "t (s)", "w (rad/s)",
-                   label="reference").opts(color="black", line_dash="dashed")]
-curves += [hv.Curve((traj.t, traj.outputs[k, :, 0]), "t (s)", "w (rad/s)", label=lab)
-           for k, lab in enumerate(["best", "median", "worst"])]
-(bars + hv.Overlay(curves).opts(width=700, height=300, title="Speed responses")).cols(1)
+speed = traj.plot(labels=["best", "median", "worst"], width=700, height=300)
+(bars + speed).cols(1)
 
 # %% [markdown]
 # ## The report

@@ -183,3 +183,120 @@ def test_on_the_fly_step_metrics_equal_metrics_on_the_samples():
                                    metrics.overshoot(tr.t, y, r)[ok], rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(out[f"itae_{name}"][ok],
                                    metrics.itae(tr.t, r - y)[ok], rtol=1e-9)
+
+
+def helicopter_as_user_rhs(params=None):
+    """The helicopter with PID written by hand as a numpy right-hand side (no udviz code)."""
+    from udviz.plants import HelicopterParams
+
+    p = params or HelicopterParams()
+
+    def rhs(t, X, K):
+        ele, dele, pit, dpit, ie, ip = X.T
+        u1 = K[:, 0] * (0.4 - ele) + K[:, 2] * ie - K[:, 1] * dele
+        u2 = K[:, 3] * (0.02 - pit) + K[:, 5] * ip - K[:, 4] * dpit
+        dd_ele = (p.Kf * p.La * np.cos(pit) * u1 - p.m * p.g * p.La * np.cos(ele)) / p.Je
+        dd_pit = p.Kf * p.Lh * u2 / p.Jp
+        return np.column_stack([dele, dd_ele, dpit, dd_pit, 0.4 - ele, 0.02 - pit])
+
+    return rhs
+
+
+def test_helicopter_as_a_user_rhs_gets_the_builtin_metrics():
+    builtin = helicopter_pid()
+    space = builtin.space
+    user = Problem.from_rhs(
+        helicopter_as_user_rhs(), np.zeros(6), space,
+        outputs={"ele": lambda t, X: X[:, 0], "pit": lambda t, X: X[:, 2]},
+        references={"ele": 0.4, "pit": 0.02}, horizon=20.0, dt=0.01,
+        weights={"ele": 1 / 0.4, "pit": 1 / 0.02}, bound=1e4)
+    K = np.array([CASE1, CASE2, *space.scale(np.random.default_rng(3).random((6, 6)))])
+    a, b = builtin.evaluate(K), user.evaluate(K)
+    assert list(a.columns) == list(b.columns)
+    for col in ("overshoot_ele", "rise_time_pit", "settling_time_ele", "settling_time_pit"):
+        assert col in b
+    # The built-in bounds each state apart (10 rad on angles), the user rhs all by one
+    # number: compare the runs that neither stopped.
+    ok = ~(a["diverged"] | b["diverged"]).to_numpy()
+    assert ok[:2].all() and ok.sum() >= 4
+    finite = a[ok].select_dtypes("number")
+    np.testing.assert_allclose(b[ok][finite.columns].to_numpy(), finite.to_numpy(),
+                               rtol=1e-9, atol=1e-12)
+
+
+def test_metric_columns_are_known_without_simulating():
+    for p in (helicopter_pid(), quadrotor_backstepping(horizon=0.05)):
+        out = p.evaluate((p.space.lows + p.space.highs) / 2)
+        assert list(out.columns) == ["cost", "diverged", *p.metrics]
+    h = helicopter_pid()
+    assert h.step_outputs == ["ele", "pit"]
+    assert [(o.name, o.unit) for o in h.outputs] == [("ele", "rad"), ("pit", "rad")]
+    assert [i.name for i in h.inputs] == ["u1", "u2"]
+    assert h.machine == "helicopter" and h.params.Jp == 0.045
+    assert (h.horizon, h.dt) == (20.0, 0.01)
+    q = quadrotor_backstepping()
+    assert q.step_outputs == [] and "overshoot" not in q.indices
+    assert "overshoot_x" not in q.metrics and "itae_z" in q.metrics
+    assert Problem.from_function(lambda k: 0.0, h.space).metrics is None
+
+
+def test_user_rhs_step_and_tracking_references():
+    space = ParameterSpace([Factor("k", 0.5, 20)])
+    common = {"outputs": {"y": lambda t, X: X[:, 0]}, "horizon": 5.0, "dt": 0.001}
+    rhs = lambda t, X, K: -X + K[:, :1] * (1 - X)  # noqa: E731
+    step = Problem.from_rhs(rhs, [0.0], space, references={"y": 1.0}, **common)
+    out = step.evaluate([[4.0]])
+    # First order, tau = 1/5, final value 0.8: 10-90 % of the final value is tau ln 9, and
+    # measured against the step to r = 1 the output reaches 0.9 of the step never.
+    assert math.isnan(out.loc[0, "rise_time_y"])
+    assert out.loc[0, "overshoot_y"] == 0.0
+    assert out.loc[0, "settling_time_y"] == math.inf  # 20 % off the reference at the end
+    tracking = Problem.from_rhs(rhs, [0.0], space, references={"y": lambda t: 1.0}, **common)
+    assert "overshoot_y" not in tracking.evaluate([[4.0]])
+    with pytest.raises(ValueError, match="step references"):
+        Problem.from_rhs(rhs, [0.0], space, references={"y": lambda t: 1.0},
+                         index="overshoot", **common)
+    with pytest.raises(ValueError, match=r"references\['y'\] must be a number"):
+        Problem.from_rhs(rhs, [0.0], space, references={"y": "1"}, **common)
+
+
+def test_registry_offers_the_builtins_and_refuses_bad_entries():
+    from udviz.problems import PROBLEMS, problem_spec, register_problem
+
+    assert list(PROBLEMS)[:2] == ["helicopter", "quadrotor"]
+    spec = problem_spec("quadrotor")
+    assert spec.space.names == [f"k{i}" for i in range(1, 13)]
+    assert (spec.horizon, spec.dt, spec.machine) == (50.0, 0.005, "quadrotor")
+    assert [o.name for o in spec.outputs] == ["phi", "theta", "psi", "x", "y", "z"]
+    with pytest.raises(ValueError, match="problem must be one of 'helicopter', 'quadrotor'"):
+        problem_spec("plane")
+    with pytest.raises(ValueError, match="registered already"):
+        register_problem("helicopter", helicopter_pid)
+    with pytest.raises(ValueError, match=r"missing \['ranges', 'horizon', 'index'"):
+        register_problem("bad", lambda strict=True: None)
+    with pytest.raises(TypeError):
+        PROBLEMS["x"] = spec
+
+
+def test_trajectories_are_a_response_object():
+    import holoviews as hv
+
+    p = helicopter_pid()
+    tr = p.simulate(np.array([CASE1, CASE2]))
+    df = tr.to_pandas()
+    assert list(df.columns[:2]) == ["run", "t"] and len(df) == 2 * len(tr.t)
+    np.testing.assert_array_equal(df.loc[df["run"] == 1, "pit"], tr.outputs[1, :, 1])
+    one = tr.to_pandas(1)
+    assert one.index.name == "t" and list(one.columns) == ["ele", "ele_ref", "pit",
+                                                           "pit_ref", "u1", "u2"]
+    assert tr.output_units == ("rad", "rad") and tr.input_units == ("V", "V")
+    layout = tr.plot(labels=["case 1", "case 2"])
+    assert isinstance(layout, hv.Layout) and len(layout) == 4  # 2 outputs, 2 inputs
+    ele = layout[0]
+    assert [c.label for c in ele] == ["reference", "case 1", "case 2"]
+    assert ele.get(0).vdims[0].label == "ele (rad)"
+    np.testing.assert_array_equal(ele.get(2).dimension_values(1), tr.outputs[1, :, 0])
+    with pytest.raises(ValueError, match="run must be an integer in"):
+        tr.to_pandas(2)
+    with pytest.raises(ValueError, match="one label per run"):
+        tr.plot([0], labels=["a", "b"])

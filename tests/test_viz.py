@@ -1,6 +1,8 @@
 """The 3D replays: poses against the simulated states, the viewer's server, the HTML export."""
 
 import socket
+import types
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -8,9 +10,20 @@ from scipy.spatial.transform import Rotation
 
 from udviz import helicopter_pid, quadrotor_backstepping
 from udviz.plants import HelicopterParams, QuadrotorParams
-from udviz.viz import Replay, get_server, stop_server, viewer_url
+from udviz.viz import (
+    MACHINES,
+    Machine,
+    Quadrotor,
+    Replay,
+    get_server,
+    machine_for_problem,
+    register_machine,
+    stop_server,
+    viewer_url,
+)
 from udviz.viz import server as viz_server
-from udviz.viz.scene import POST_HEIGHT, Helicopter, compose, quat_from_euler_zyx, rotate
+from udviz.viz.geometry import compose, quat_from_euler_zyx, rotate
+from udviz.viz.machines import POST_HEIGHT, Helicopter
 
 HELI_GAINS = [[55.8, 37.8, 22.5, 38.8, 14.4, 0.0], [30.0, 20.0, 10.0, 30.0, 10.0, 1.0]]
 QUAD_GAINS = [[24.0, 12.8, 20.8, 17.6, 7, 24.0, 7, 7, 7, 7, 7, 7]]
@@ -228,8 +241,6 @@ def test_playback_advances_at_the_chosen_speed_and_loops(heli, server):
 
 
 def test_a_modified_plant_is_drawn_to_its_own_scale():
-    from udviz.viz import machine_for_problem
-
     p = HelicopterParams(La=0.9, Lh=0.25)
     problem = helicopter_pid(params=p, horizon=5.0)
     replay = Replay.from_problem(problem, HELI_GAINS[0])
@@ -247,3 +258,70 @@ def test_a_modified_plant_is_drawn_to_its_own_scale():
     own = Problem.from_function(lambda k: k[0], ParameterSpace([Factor("a", 0, 1)]))
     with pytest.raises(ValueError, match="no 3D model"):
         machine_for_problem(own)
+
+
+@dataclass(frozen=True)
+class Crane(Machine):
+    """A machine a user adds: no plant parameters, posed by nothing."""
+
+    outputs: tuple[str, ...] = ("ele",)
+
+
+@pytest.fixture
+def registry():
+    """The machine registry, restored after the test."""
+    saved = dict(MACHINES)
+    yield MACHINES
+    MACHINES.clear()
+    MACHINES.update(saved)
+
+
+def test_the_machine_comes_from_the_problems_machine_key_and_params():
+    p = QuadrotorParams(l=0.3)
+    stub = types.SimpleNamespace(name="x", machine="quadrotor", params=p)
+    machine = machine_for_problem(stub)
+    assert type(machine) is Quadrotor and machine.params == p
+    # The key wins over the name, and no params draws the default plant.
+    stub = types.SimpleNamespace(name="quadrotor", machine="helicopter", params=None)
+    assert machine_for_problem(stub) == Helicopter()
+    # A replay of such a problem is drawn to its scale.
+    stub = types.SimpleNamespace(name="x", machine="quadrotor", params=QuadrotorParams(l=0.4),
+                                 simulate=quadrotor_backstepping(horizon=1.0).simulate)
+    assert Replay.from_problem(stub, QUAD_GAINS[0]).machine.params.l == 0.4
+
+
+@pytest.mark.parametrize("key", [None, "crane"])
+def test_a_problem_with_no_known_machine_is_refused_by_name(key):
+    stub = types.SimpleNamespace(name="mine", machine=key, params=None)
+    with pytest.raises(ValueError, match="no 3D model for the problem 'mine'") as err:
+        machine_for_problem(stub)
+    assert "'helicopter', 'quadrotor'" in str(err.value)  # the keys known
+    if key is not None:
+        assert "'crane'" in str(err.value)
+
+
+def test_params_of_another_plant_are_refused():
+    stub = types.SimpleNamespace(name="x", machine="quadrotor", params=HelicopterParams())
+    with pytest.raises(TypeError, match="QuadrotorParams"):
+        machine_for_problem(stub)
+
+
+def test_a_registered_machine_is_found_by_its_key(registry):
+    assert register_machine("crane", Crane) is Crane
+    assert registry["crane"] is Crane
+    assert register_machine("crane", Crane) is Crane  # the same again: no change
+    stub = types.SimpleNamespace(name="lift", machine="crane", params=None)
+    assert machine_for_problem(stub) == Crane()
+    with pytest.raises(TypeError, match="no plant parameters"):
+        machine_for_problem(types.SimpleNamespace(name="lift", machine="crane",
+                                                  params=HelicopterParams()))
+    # The built-ins keep their keys and their order (machine_for looks in that order).
+    assert list(registry)[:2] == ["helicopter", "quadrotor"]
+    with pytest.raises(ValueError, match="already names Helicopter"):
+        register_machine("helicopter", Crane)
+    register_machine("helicopter", Crane, replace=True)
+    assert registry["helicopter"] is Crane
+    with pytest.raises(TypeError, match="Machine"):
+        register_machine("thing", dict)
+    with pytest.raises(ValueError, match="non-empty"):
+        register_machine("", Crane)

@@ -67,3 +67,38 @@ def check_points(name: str, points: object) -> np.ndarray:
         raise ValueError(f"{name} must lie in the unit cube [0, 1]^s, got values in "
                          f"[{arr.min():g}, {arr.max():g}]")
     return np.ascontiguousarray(arr)
+
+
+def check_steps(horizon: object, dt: object) -> tuple[float, float, int]:
+    """``(horizon, dt, steps)`` after checking the horizon is a whole number of steps.
+
+    The one owner of this rule: problems, the compiled simulator and the numpy integrator
+    all call it.
+    """
+    horizon = check_real("horizon", horizon, positive=True)
+    dt = check_real("dt", dt, positive=True)
+    n = round(horizon / dt)
+    if n < 1 or not math.isclose(n * dt, horizon, rel_tol=1e-9):
+        raise ValueError(f"horizon ({horizon} s) must be a whole number of time steps "
+                         f"dt ({dt} s)")
+    return horizon, dt, n
+
+
+def check_gain_matrix(K: object, s: int, names: list[str] | None = None) -> np.ndarray:
+    """``K`` as a float64 array (runs, s) of finite values; a single vector becomes one row.
+
+    The one owner of K's shape and finiteness (problems and the simulator call it).
+    """
+    try:
+        K = np.array(K, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"K must be a numeric array of shape (runs, {s})") from None
+    if K.ndim == 1 and K.size == s:
+        K = K[None, :]
+    if K.ndim != 2 or K.shape[1] != s or K.shape[0] < 1:
+        cols = f" with columns {names}" if names else ""
+        raise ValueError(f"K must have shape (runs, {s}){cols}, got shape {K.shape}")
+    if not np.all(np.isfinite(K)):
+        rows = np.flatnonzero(~np.isfinite(K).all(axis=1))
+        raise ValueError(f"K must be finite; rows {rows[:5].tolist()} hold NaN or inf")
+    return np.ascontiguousarray(K)

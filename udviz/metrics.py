@@ -1,23 +1,51 @@
-"""Performance indices of sampled responses, on batches.
+"""Performance indices: their definitions, and the accumulator every simulation path calls.
 
-Every function takes a time vector ``t`` of shape (m,) and signals of shape (runs, m) (a
-single response of shape (m,) also works and gives scalars) and returns one value per run.
-Integrals use the trapezoidal rule on the samples. A run whose samples contain NaN (for
-example one stopped by the simulator's divergence guard) gets NaN, silently.
+This module owns what udviz means by each index:
 
-Step-response metrics (:func:`overshoot`, :func:`rise_time`, :func:`settling_time`) measure
-the step from the initial output ``y[:, 0]`` to the reference ``r`` (a constant per run).
+* the integral indices of the error ``e = r - y`` (ISE, IAE, ITAE, ITSE), by the
+  trapezoidal rule on the samples;
+* for outputs that follow a step, measured from the initial output ``y0`` towards the
+  reference (step ``S = r(0) - y0``): the overshoot (largest signed excursion past the
+  reference in the step's direction, in percent of ``|S|``), the rise time between the
+  levels :data:`RISE_LEVELS` of the step, and the settling time into the band
+  :data:`SETTLING_BAND` of ``|S|`` around the reference (last entry, ``inf`` if outside at
+  the end);
+* the largest ``|e|`` and the final ``e``.
+
+All of them are accumulated sample by sample by :func:`acc_start` and :func:`acc_step`
+(compiled with numba): the compiled simulator calls them inside its kernel, the numpy
+integrator of user right-hand sides through :func:`acc_step_batch`, and the functions on
+sampled signals below (:func:`itae`, :func:`overshoot`, ...) by streaming their samples
+through the same two functions. Crossing times are interpolated linearly between samples.
+
+The functions on sampled signals take a time vector ``t`` of shape (m,) and signals of
+shape (runs, m) (a single response of shape (m,) gives scalars). A run whose samples
+contain NaN (for example one stopped by the simulator's divergence guard) gets NaN,
+silently.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit, prange
 
 __all__ = [
+    "ACCUMULATED",
+    "INDICES",
+    "RISE_LEVELS",
+    "SETTLING_BAND",
+    "STEP_METRICS",
+    "acc_start",
+    "acc_step",
+    "acc_step_batch",
+    "columns",
     "iae",
     "ise",
     "itae",
     "itse",
+    "metric_names",
     "overshoot",
     "peak",
     "rise_time",
@@ -25,6 +53,155 @@ __all__ = [
     "steady_state_error",
     "step_info",
 ]
+
+#: Indices a cost can be built from (a weighted sum of one of them over the outputs).
+INDICES = ("ise", "iae", "itae", "itse", "overshoot")
+#: The integral indices among them (those defined for any reference, not only steps).
+INTEGRAL_INDICES = ("ise", "iae", "itae", "itse")
+#: Settling band, as a fraction of the initial step.
+SETTLING_BAND = 0.02
+#: Rise-time levels, as fractions of the initial step (10 % to 90 %).
+RISE_LEVELS = (0.1, 0.9)
+#: What the accumulator holds per output, in order (its first ``len(ACCUMULATED)`` slots).
+ACCUMULATED = ("ise", "iae", "itae", "itse", "peak_excess", "max_abs_error", "final_error",
+               "t_low", "t_high", "settling_time")
+#: Result columns per output that exist only for outputs following a step.
+STEP_METRICS = ("overshoot", "rise_time", "settling_time")
+
+# Slots of an accumulator row (one per output of one run). The last three are its state.
+ISE, IAE, ITAE, ITSE, PEAK_EXCESS, MAX_ABS_ERROR, FINAL_ERROR, T_LOW, T_HIGH, SETTLE = range(10)
+_STEP, _Y0, _SIGN = 10, 11, 12
+#: Length of an accumulator row.
+N_ACC = 13
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def acc_start(m, y, r):  # pragma: no cover - compiled
+    """Start the accumulator row ``m`` (length :data:`N_ACC`) at the first sample ``y, r``."""
+    e = r - y
+    m[_STEP] = e
+    m[_Y0] = y
+    m[_SIGN] = -1.0 if e < 0.0 else 1.0
+    for q in range(4):
+        m[q] = 0.0
+    m[PEAK_EXCESS] = -m[_SIGN] * e
+    m[MAX_ABS_ERROR] = abs(e)
+    m[FINAL_ERROR] = e
+    m[T_LOW] = np.nan
+    m[T_HIGH] = np.nan
+    m[SETTLE] = np.inf if e != 0.0 else np.nan
+    if not (math.isfinite(y) and math.isfinite(r)):
+        for q in range(N_ACC):
+            m[q] = np.nan
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def acc_step(m, t, dt, y0, r0, y1, r1, low, high, band):  # pragma: no cover - compiled
+    """Add the interval from ``(t, y0, r0)`` to ``(t + dt, y1, r1)`` to the row ``m``.
+
+    ``low, high`` are the rise levels and ``band`` the settling band (fractions of the
+    step). A non-finite sample makes every entry NaN from then on.
+    """
+    step = m[_STEP]
+    if math.isnan(step):
+        return  # a run already marked dead
+    e0, e1 = r0 - y0, r1 - y1
+    if not math.isfinite(e1):
+        for q in range(N_ACC):
+            m[q] = np.nan
+        return
+    h2 = 0.5 * dt
+    t1 = t + dt
+    a0, a1 = abs(e0), abs(e1)
+    m[ISE] += h2 * (e0 * e0 + e1 * e1)
+    m[IAE] += h2 * (a0 + a1)
+    m[ITAE] += h2 * (t * a0 + t1 * a1)
+    m[ITSE] += h2 * (t * e0 * e0 + t1 * e1 * e1)
+    excess = -m[_SIGN] * e1
+    if excess > m[PEAK_EXCESS]:
+        m[PEAK_EXCESS] = excess
+    if a1 > m[MAX_ABS_ERROR]:
+        m[MAX_ABS_ERROR] = a1
+    m[FINAL_ERROR] = e1
+    if step == 0.0:
+        return
+    f0 = (y0 - m[_Y0]) / step
+    f1 = (y1 - m[_Y0]) / step
+    if math.isnan(m[T_LOW]) and f1 >= low:
+        m[T_LOW] = t + (low - f0) / (f1 - f0) * dt if f0 < low else t
+    if math.isnan(m[T_HIGH]) and f1 >= high:
+        m[T_HIGH] = t + (high - f0) / (f1 - f0) * dt if f0 < high else t
+    d0, d1 = a0 / abs(step), a1 / abs(step)
+    if d1 > band:
+        m[SETTLE] = np.inf
+    elif d0 > band:
+        m[SETTLE] = t + (d0 - band) / (d0 - d1) * dt
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def acc_start_batch(A, Y, R):  # pragma: no cover - compiled
+    """:func:`acc_start` for every run and output: ``A`` (runs, outputs, N_ACC)."""
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            acc_start(A[i, j], Y[i, j], R[i, j])
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def acc_step_batch(A, t, dt, Y0, R0, Y1, R1, low, high, band):  # pragma: no cover
+    """:func:`acc_step` for every run and output, with ``Y, R`` of shape (runs, outputs)."""
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            acc_step(A[i, j], t, dt, Y0[i, j], R0[i, j], Y1[i, j], R1[i, j], low, high, band)
+
+
+@njit(cache=True, nogil=True, parallel=True, error_model="numpy")
+def _accumulate_samples(t, Y, R, low, high, band):  # pragma: no cover - compiled
+    runs, m = Y.shape
+    A = np.empty((runs, N_ACC))
+    for i in prange(runs):
+        acc_start(A[i], Y[i, 0], R[i, 0])
+        for k in range(m - 1):
+            acc_step(A[i], t[k], t[k + 1] - t[k], Y[i, k], R[i, k], Y[i, k + 1],
+                     R[i, k + 1], low, high, band)
+    return A
+
+
+def metric_names(output: str, *, step: bool) -> list[str]:
+    """The result columns of one output, in order (``itae_<output>``, ...).
+
+    ``step``: whether the output follows a step (then it also has overshoot, rise and
+    settling times).
+    """
+    names = [f"{m}_{output}" for m in INTEGRAL_INDICES]
+    if step:
+        names += [f"{m}_{output}" for m in STEP_METRICS]
+    return [*names, f"max_error_{output}", f"final_error_{output}"]
+
+
+def columns(acc: np.ndarray, outputs: tuple[str, ...],
+            steps: tuple[bool, ...]) -> dict[str, np.ndarray]:
+    """Result columns from accumulator rows ``acc`` of shape (runs, outputs, >= 10).
+
+    Overshoot is ``100 max(0, peak_excess) / |S|`` (NaN for a zero step), the rise time
+    ``t_high - t_low``; see :func:`metric_names` for the names and their order.
+    """
+    cols: dict[str, np.ndarray] = {}
+    for j, (o, is_step) in enumerate(zip(outputs, steps, strict=True)):
+        for q, m in enumerate(INTEGRAL_INDICES):
+            cols[f"{m}_{o}"] = acc[:, j, q]
+        if is_step:
+            size = np.abs(acc[:, j, _STEP]) if acc.shape[2] > _STEP else np.nan
+            with np.errstate(invalid="ignore", divide="ignore"):
+                os_ = 100.0 * np.maximum(acc[:, j, PEAK_EXCESS], 0.0) / size
+            cols[f"overshoot_{o}"] = np.where(size == 0, np.nan, os_)
+            cols[f"rise_time_{o}"] = acc[:, j, T_HIGH] - acc[:, j, T_LOW]
+            cols[f"settling_time_{o}"] = acc[:, j, SETTLE]
+        cols[f"max_error_{o}"] = acc[:, j, MAX_ABS_ERROR]
+        cols[f"final_error_{o}"] = acc[:, j, FINAL_ERROR]
+    return cols
+
+
+# ---------------------------------------------------------------- sampled signals
 
 
 def _prepare(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -38,16 +215,30 @@ def _prepare(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool
         raise ValueError(f"signal must have shape (runs, {t.size}) to match t, got {y.shape}")
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
         raise ValueError("t must be finite and strictly increasing")
-    return t, y2, single
+    return t, np.ascontiguousarray(y2), single
 
 
 def _out(values: np.ndarray, single: bool) -> np.ndarray | float:
     return float(values[0]) if single else values
 
 
-def _integral(t: np.ndarray, f: np.ndarray) -> np.ndarray:
-    dt = np.diff(t)
-    return np.sum(0.5 * (f[:, 1:] + f[:, :-1]) * dt, axis=1)
+def _reference(y: np.ndarray, r: np.ndarray | float) -> np.ndarray:
+    try:
+        r = np.broadcast_to(np.asarray(r, dtype=float), (y.shape[0],))
+    except ValueError:
+        raise ValueError(f"r must be a number or one per run ({y.shape[0]}), got shape "
+                         f"{np.shape(r)}") from None
+    return np.ascontiguousarray(np.repeat(r[:, None], y.shape[1], axis=1))
+
+
+def _acc(t: np.ndarray, y: np.ndarray, r: np.ndarray, *, low: float = RISE_LEVELS[0],
+         high: float = RISE_LEVELS[1], band: float = SETTLING_BAND) -> np.ndarray:
+    return _accumulate_samples(t, y, r, low, high, band)
+
+
+def _of_error(t: np.ndarray, e: np.ndarray, slot: int) -> np.ndarray | float:
+    t, e, single = _prepare(t, e)
+    return _out(_acc(t, -e, np.zeros_like(e))[:, slot], single)
 
 
 def ise(t: np.ndarray, e: np.ndarray) -> np.ndarray | float:
@@ -65,42 +256,34 @@ def ise(t: np.ndarray, e: np.ndarray) -> np.ndarray | float:
     numpy.ndarray or float
         One value per run (a float for a single signal).
     """
-    t, e, single = _prepare(t, e)
-    return _out(_integral(t, e * e), single)
+    return _of_error(t, e, ISE)
 
 
 def iae(t: np.ndarray, e: np.ndarray) -> np.ndarray | float:
     """Integral of absolute error, ``int |e| dt`` (see :func:`ise` for the arguments)."""
-    t, e, single = _prepare(t, e)
-    return _out(_integral(t, np.abs(e)), single)
+    return _of_error(t, e, IAE)
 
 
 def itae(t: np.ndarray, e: np.ndarray) -> np.ndarray | float:
     """Integral of time-weighted absolute error, ``int t |e| dt`` (the paper's eq. 7)."""
-    t, e, single = _prepare(t, e)
-    return _out(_integral(t, t * np.abs(e)), single)
+    return _of_error(t, e, ITAE)
 
 
 def itse(t: np.ndarray, e: np.ndarray) -> np.ndarray | float:
     """Integral of time-weighted squared error, ``int t e^2 dt``."""
-    t, e, single = _prepare(t, e)
-    return _out(_integral(t, t * e * e), single)
+    return _of_error(t, e, ITSE)
 
 
-def _step(y: np.ndarray, r: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
-    r = np.broadcast_to(np.asarray(r, dtype=float), (y.shape[0],))
-    y0 = y[:, 0]
-    return r, r - y0
+def _step_acc(t, y, r, **levels) -> tuple[np.ndarray, bool, np.ndarray]:
+    t, y, single = _prepare(t, y)
+    rr = _reference(y, r)
+    return _acc(t, y, rr, **levels), single, rr[:, 0]
 
 
 def peak(t: np.ndarray, y: np.ndarray, r: np.ndarray | float) -> np.ndarray | float:
     """Largest excursion of the output in the step's direction (the peak value)."""
-    t, y, single = _prepare(t, y)
-    r, size = _step(y, r)
-    sign = np.where(size < 0, -1.0, 1.0)
-    with np.errstate(invalid="ignore"):
-        out = sign * np.max(sign[:, None] * y, axis=1)
-    return _out(out, single)
+    a, single, r = _step_acc(t, y, r)
+    return _out(r + a[:, _SIGN] * a[:, PEAK_EXCESS], single)
 
 
 def overshoot(t: np.ndarray, y: np.ndarray, r: np.ndarray | float) -> np.ndarray | float:
@@ -121,86 +304,40 @@ def overshoot(t: np.ndarray, y: np.ndarray, r: np.ndarray | float) -> np.ndarray
         Overshoot in percent (0 if the output never passes the reference; NaN for a zero
         step or a run with NaN samples).
     """
-    t, y, single = _prepare(t, y)
-    r, size = _step(y, r)
-    sign = np.where(size < 0, -1.0, 1.0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        excess = np.max(sign[:, None] * (y - r[:, None]), axis=1)
-        out = 100.0 * np.maximum(excess, 0.0) / np.abs(size)
-    out = np.where(size == 0, np.nan, out)
-    return _out(out, single)
-
-
-def _first_crossing(t: np.ndarray, frac: np.ndarray, level: float) -> np.ndarray:
-    """Time at which ``frac`` (runs, m) first reaches ``level``, linearly interpolated."""
-    above = frac >= level
-    idx = np.argmax(above, axis=1)
-    ok = above[np.arange(frac.shape[0]), idx]
-    out = np.full(frac.shape[0], np.nan)
-    for k in np.flatnonzero(ok):
-        i = idx[k]
-        if i == 0:
-            out[k] = t[0]
-            continue
-        f0, f1 = frac[k, i - 1], frac[k, i]
-        out[k] = t[i - 1] + (level - f0) / (f1 - f0) * (t[i] - t[i - 1])
-    return out
+    a, single, _ = _step_acc(t, y, r)
+    return _out(columns(a[:, None, :], ("y",), (True,))["overshoot_y"], single)
 
 
 def rise_time(t: np.ndarray, y: np.ndarray, r: np.ndarray | float, *,
-              low: float = 0.1, high: float = 0.9) -> np.ndarray | float:
+              low: float = RISE_LEVELS[0], high: float = RISE_LEVELS[1]) -> np.ndarray | float:
     """Rise time from ``low`` to ``high`` of the step (10-90 % by default), seconds.
 
     NaN where the output never reaches ``high`` of the step.
     """
-    t, y, single = _prepare(t, y)
     if not 0 <= low < high <= 1:
         raise ValueError(f"need 0 <= low < high <= 1, got low={low}, high={high}")
-    r, size = _step(y, r)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        frac = (y - y[:, :1]) / size[:, None]
-    frac = np.where(np.isnan(frac), -np.inf, frac)
-    out = _first_crossing(t, frac, high) - _first_crossing(t, frac, low)
-    out[np.isnan(y).any(axis=1) | (size == 0)] = np.nan
-    return _out(out, single)
+    a, single, _ = _step_acc(t, y, r, low=low, high=high)
+    return _out(a[:, T_HIGH] - a[:, T_LOW], single)
 
 
 def settling_time(t: np.ndarray, y: np.ndarray, r: np.ndarray | float, *,
-                  band: float = 0.02) -> np.ndarray | float:
+                  band: float = SETTLING_BAND) -> np.ndarray | float:
     """Time after which the output stays within ``band`` of the step around ``r``, seconds.
 
-    Linearly interpolated at the last exit from the band; ``inf`` if the output is outside
-    the band at the last sample, NaN for runs with NaN samples.
+    Linearly interpolated at the last entry into the band; ``inf`` if the output is
+    outside the band at the last sample, NaN for runs with NaN samples or a zero step.
     """
-    t, y, single = _prepare(t, y)
     if not 0 < band < 1:
         raise ValueError(f"band must be in (0, 1), got {band}")
-    r, size = _step(y, r)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        dev = np.abs(y - r[:, None]) / np.abs(size)[:, None]
-    outside = dev > band
-    out = np.full(y.shape[0], np.nan)
-    for k in range(y.shape[0]):
-        if np.isnan(dev[k]).any() or size[k] == 0:
-            continue
-        idx = np.flatnonzero(outside[k])
-        if idx.size == 0:
-            out[k] = t[0]
-        elif idx[-1] == t.size - 1:
-            out[k] = np.inf
-        else:
-            i = idx[-1]
-            d0, d1 = dev[k, i], dev[k, i + 1]
-            out[k] = t[i] + (d0 - band) / (d0 - d1) * (t[i + 1] - t[i])
-    return _out(out, single)
+    a, single, _ = _step_acc(t, y, r, band=band)
+    return _out(a[:, SETTLE], single)
 
 
 def steady_state_error(t: np.ndarray, y: np.ndarray,
                        r: np.ndarray | float) -> np.ndarray | float:
     """``r - y`` at the last sample."""
-    t, y, single = _prepare(t, y)
-    r, _ = _step(y, r)
-    return _out(r - y[:, -1], single)
+    a, single, _ = _step_acc(t, y, r)
+    return _out(a[:, FINAL_ERROR], single)
 
 
 def step_info(t: np.ndarray, y: np.ndarray, r: np.ndarray | float) -> dict[str, np.ndarray]:

@@ -177,6 +177,31 @@ class ParameterSpace:
         return ParameterSpace(Factor(f.name, low, high, f.unit) if f is old else f
                               for f in self._factors)
 
+    def with_ranges(self, ranges: Mapping[str, Sequence[float]] | None) -> ParameterSpace:
+        """A copy with several ranges replaced, ``{name: (low, high)}`` (units kept).
+
+        Raises
+        ------
+        ValueError
+            If ``ranges`` names a gain the space does not have, or a range is not a pair.
+        """
+        ranges = dict(ranges or {})
+        unknown = sorted(set(ranges) - set(self.names))
+        if unknown:
+            raise ValueError(f"ranges name unknown gains {unknown}; gains are {self.names}")
+        factors = []
+        for f in self._factors:
+            if f.name not in ranges:
+                factors.append(f)
+                continue
+            try:
+                low, high = ranges[f.name]
+            except (TypeError, ValueError):
+                raise ValueError(f"range of {f.name!r} must be a pair (low, high), got "
+                                 f"{ranges[f.name]!r}") from None
+            factors.append(Factor(f.name, low, high, f.unit))
+        return ParameterSpace(factors)
+
     def steps(self, n: int) -> np.ndarray:
         """Level steps ``lambda_i`` for ``n`` levels, shape (s,)."""
         n = check_int("n", n, minimum=2)

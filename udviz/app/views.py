@@ -77,23 +77,14 @@ def best_bar(runs: pd.DataFrame | None, *, column: str = "cost",
 
 
 def responses(traj, runs: list[int]) -> hv.Layout:
-    """Outputs against references over time, and the plant inputs, for a few runs."""
+    """Outputs against references over time, and the plant inputs, for a few runs.
+
+    Drawn by the response object itself (:meth:`udviz.sim.Trajectories.plot`), labelled by
+    run number.
+    """
     if traj is None:
         return hv.Layout([hv.Curve([], "t", "output").opts(title="Responses: no run yet")])
-    plots = []
-    for j, name in enumerate(traj.output_names):
-        curves = [hv.Curve((traj.t, traj.references[0, :, j]), "t", name,
-                           label="reference").opts(color="black", line_dash="dashed")]
-        for k, run in enumerate(runs):
-            curves.append(hv.Curve((traj.t, traj.outputs[k, :, j]), "t", name,
-                                   label=f"run {run}"))
-        plots.append(hv.Overlay(curves).opts(title=name, width=460, height=220,
-                                             legend_position="right"))
-    for j, name in enumerate(traj.input_names):
-        curves = [hv.Curve((traj.t, traj.inputs[k, :, j]), "t", name, label=f"run {run}")
-                  for k, run in enumerate(runs)]
-        plots.append(hv.Overlay(curves).opts(title=f"input {name}", width=460, height=200))
-    return hv.Layout(plots).cols(2)
+    return traj.plot(labels=[f"run {run}" for run in runs])
 
 
 def best_so_far(results: dict) -> hv.Overlay:

@@ -1,0 +1,443 @@
+"""The Problem: a parameter space and a batch evaluator of gain vectors.
+
+``evaluate(K)`` returns one row per gain vector, in order, with ``cost``, ``diverged`` and
+metrics named ``<metric>_<output>`` (``itae_ele``, ``overshoot_pit``, ...; the list is
+:attr:`Problem.metrics`, known without simulating). A diverged run has cost ``inf`` and
+NaN metrics.
+
+Three kinds of evaluator stand behind a Problem: the compiled simulator of the built-in
+closed loops (:mod:`udviz.problems.builtin`), the numpy integrator of a user's right-hand
+side (:meth:`Problem.from_rhs`) and any black-box function (:meth:`Problem.from_function`).
+The first two accumulate the same metrics with the same code (:mod:`udviz.metrics`).
+"""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from udviz._validation import check_choice, check_gain_matrix, check_real, check_steps
+from udviz.metrics import INDICES, INTEGRAL_INDICES, columns, metric_names
+from udviz.sim import Trajectories, simulate_metrics, simulate_rhs, simulate_trajectories
+from udviz.space import ParameterSpace
+
+__all__ = ["INDICES", "Problem", "Signal"]
+
+
+@dataclass(frozen=True)
+class Signal:
+    """An output or an input of a closed loop.
+
+    Attributes
+    ----------
+    name : str
+        Its name, as used in metric columns (``itae_<name>``).
+    unit : str
+        Its unit (``"rad"``, ``"V"``, ``""`` if none).
+    step : bool
+        For outputs: whether its reference is a step (constant), so that it also has an
+        overshoot, a rise and a settling time.
+    """
+
+    name: str
+    unit: str = ""
+    step: bool = False
+
+
+@dataclass
+class Problem:
+    """A parameter space and a batch evaluator of gain vectors.
+
+    Attributes
+    ----------
+    name : str
+        Short name (``"helicopter"``, ``"quadrotor"``, or the user's).
+    space : ParameterSpace
+        The gains, in the column order of ``K``.
+    strict : bool
+        Refuse gains outside the space's ranges.
+    options : dict
+        Everything needed to rebuild the problem (for reports).
+    outputs : tuple of Signal
+        The outputs the metrics are computed on, with units (empty for a black-box
+        function).
+    inputs : tuple of Signal
+        The plant inputs recorded in trajectories.
+    metrics : tuple of str or None
+        The metric columns of :meth:`evaluate` after ``cost`` and ``diverged``; None for a
+        black-box function that did not declare them.
+    params : object or None
+        The plant parameters (e.g. :class:`~udviz.plants.HelicopterParams`), or None.
+    machine : str or None
+        Key of the 3D machine that draws this problem's runs (:mod:`udviz.viz`), or None.
+    horizon, dt : float or None
+        Simulated time and step, s (None for a black-box function).
+    """
+
+    name: str
+    space: ParameterSpace
+    _evaluate: Callable[[np.ndarray], pd.DataFrame] = field(repr=False)
+    _simulate: Callable[[np.ndarray], Trajectories] | None = field(default=None, repr=False)
+    strict: bool = True
+    options: dict[str, Any] = field(default_factory=dict)
+    outputs: tuple[Signal, ...] = ()
+    inputs: tuple[Signal, ...] = ()
+    metrics: tuple[str, ...] | None = None
+    params: Any = None
+    machine: str | None = None
+    horizon: float | None = None
+    dt: float | None = None
+
+    @property
+    def step_outputs(self) -> list[str]:
+        """Names of the outputs that follow a step (they have an overshoot)."""
+        return [o.name for o in self.outputs if o.step]
+
+    @property
+    def indices(self) -> tuple[str, ...]:
+        """The indices a cost of this problem can be built from."""
+        if not self.outputs:
+            return ()
+        steps = all(o.step for o in self.outputs)
+        return INDICES if steps else INTEGRAL_INDICES
+
+    def check_gains(self, K: np.ndarray) -> np.ndarray:
+        """``K`` as a float array (runs, s) after checking shape, finiteness and ranges."""
+        K = check_gain_matrix(K, self.space.s, self.space.names)
+        if self.strict:
+            span = self.space.highs - self.space.lows
+            tol = 1e-12 * span
+            out = (K < self.space.lows - tol) | (K > self.space.highs + tol)
+            if out.any():
+                r, c = np.argwhere(out)[0]
+                f = self.space.factors[c]
+                raise ValueError(f"gain {f.name} = {K[r, c]:g} in row {r} is outside its "
+                                 f"range [{f.low:g}, {f.high:g}] (strict problem; pass "
+                                 "strict=False to allow it)")
+        return K
+
+    def evaluate(self, K: np.ndarray) -> pd.DataFrame:
+        """Score a batch of gain vectors.
+
+        Parameters
+        ----------
+        K : array_like, shape (runs, s)
+            One gain vector per row, columns in ``space.names`` order.
+
+        Returns
+        -------
+        pandas.DataFrame
+            One row per gain vector, in order: ``cost``, ``diverged`` and the metrics.
+        """
+        return self._evaluate(self.check_gains(K))
+
+    def simulate(self, K: np.ndarray) -> Trajectories:
+        """Full trajectories (time, outputs, references, inputs) for a few gain vectors."""
+        if self._simulate is None:
+            raise ValueError(f"problem {self.name!r} has no trajectories (black-box function)")
+        return self._simulate(self.check_gains(K))
+
+    # ------------------------------------------------------------------ user problems
+
+    @classmethod
+    def from_function(cls, func: Callable, space: ParameterSpace, *, name: str = "function",
+                      vectorized: bool = False, strict: bool = True) -> Problem:
+        """A Problem from a black-box function of the gains.
+
+        Parameters
+        ----------
+        func : callable
+            ``func(k) -> float`` (cost of one gain vector, a 1-D array) or, with
+            ``vectorized``, ``func(K) -> array (runs,)``. It may also return a mapping of
+            metrics with a ``"cost"`` entry (per run). A non-finite cost marks the run
+            diverged (cost ``inf``).
+        space : ParameterSpace
+            The gains.
+        name : str
+            Problem name.
+        vectorized : bool
+            ``func`` takes the whole batch.
+        strict : bool
+            Refuse gains outside the space.
+
+        Returns
+        -------
+        Problem
+        """
+        return cls(name, space, _FunctionEvaluator(func, vectorized), None, strict,
+                   {"kind": "function"})
+
+    @classmethod
+    def from_rhs(cls, rhs: Callable, x0: Sequence[float], space: ParameterSpace, *,
+                 outputs: Mapping[str, Callable], references: Mapping[str, Callable | float],
+                 inputs: Mapping[str, Callable] | None = None, name: str = "user",
+                 horizon: float = 10.0, dt: float = 0.01, index: str = "itae",
+                 weights: Mapping[str, float] | None = None, bound: float = 1e6,
+                 units: Mapping[str, str] | None = None, strict: bool = True) -> Problem:
+        """A Problem from a user's closed loop, as a vectorised right-hand side.
+
+        It is integrated by the same fixed-step RK4 scheme as the built-in problems and
+        gets the same metrics (:mod:`udviz.metrics`).
+
+        Parameters
+        ----------
+        rhs : callable
+            ``rhs(t, X, K) -> dX`` with ``X`` of shape (runs, states) and ``K`` (runs, s).
+        x0 : sequence of float
+            Initial state (the same for every run).
+        space : ParameterSpace
+            The gains.
+        outputs : mapping name -> callable
+            ``y(t, X) -> (runs,)`` for each output.
+        references : mapping name -> callable or float
+            For each output (same names as ``outputs``): a number, for a step reference
+            (constant from t = 0; the output then also gets overshoot, rise and settling
+            times), or ``r(t) -> float`` for a reference that varies in time.
+        inputs : mapping name -> callable, optional
+            ``u(t, X, K) -> (runs,)`` to record plant inputs in trajectories.
+        name : str
+            Problem name.
+        horizon, dt : float
+            Simulated time and fixed RK4 step, seconds.
+        index : {"ise", "iae", "itae", "itse", "overshoot"}
+            Index of the default cost: its weighted sum over the outputs ("overshoot"
+            only when every reference is a step).
+        weights : mapping name -> float, optional
+            Weight of each output in the cost (default 1).
+        bound : float
+            Divergence bound on ``|x|``.
+        units : mapping name -> str, optional
+            Units of outputs and inputs, for plots.
+        strict : bool
+            Refuse gains outside the space.
+
+        Returns
+        -------
+        Problem
+        """
+        try:
+            x0 = np.asarray(x0, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"x0 must be a 1-D sequence of numbers, got {x0!r}") from None
+        if x0.ndim != 1 or x0.size < 1 or not np.all(np.isfinite(x0)):
+            raise ValueError(f"x0 must be a non-empty 1-D array of finite numbers, got {x0!r}")
+        names = list(outputs)
+        if not names:
+            raise ValueError("outputs must name at least one output")
+        if set(references) != set(names):
+            raise ValueError(f"references must name the same outputs as outputs: {names}")
+        refs, steps = [], []
+        for o in names:
+            ref = references[o]
+            if callable(ref):
+                refs.append(ref)
+                steps.append(False)
+            elif isinstance(ref, numbers.Real) and not isinstance(ref, bool):
+                refs.append(_Constant(check_real(f"references[{o!r}]", ref)))
+                steps.append(True)
+            else:
+                raise ValueError(f"references[{o!r}] must be a number (a step) or a "
+                                 f"callable r(t), got {ref!r}")
+        inputs = dict(inputs or {})
+        units = dict(units or {})
+        unknown = sorted(set(units) - set(names) - set(inputs))
+        if unknown:
+            raise ValueError(f"units name unknown outputs or inputs {unknown}; outputs are "
+                             f"{names}, inputs {list(inputs)}")
+        out_sigs = tuple(Signal(o, units.get(o, ""), s) for o, s in zip(names, steps,
+                                                                         strict=True))
+        spec = _CostSpec.make(out_sigs, index, weights)
+        horizon, dt, _ = check_steps(horizon, dt)
+        bound = check_real("bound", bound, positive=True)
+        ev = _RhsEvaluator(rhs, x0, tuple(outputs[o] for o in names), tuple(refs),
+                           tuple(inputs.values()), tuple(inputs), spec, dt, horizon, bound,
+                           tuple(units.get(i, "") for i in inputs))
+        return cls(name, space, ev, ev.simulate, strict,
+                   {"kind": "rhs", "horizon": horizon, "dt": dt, "index": index,
+                    "weights": spec.weights},
+                   outputs=out_sigs, inputs=tuple(Signal(i, units.get(i, "")) for i in inputs),
+                   metrics=spec.metrics, horizon=horizon, dt=dt)
+
+
+@dataclass(frozen=True)
+class _Constant:
+    """A constant reference ``r(t) = value`` (a class, so that it pickles)."""
+
+    value: float
+
+    def __call__(self, t: float) -> float:
+        return self.value
+
+
+@dataclass(frozen=True)
+class _CostSpec:
+    """The outputs, the index and the weights that make a cost, and the result columns."""
+
+    outputs: tuple[Signal, ...]
+    index: str
+    weights: dict[str, float]
+
+    @classmethod
+    def make(cls, outputs: tuple[Signal, ...], index: str,
+             weights: Mapping[str, float] | None,
+             default_weights: Mapping[str, float] | None = None) -> _CostSpec:
+        index = check_choice("index", index, INDICES)
+        names = [o.name for o in outputs]
+        if index == "overshoot" and not all(o.step for o in outputs):
+            raise ValueError("index 'overshoot' needs step references; this problem tracks "
+                             f"time-varying references, choose one of {INTEGRAL_INDICES}")
+        w = dict(default_weights or dict.fromkeys(names, 1.0))
+        if weights is not None:
+            unknown = sorted(set(weights) - set(names))
+            if unknown:
+                raise ValueError(f"weights name unknown outputs {unknown}; outputs are "
+                                 f"{names}")
+            for k, v in weights.items():
+                w[k] = check_real(f"weights[{k!r}]", v)
+                if w[k] < 0:
+                    raise ValueError(f"weights[{k!r}] must be >= 0, got {v}")
+        return cls(tuple(outputs), index, w)
+
+    @property
+    def metrics(self) -> tuple[str, ...]:
+        return tuple(c for o in self.outputs for c in metric_names(o.name, step=o.step))
+
+    def frame(self, acc: np.ndarray, diverged: np.ndarray) -> pd.DataFrame:
+        names = tuple(o.name for o in self.outputs)
+        cols = columns(acc, names, tuple(o.step for o in self.outputs))
+        cost = np.zeros(len(diverged))
+        for o in names:
+            cost = cost + self.weights[o] * cols[f"{self.index}_{o}"]
+        cost = np.where(diverged | ~np.isfinite(cost), np.inf, cost)
+        return pd.DataFrame({"cost": cost, "diverged": diverged.astype(bool), **cols})
+
+
+@dataclass(frozen=True)
+class _RhsEvaluator:
+    """Evaluator of a user's vectorised closed loop (pickles when its callables do)."""
+
+    rhs: Callable
+    x0: np.ndarray
+    outputs: tuple[Callable, ...]
+    references: tuple[Callable, ...]
+    inputs: tuple[Callable, ...]
+    input_names: tuple[str, ...]
+    spec: _CostSpec
+    dt: float
+    horizon: float
+    bound: float
+    input_units: tuple[str, ...] = ()
+
+    def _run(self, K: np.ndarray, store: bool):
+        return simulate_rhs(self.rhs, self.x0, K, self.outputs, self.references, self.inputs,
+                            dt=self.dt, horizon=self.horizon, bound=self.bound, store=store)
+
+    def __call__(self, K: np.ndarray) -> pd.DataFrame:
+        acc, diverged, _ = self._run(K, False)
+        return self.spec.frame(acc, diverged)
+
+    def simulate(self, K: np.ndarray) -> Trajectories:
+        _, diverged, (t, ys, rs, us) = self._run(K, True)
+        return Trajectories(t, ys, rs, us, tuple(o.name for o in self.spec.outputs),
+                            self.input_names, diverged,
+                            output_units=tuple(o.unit for o in self.spec.outputs),
+                            input_units=self.input_units or None)
+
+
+@dataclass(frozen=True)
+class _FunctionEvaluator:
+    """Evaluator of a black-box function (a class, so that it pickles with ``func``)."""
+
+    func: Callable
+    vectorized: bool
+
+    def __call__(self, K: np.ndarray) -> pd.DataFrame:
+        func = self.func
+        allowed = ("func must return a cost (a number, or with vectorized=True an array of "
+                   "one per run) or a mapping of such with a 'cost' entry")
+        try:
+            if self.vectorized:
+                out = func(K)
+                data = ({k: np.broadcast_to(np.asarray(v), (len(K),)) for k, v in out.items()}
+                        if isinstance(out, Mapping) else {"cost": np.asarray(out)})
+                frame = pd.DataFrame(data)
+            else:
+                frame = pd.DataFrame([dict(r) if isinstance(r, Mapping) else {"cost": r}
+                                      for r in (func(k) for k in K)])
+        except ValueError as exc:
+            raise ValueError(f"{allowed}: {exc}") from None
+        if "cost" not in frame or len(frame) != len(K):
+            raise ValueError(f"{allowed}; one per gain vector ({len(K)}), got {len(frame)} "
+                             f"rows with columns {list(frame.columns)}")
+        if "diverged" in frame:
+            raise ValueError(f"{allowed}; 'diverged' is udviz's own column (a non-finite "
+                             "cost marks a diverged run)")
+        try:
+            cost = frame.pop("cost").to_numpy(dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{allowed}; got non-numeric costs") from None
+        diverged = ~np.isfinite(cost)
+        frame.insert(0, "diverged", diverged)
+        frame.insert(0, "cost", np.where(diverged, np.inf, cost))
+        return frame.reset_index(drop=True)
+
+
+@dataclass(frozen=True)
+class CompiledEvaluator:
+    """Evaluator and simulator of a built-in closed loop (plain data: it pickles).
+
+    Attributes
+    ----------
+    kind : str
+        The closed loop (a key of :data:`udviz.sim.LOOPS`).
+    params, settings, x0, bounds : numpy.ndarray
+        What the compiled simulator reads.
+    spec : _CostSpec
+        Outputs, index and weights.
+    dt, horizon : float
+        Step and horizon, s.
+    inputs : tuple of Signal
+        The plant inputs.
+    """
+
+    kind: str
+    params: np.ndarray
+    settings: np.ndarray
+    x0: np.ndarray
+    bounds: np.ndarray
+    spec: _CostSpec
+    dt: float
+    horizon: float
+    inputs: tuple[Signal, ...]
+
+    def __call__(self, K: np.ndarray) -> pd.DataFrame:
+        acc, diverged = simulate_metrics(self.kind, K, self.params, self.settings, self.x0,
+                                         self.bounds, dt=self.dt, horizon=self.horizon)
+        return self.spec.frame(acc, diverged)
+
+    def simulate(self, K: np.ndarray) -> Trajectories:
+        outs = self.spec.outputs
+        return simulate_trajectories(
+            self.kind, K, self.params, self.settings, self.x0, self.bounds, dt=self.dt,
+            horizon=self.horizon, output_names=tuple(o.name for o in outs),
+            input_names=tuple(i.name for i in self.inputs),
+            output_units=tuple(o.unit for o in outs),
+            input_units=tuple(i.unit for i in self.inputs))
+
+
+def compiled_problem(name: str, kind: str, space: ParameterSpace, params: Any,
+                     settings: np.ndarray, x0: np.ndarray, bounds: np.ndarray,
+                     spec: _CostSpec, *, dt: float, horizon: float,
+                     inputs: tuple[Signal, ...], strict: bool, options: dict,
+                     machine: str | None) -> Problem:
+    """A Problem on the compiled simulator (how the built-in problems are made)."""
+    ev = CompiledEvaluator(kind, params.as_array(), settings, x0, bounds, spec, dt, horizon,
+                           inputs)
+    return Problem(name, space, ev, ev.simulate, strict, options, outputs=spec.outputs,
+                   inputs=inputs, metrics=spec.metrics, params=params, machine=machine,
+                   horizon=horizon, dt=dt)

@@ -1,0 +1,150 @@
+"""Standalone HTML replays: viser's client with the recording inside, no server needed.
+
+:class:`Recorder` is the part of :class:`~udviz.viz.Replay` that records it
+(:meth:`~Recorder.to_html`) and shows the recording inline in a notebook
+(:meth:`~Recorder.embed`, an :class:`Embedded`).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from udviz._validation import check_int
+from udviz.viz.server import quiet
+
+if TYPE_CHECKING:
+    from udviz.sim import Trajectories
+    from udviz.viz.machines import Machine
+
+__all__ = ["Embedded", "Recorder"]
+
+
+class Embedded:
+    """A standalone replay shown inline in a notebook (an ``iframe`` holding the HTML).
+
+    Parameters
+    ----------
+    html : str
+        The standalone replay.
+    height : int
+        Height of the ``iframe``, px.
+    """
+
+    def __init__(self, html: str, height: int) -> None:
+        self.html = html
+        self.height = height
+
+    def _repr_html_(self) -> str:
+        import html as html_lib
+
+        return (f'<iframe srcdoc="{html_lib.escape(self.html, quote=True)}" '
+                f'style="width:100%;height:{self.height}px;border:0" '
+                'title="udviz 3D replay"></iframe>')
+
+
+class Recorder:
+    """Recording a replay as standalone HTML (mixed into :class:`~udviz.viz.Replay`).
+
+    The replay supplies the runs and frames (the attributes annotated below) and draws
+    the scene (``_draw``, ``_apply``); a shallow copy of it draws on a private recording
+    server, so a live viewer of the same replay is left alone.
+    """
+
+    # From the replay.
+    traj: Trajectories
+    machine: Machine
+    labels: list[str]
+    fps: float
+    times: np.ndarray
+    main: int
+    ghost: int | None
+    frame: int
+    _handles: dict[str, dict]
+    _roots: dict
+
+    def embed(self, *, runs: Sequence[int] | None = None, height: int = 480) -> Embedded:
+        """The standalone replay (:meth:`to_html`) for a notebook cell to show inline.
+
+        Parameters
+        ----------
+        runs : sequence of int, optional
+            As for :meth:`to_html`.
+        height : int
+            Height of the cell's frame, px, 100 to 4000.
+
+        Returns
+        -------
+        Embedded
+        """
+        height = check_int("height", height, minimum=100, maximum=4000)
+        return Embedded(self.to_html(runs=runs), height)
+
+    def to_html(self, path: str | Path | None = None, *, runs: Sequence[int] | None = None,
+                dark_mode: bool = False) -> str:
+        """A standalone HTML replay (viser's client with the recording inside).
+
+        It plays, loops and scrubs in a browser opened from a file, with no server and no
+        network. ``runs`` are the runs to draw (default: the first, and a second one as a
+        ghost when there is one); the HTML is returned and, with ``path``, written there
+        (whole or not at all).
+
+        Parameters
+        ----------
+        path : str or pathlib.Path, optional
+            Where to write it.
+        runs : sequence of int, optional
+            One or two different 0-based runs: the main one and a ghost.
+        dark_mode : bool
+            Viser's dark theme.
+
+        Returns
+        -------
+        str
+            The HTML.
+        """
+        import viser
+
+        chosen = list(runs) if runs is not None else list(range(min(2, len(self.labels))))
+        for r in chosen:
+            check_int("runs", r, minimum=0, maximum=len(self.labels) - 1)
+        if not 1 <= len(chosen) <= 2 or len(set(chosen)) != len(chosen):
+            raise ValueError(f"runs must name one or two different runs, got {chosen}")
+        with quiet():
+            server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+        try:
+            position, look_at = self.machine.camera(self.traj)
+            server.initial_camera.position = position
+            server.initial_camera.look_at = look_at
+            # A shallow copy shares the computed poses; it gets its own handles on the
+            # recording server and leaves a live viewer of this replay alone.
+            rec = copy.copy(self)
+            rec._handles, rec._roots, rec.frame = {}, {}, 0
+            rec.main, rec.ghost = chosen[0], (chosen[1] if len(chosen) > 1 else None)
+            rec._draw(server.scene)
+            serializer = server.get_scene_serializer()
+            steps = np.diff(self.times, append=self.times[-1] + 1.0 / self.fps)
+            for frame, step in enumerate(steps):  # played in simulated time
+                rec._apply(frame)
+                serializer.insert_sleep(float(step))
+            html = serializer.as_html(dark_mode=dark_mode)
+        finally:
+            with quiet():
+                server.stop()
+        if path is not None:
+            _write_whole(Path(path), html)
+        return html
+
+
+def _write_whole(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a ``.part`` file: whole or not at all."""
+    tmp = path.with_name(path.name + ".part")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)  # nothing half-written is left behind

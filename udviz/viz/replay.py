@@ -1,0 +1,141 @@
+"""Replays of simulated runs: the frames and poses a :class:`Replay` shows or records.
+
+A :class:`Replay` puts one or more runs of a :class:`~udviz.sim.Trajectories` on a viser
+server with playback controls in viser's own panel (:class:`~udviz.viz.player.Player`), or
+records them into a standalone HTML file that plays with no server
+(:class:`~udviz.viz.recorder.Recorder`); a :class:`~udviz.viz.machines.Machine` draws
+them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from udviz._validation import check_real
+from udviz.sim import Trajectories
+from udviz.viz import _palette as palette
+from udviz.viz.machines import Machine, machine_for, machine_for_problem
+from udviz.viz.player import Player
+from udviz.viz.recorder import Recorder
+
+if TYPE_CHECKING:
+    import viser
+
+__all__ = ["MAX_FPS", "Replay"]
+
+#: Highest playback rate, frames per second.
+MAX_FPS = 120.0
+
+
+class Replay(Player, Recorder):
+    """Runs of a simulation, shown in 3D with playback, or written as standalone HTML.
+
+    Parameters
+    ----------
+    traj : Trajectories
+        From ``Problem.simulate(K)``; each row of ``K`` is a run that can be shown.
+    labels : sequence of str, optional
+        A name for each run (default ``"run 1"``, ...). The first is shown first.
+    machine : Machine, optional
+        How to draw it; chosen from the output names by default.
+    fps : float
+        Frames per second of playback and of the HTML recording, ``0 < fps <= 120``. Every
+        k-th sample is a frame, k = round(1 / (fps dt)) (at least 1), so the rate played is
+        1 / (k dt): 33.3 for fps = 30 at dt = 0.01 s, and at most one frame per sample.
+    """
+
+    def __init__(self, traj: Trajectories, labels: Sequence[str] | None = None, *,
+                 machine: Machine | None = None, fps: float = 25.0) -> None:
+        if not isinstance(traj, Trajectories):
+            raise TypeError(f"traj must be udviz.sim.Trajectories, got {type(traj).__name__}")
+        runs = traj.outputs.shape[0]
+        if runs < 1:
+            raise ValueError("traj must hold at least one run")
+        self.traj = traj
+        self.labels = [str(x) for x in labels] if labels is not None else [
+            f"run {k + 1}" for k in range(runs)]
+        if len(self.labels) != runs or len(set(self.labels)) != runs:
+            raise ValueError(f"labels must be {runs} distinct names, got {self.labels}")
+        self.machine = machine if machine is not None else machine_for(traj)
+        self.fps = check_real("fps", fps, positive=True)
+        if self.fps > MAX_FPS:
+            raise ValueError(f"fps must be at most {MAX_FPS:g}, got {fps!r}")
+        dt = float(traj.t[1] - traj.t[0]) if len(traj.t) > 1 else 1.0
+        self._stride = max(1, round(1.0 / (self.fps * dt)))
+        self.frames = np.arange(0, len(traj.t), self._stride)
+        self.times = traj.t[self.frames]
+        self._poses = [self.machine.poses(traj.outputs[k][self.frames]) for k in range(runs)]
+        self._handles: dict[str, dict] = {}
+        self._roots: dict = {}
+        self._init_player()
+        self.main, self.ghost = 0, None
+        self.frame = 0
+
+    @classmethod
+    def from_problem(cls, problem: Any, K: np.ndarray, labels: Sequence[str] | None = None,
+                     *, fps: float = 25.0) -> Replay:
+        """Simulate the gain vectors ``K`` (runs x gains) of ``problem`` and replay them.
+
+        The machine is :func:`~udviz.viz.machines.machine_for_problem`'s, drawn with the
+        problem's own plant parameters (its ``La``, ``Lh`` or arm length), so a modified
+        plant is still to scale.
+
+        Parameters
+        ----------
+        problem : udviz.problems.Problem
+            A problem with trajectories and a machine that draws it.
+        K : numpy.ndarray, shape (runs, gains) or (gains,)
+            The gain vectors to simulate.
+        labels : sequence of str, optional
+            A name for each run.
+        fps : float
+            Frames per second.
+
+        Returns
+        -------
+        Replay
+        """
+        machine = machine_for_problem(problem)
+        return cls(problem.simulate(np.atleast_2d(K)), labels, machine=machine, fps=fps)
+
+    # ------------------------------------------------------------------ poses
+
+    def poses(self, run: int, frame: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Pose of each moving node of ``run`` at ``frame``, relative to its parent."""
+        return {name: (pos[frame], q[frame]) for name, (pos, q) in self._poses[run].items()}
+
+    # ------------------------------------------------------------------ drawing
+
+    def _build(self, scene: viser.SceneApi, run: int, root: str, ghost: bool) -> None:
+        self._roots[root] = scene.add_frame(root, show_axes=False)
+        color = palette.GHOST if ghost else palette.BODY
+        self._handles[root] = self.machine.build(scene, root, color=color,
+                                                 opacity=0.45 if ghost else None)
+        self.machine.paths(scene, root, self.traj, run,
+                           palette.GHOST if ghost else palette.FLOWN)
+
+    def _unbuild(self, root: str) -> None:
+        handle = self._roots.pop(root, None)
+        if handle is not None:
+            handle.remove()  # and everything under it
+        self._handles.pop(root, None)
+
+    def _draw(self, scene: viser.SceneApi) -> None:
+        """The scene of the current main (and ghost) run at the current frame."""
+        self.machine.reference(scene, self.traj)
+        self._build(scene, self.main, "/main", ghost=False)
+        if self.ghost is not None:
+            self._build(scene, self.ghost, "/ghost", ghost=True)
+        self._apply(self.frame)
+
+    def _apply(self, frame: int) -> None:
+        for root, run in (("/main", self.main), ("/ghost", self.ghost)):
+            if run is None or root not in self._handles:
+                continue
+            for name, (pos, q) in self.poses(run, frame).items():
+                handle = self._handles[root][name]
+                handle.position = tuple(pos)
+                handle.wxyz = tuple(q)
