@@ -25,12 +25,12 @@ def test_opens_on_the_helicopter_with_the_papers_ranges():
 
 
 @pytest.mark.parametrize(("change", "message"), [
-    ({"n": 5}, "n must be at least 7 for 6 gains"),
-    ({"ranges": "k_ele_p=10:5"}, "min (10) must be below max (5)"),
+    ({"n": 5}, "n must be >= 7 (gains + 1) for 6 gains"),
+    ({"ranges": "k_ele_p=10:5"}, "needs low < high, got low=10.0, high=5.0"),
     ({"ranges": "k_ele_p=none"}, "incomplete"),
     ({"constraints": "overshoot<5%"}, "constraint must look like"),
     ({"horizon": -1.0}, "horizon must be > 0"),
-    ({"method": "sequd", "budget": 3}, "budget must be at least 7"),
+    ({"method": "sequd", "budget": 3}, "budget must be >= 7 (gains + 1)"),
 ])
 def test_bad_form_input_blocks_the_run(change, message):
     s = TuneState()
@@ -70,13 +70,17 @@ def test_new_run_is_refused_while_one_is_going_and_cancel_keeps_partial():
     assert 0 < len(s.result.runs) < 1001
 
 
-def test_failed_search_is_a_message_not_a_crash(monkeypatch):
+def test_failed_search_is_a_message_not_a_crash(request):
     import udviz.app.state as state_module
+    from udviz.search import UniformDesignSearch, register_method
 
-    def broken(*args, **kwargs):
-        raise RuntimeError("solver exploded")
+    class Broken(UniformDesignSearch):
+        def ask(self, history):
+            raise RuntimeError("solver exploded")
 
-    monkeypatch.setitem(state_module.METHODS, "ud", broken)
+    original = state_module.method_spec("ud").factory
+    register_method(Broken, name="ud", replace=True)
+    request.addfinalizer(lambda: register_method(original, name="ud", replace=True))
     s = TuneState(n=31)
     assert s.run()
     s.wait(60)
@@ -193,9 +197,7 @@ def test_closing_the_session_stops_its_comparison_too():
     assert app.state.compare()
     time.sleep(0.5)
     app.close()  # what the server calls when the browser session ends
-    app.state._compare_thread.join(timeout=60)
-    assert not app.state._compare_thread.is_alive()
-    app.state.poll_comparison()
+    assert app.state.wait_comparison(60)
     assert not app.state.comparing
     # Stopped early: at most the method in flight ran, and it kept fewer than its budget.
     done = app.state.comparison
@@ -232,8 +234,7 @@ def test_switching_problem_drops_the_old_search_and_the_page_keeps_working():
     app.state.budget = 60
     app.compare()  # was refused forever once a half-started comparison stuck
     assert app.state.comparing
-    app.state._compare_thread.join(60)
-    app.state.poll_comparison()
+    assert app.state.wait_comparison(60)
     assert not app.state.comparing and len(app.state.comparison["random"].runs) == 60
 
 

@@ -139,7 +139,7 @@ def test_cancel_a_long_run(page):
 
 def test_bad_input_shows_a_message_and_blocks_run(page):
     set_number(page, "n (UD runs)", 3)
-    page.locator(".udviz-errors", has_text="n must be at least 7").wait_for(timeout=10_000)
+    page.locator(".udviz-errors", has_text="n must be >= 7").wait_for(timeout=10_000)
     assert page.get_by_role("button", name="Run").is_disabled()
 
 

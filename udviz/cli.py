@@ -16,8 +16,6 @@ import numpy as np
 
 __all__ = ["main"]
 
-PROBLEMS = ("helicopter", "quadrotor")
-METHOD_NAMES = ("ud", "sequd", "ga", "random", "lhs", "sobol", "de")
 
 
 class UsageError(Exception):
@@ -30,12 +28,18 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _parser() -> argparse.ArgumentParser:
+    from udviz.problems import problem_names
+    from udviz.search import METHODS
+
+    problems = ", ".join(problem_names())
+    by_n = [m for m, spec in METHODS.items() if spec.size == "n"]
     parser = _Parser(prog="udviz", description="Controller gains by uniform-design search.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     s = sub.add_parser("search", help="search the gains of a problem")
-    s.add_argument("problem", help=f"one of {', '.join(PROBLEMS)}")
-    s.add_argument("--method", default="ud", choices=METHOD_NAMES)
-    s.add_argument("--n", type=int, help="runs of the UD (method ud; default 301)")
+    s.add_argument("problem", help=f"one of {problems}")
+    s.add_argument("--method", default="ud", choices=list(METHODS))
+    s.add_argument("--n", type=int, help=f"runs of the UD (methods {', '.join(by_n)}; "
+                                         "default 301)")
     s.add_argument("--budget", type=int, help="runs in all (other methods; default 601)")
     s.add_argument("--range", action="append", default=[], metavar="GAIN=LOW:HIGH",
                    help="replace a gain's range, e.g. k_ele_i=0:30 (repeatable)")
@@ -47,7 +51,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--csv", type=Path, help="write the report to this file")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     v = sub.add_parser("scene", help="write a standalone 3D replay (HTML) of a run")
-    v.add_argument("problem", help=f"one of {', '.join(PROBLEMS)}")
+    v.add_argument("problem", help=f"one of {problems} (those with a 3D model)")
     v.add_argument("--html", type=Path, required=True, help="the HTML file to write")
     v.add_argument("--gains", help="comma-separated gains in the problem's order, e.g. "
                                    "--gains=-1,2,... when the first is negative (default: "
@@ -114,13 +118,25 @@ class _Bar:
             self.stream.flush()
 
 
-def _search(args: argparse.Namespace) -> int:
-    from udviz.problems import helicopter_pid, quadrotor_backstepping
-    from udviz.search import METHODS, parse_constraint, start
+def _problem(name: str, **options):
+    """The registered problem ``name`` with ``options`` (a UsageError names the choices)."""
+    from udviz.problems import problem_names, problem_spec
 
-    if args.problem not in PROBLEMS:
-        raise UsageError(f"unknown problem {args.problem!r}; choose one of "
-                         f"{', '.join(PROBLEMS)}")
+    if name not in problem_names():
+        raise UsageError(f"unknown problem {name!r}; choose one of "
+                         f"{', '.join(problem_names())}")
+    return problem_spec(name).make(**options)
+
+
+def _problems():
+    from udviz.problems import PROBLEMS
+
+    return PROBLEMS
+
+
+def _search(args: argparse.Namespace) -> int:
+    from udviz.search import method_spec, parse_constraint, start
+
     if args.csv is not None:
         _check_writable(args.csv)
     options = {}
@@ -130,35 +146,30 @@ def _search(args: argparse.Namespace) -> int:
         options["index"] = args.index
     if args.horizon is not None:
         options["horizon"] = args.horizon
-    make = helicopter_pid if args.problem == "helicopter" else quadrotor_backstepping
-    problem = make(**options)
-    s = problem.space.s
-    if args.method == "ud":
+    problem = _problem(args.problem, **options)
+    method = method_spec(args.method)
+    if method.size == "n":
         if args.budget is not None:
-            raise UsageError("--budget is for the other methods; method ud takes --n")
-        n = 301 if args.n is None else args.n
-        if n < s + 1:
-            raise UsageError(f"--n {n} is too small for {s} gains: use at least {s + 1}")
-        call_args, total = (n,), n
+            raise UsageError(f"--budget is for the other methods; method {args.method} "
+                             "takes --n")
+        total = 301 if args.n is None else args.n
     else:
         if args.n is not None:
-            raise UsageError(f"--n is for method ud; method {args.method} takes --budget")
-        budget = 601 if args.budget is None else args.budget
-        if budget < s + 1:
-            raise UsageError(f"--budget {budget} is too small for {s} gains: use at least "
-                             f"{s + 1}")
-        call_args, total = (budget,), budget
+            raise UsageError(f"--n is for the UD methods; method {args.method} takes "
+                             "--budget")
+        total = 601 if args.budget is None else args.budget
+    method.check(problem.space, total)
     if args.seed < 0:
         raise UsageError(f"--seed must be >= 0, got {args.seed}")
     if args.constraint:  # check the metric names before any long run
-        columns = problem.evaluate((problem.space.lows + problem.space.highs) / 2).columns
+        metrics = ["cost", *problem.metrics]
         for text in args.constraint:
             c = parse_constraint(text)
-            if c.metric not in columns:
+            if c.metric not in metrics:
                 raise UsageError(f"--constraint {text!r}: unknown metric {c.metric!r}; "
-                                 f"metrics are {', '.join(columns[2:])}")
+                                 f"metrics are {', '.join(problem.metrics)}")
     bar = None if args.quiet else _Bar(sys.stderr)
-    run = start(METHODS[args.method], problem, *call_args, seed=args.seed,
+    run = start(problem, args.method, total, seed=args.seed,
                 constraints=args.constraint or None)
     interrupted = False
     try:
@@ -198,21 +209,19 @@ def _search(args: argparse.Namespace) -> int:
 
 
 def _scene(args: argparse.Namespace) -> int:
-    from udviz.problems import helicopter_pid, quadrotor_backstepping
-    from udviz.search import ud_search
-    from udviz.viz import Replay
+    from udviz.search import method_spec, ud_search
+    from udviz.viz import MACHINES, MAX_FPS, Replay
 
-    if args.problem not in PROBLEMS:
-        raise UsageError(f"unknown problem {args.problem!r}; choose one of "
-                         f"{', '.join(PROBLEMS)}")
+    problem = _problem(args.problem) if args.horizon is None else _problem(
+        args.problem, horizon=args.horizon)
+    if problem.machine not in MACHINES:
+        with_3d = [n for n, spec in _problems().items() if spec.machine in MACHINES]
+        raise UsageError(f"problem {args.problem!r} has no 3D model; those with one: "
+                         f"{', '.join(with_3d)}")
     _check_writable(args.html, "--html")
-    from udviz.viz.scene import MAX_FPS
-
     if not (math.isfinite(args.fps) and 0 < args.fps <= MAX_FPS):
         raise UsageError(f"--fps must be in (0, {MAX_FPS:g}], got {args.fps:g}")
     options = {} if args.horizon is None else {"horizon": args.horizon}
-    make = helicopter_pid if args.problem == "helicopter" else quadrotor_backstepping
-    problem = make(**options)
     names = problem.space.names
     if args.gains is not None:
         try:
@@ -226,12 +235,10 @@ def _scene(args: argparse.Namespace) -> int:
         if not all(math.isfinite(g) for g in gains):
             raise UsageError(f"--gains must be finite numbers, got {args.gains!r}")
         # Given gains are replayed as they are, inside the default ranges or not.
-        problem = make(**options, strict=False)
+        problem = _problem(args.problem, **options, strict=False)
         label = "given gains"
     else:
-        if args.n < len(names) + 1:
-            raise UsageError(f"--n {args.n} is too small for {len(names)} gains: use at "
-                             f"least {len(names) + 1}")
+        method_spec("ud").check(problem.space, args.n)
         best = ud_search(problem, args.n).best
         gains = [float(best[g]) for g in names]
         label = f"best of UD n={args.n} (run {int(best['run'])}, cost {best['cost']:.4g})"

@@ -15,7 +15,7 @@ import panel as pn
 import param
 
 from udviz.app import views
-from udviz.app.state import METHOD_LABELS, TuneState
+from udviz.app.state import TuneState, method_labels
 
 __all__ = ["TuneApp"]
 
@@ -39,7 +39,7 @@ class TuneApp(pn.viewable.Viewer):
         s = self.state
         self._problem = pn.widgets.Select.from_param(s.param.problem, label="Problem")
         self._method = pn.widgets.Select(label="Method", value=s.method,
-                                         options={v: k for k, v in METHOD_LABELS.items()})
+                                         options={v: k for k, v in method_labels().items()})
         self._method.link(s, value="method")
         self._n = pn.widgets.IntInput.from_param(s.param.n, label="n (UD runs)")
         self._budget = pn.widgets.IntInput.from_param(s.param.budget, label="Budget (runs)")
@@ -229,7 +229,7 @@ class TuneApp(pn.viewable.Viewer):
 
     def _refresh_comparison(self, *_) -> None:
         self._compare_table.value = self.state.comparison_table()
-        labels = {METHOD_LABELS[m]: r for m, r in self.state.comparison.items()}
+        labels = {method_labels()[m]: r for m, r in self.state.comparison.items()}
         self._compare_plot.object = views.best_so_far(labels)
         self._compare.disabled = self.state.comparing
 

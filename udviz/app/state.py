@@ -7,38 +7,45 @@ Pure ``param``: no Panel import, so it is tested without a browser or a server. 
 from __future__ import annotations
 
 import math
-import threading
 import time
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
 import pandas as pd
 import param
 
 from udviz.design.tables import stored_sizes
-from udviz.problems import INDICES, Problem, helicopter_pid, quadrotor_backstepping
-from udviz.search import METHODS, SearchResult, SearchRun, parse_constraint, start
+from udviz.problems import INDICES, PROBLEMS, Problem, problem_names, problem_spec
+from udviz.search import (
+    METHODS,
+    SearchResult,
+    SearchRun,
+    method_names,
+    method_spec,
+    parse_constraint,
+    start,
+)
 
 if TYPE_CHECKING:
     from udviz.viz import Replay
 
-__all__ = ["PROBLEMS", "TuneState"]
+__all__ = ["TuneState", "method_labels"]
 
-PROBLEMS = {"helicopter": helicopter_pid, "quadrotor": quadrotor_backstepping}
 #: Largest n for which the dashboard builds a design that is not stored.
 MAX_DASHBOARD_RUNS = 1001
-_STEP_OUTPUTS: dict[str, list[str]] = {}  # problem -> outputs with an overshoot (memo)
-_DEFAULT_HORIZON = {"helicopter": 20.0, "quadrotor": 50.0}
-METHOD_LABELS = {"ud": "UD (the paper)", "sequd": "Sequential UD", "ga": "Adaptive GA",
-                 "de": "Differential evolution", "random": "Random", "lhs": "Latin hypercube",
-                 "sobol": "Sobol"}
+
+
+def method_labels() -> dict[str, str]:
+    """Registered search methods, name -> label, in registration order."""
+    return {m: METHODS[m].label for m in method_names()}
 
 
 class TuneState(param.Parameterized):
     """Form values and the state of the search they start."""
 
-    problem = param.Selector(default="helicopter", objects=list(PROBLEMS))
-    method = param.Selector(default="ud", objects=list(METHOD_LABELS))
+    problem = param.Selector(default="helicopter", objects=list(PROBLEMS),
+                             doc="a registered problem (udviz.problems.PROBLEMS)")
+    method = param.Selector(default="ud", objects=list(METHODS),
+                            doc="a registered search method (udviz.search.METHODS)")
     n = param.Integer(default=301, doc="runs of a UD search")
     budget = param.Integer(default=601, doc="runs of the other methods")
     n_per_stage = param.Integer(default=0, doc="runs per stage of sequential UD (0: default)")
@@ -56,15 +63,20 @@ class TuneState(param.Parameterized):
     runs = param.DataFrame(default=None, allow_None=True, doc="rows so far")
     result = param.ClassSelector(class_=SearchResult, default=None, allow_None=True)
     compare_methods = param.ListSelector(default=["ud", "sequd", "ga"],
-                                         objects=list(METHOD_LABELS))
+                                         objects=list(METHODS))
     comparison = param.Dict(default={}, doc="method -> SearchResult, same budget")
     comparing = param.Boolean(default=False)
 
     def __init__(self, **params: Any) -> None:
+        # What is registered now (a problem or method registered after import included).
+        self.param.problem.objects = problem_names()
+        self.param.method.objects = list(method_names())
+        self.param.compare_methods.objects = list(method_names())
         super().__init__(**params)
         self._run: SearchRun | None = None
+        self._compare_run: SearchRun | None = None
+        self._compare_queue: list[str] = []
         self._seen_chunks = 0
-        self._lock = threading.Lock()
         if not self.ranges:
             self._reset_ranges()
         self.validate()
@@ -80,48 +92,51 @@ class TuneState(param.Parameterized):
             self._run = None
             self.param.update(result=None, runs=None, status="ready",
                               progress=(0, 0, math.inf), message="")
-        space = PROBLEMS[self.problem]().space
-        self.ranges = {f.name: [f.low, f.high] for f in space.factors}
-        self.horizon = _DEFAULT_HORIZON[self.problem]
-        if self.problem == "quadrotor" and self.index == "overshoot":
-            self.index = "itae"
+        spec = problem_spec(self.problem)
+        self.ranges = {f.name: [f.low, f.high] for f in spec.space.factors}
+        self.horizon = spec.horizon
+        if self.index not in spec.indices:
+            self.index = "itae" if "itae" in spec.indices else spec.indices[0]
 
     def step_outputs(self) -> list[str]:
         """Outputs of the current problem that follow steps (they have an overshoot)."""
-        if self.problem not in _STEP_OUTPUTS:
-            problem = PROBLEMS[self.problem]()
-            mid = np.array([[(f.low + f.high) / 2 for f in problem.space.factors]])
-            _STEP_OUTPUTS[self.problem] = [c[10:] for c in problem.evaluate(mid).columns
-                                           if c.startswith("overshoot_")]
-        return list(_STEP_OUTPUTS[self.problem])
+        return problem_spec(self.problem).default.step_outputs
 
     def units(self) -> dict[str, str]:
         """Units of the current problem's gains."""
-        return {f.name: f.unit for f in PROBLEMS[self.problem]().space.factors}
+        return {f.name: f.unit for f in problem_spec(self.problem).space.factors}
+
+    def size(self) -> int:
+        """The run count of the chosen method: ``n`` for the UD methods, else the budget."""
+        return self.n if method_spec(self.method).size == "n" else self.budget
 
     @param.depends("problem", "method", "n", "budget", "n_per_stage", "index", "horizon",
                    "constraints", "ranges", watch=True)
     def validate(self) -> list[str]:
         """Check the form; the messages (empty when fine) are kept in :attr:`errors`."""
         errors = []
+        problem = None
         try:
-            self.make_problem()
+            problem = self.make_problem()
         except (ValueError, TypeError) as exc:
             errors.append(str(exc))
         s = len(self.ranges)
-        size = self.n if self.method == "ud" else self.budget
-        label = "n" if self.method == "ud" else "budget"
-        if size is None or size < s + 1:
-            errors.append(f"{label} must be at least {s + 1} for {s} gains, got {size}")
-        elif self.method == "ud" and size > MAX_DASHBOARD_RUNS and \
-                stored_sizes().get((size, s)) is None:
-            errors.append(f"{label} = {size} has no stored design for {s} gains and building "
-                          f"one takes minutes; use at most {MAX_DASHBOARD_RUNS} here (or the "
-                          "library)")
-        if self.method == "sequd" and self.n_per_stage and not (
-                s + 1 <= self.n_per_stage <= (self.budget or 0)):
-            errors.append(f"runs per stage must be between {s + 1} and the budget, "
-                          f"got {self.n_per_stage}")
+        spec = method_spec(self.method)
+        size = self.size()
+        options = self._method_options()
+        if size is None:
+            errors.append(f"{spec.size} must be given")
+        elif problem is not None:
+            try:
+                spec.check(problem.space, size, **options)
+            except ValueError as exc:
+                errors.append(str(exc))
+            else:
+                if spec.size == "n" and size > MAX_DASHBOARD_RUNS and \
+                        stored_sizes().get((size, s)) is None:
+                    errors.append(f"{spec.size} = {size} has no stored design for {s} gains "
+                                  "and building one takes minutes; use at most "
+                                  f"{MAX_DASHBOARD_RUNS} here (or the library)")
         for text in self._constraint_texts():
             try:
                 parse_constraint(text)
@@ -133,6 +148,11 @@ class TuneState(param.Parameterized):
     def _constraint_texts(self) -> list[str]:
         return [c.strip() for c in self.constraints.split(",") if c.strip()]
 
+    def _method_options(self) -> dict[str, Any]:
+        if self.n_per_stage and "n_per_stage" in method_spec(self.method).options:
+            return {"n_per_stage": self.n_per_stage}
+        return {}
+
     def make_problem(self) -> Problem:
         """The Problem the form describes (raises ValueError for bad values)."""
         for name, rng in self.ranges.items():
@@ -140,10 +160,9 @@ class TuneState(param.Parameterized):
             if low is None or high is None or (isinstance(low, float) and math.isnan(low)) \
                     or (isinstance(high, float) and math.isnan(high)):
                 raise ValueError(f"range of {name} is incomplete: give both min and max")
-            if not low < high:
-                raise ValueError(f"range of {name}: min ({low:g}) must be below max ({high:g})")
-        return PROBLEMS[self.problem](ranges={k: tuple(v) for k, v in self.ranges.items()},
-                                      index=self.index, horizon=self.horizon)
+        return problem_spec(self.problem).make(
+            ranges={k: tuple(v) for k, v in self.ranges.items()}, index=self.index,
+            horizon=self.horizon)
 
     # ------------------------------------------------------------------ running
 
@@ -162,23 +181,18 @@ class TuneState(param.Parameterized):
             self.message = "fix the form first: " + "; ".join(self.errors)
             return False
         problem = self.make_problem()
-        kwargs: dict[str, Any] = {"seed": self.seed,
-                                  "constraints": self._constraint_texts() or None}
-        if self.method == "ud":
-            args: tuple = (self.n,)
-        else:
-            args = (self.budget,)
-            if self.method == "sequd" and self.n_per_stage:
-                kwargs["n_per_stage"] = self.n_per_stage
+        size = self.size()
         self.result = None
         self.runs = None
         self._seen_chunks = 0
-        self.progress = (0, args[0], math.inf)
+        self.progress = (0, size, math.inf)
         self.status = "running"
-        self.message = f"{METHOD_LABELS[self.method]} on the {self.problem}, {args[0]} runs"
+        self.message = f"{method_spec(self.method).label} on the {self.problem}, {size} runs"
         self._started = time.monotonic()
         self._problem = problem
-        self._run = start(METHODS[self.method], problem, *args, **kwargs)
+        self._run = start(problem, self.method, size, seed=self.seed,
+                          constraints=self._constraint_texts() or None,
+                          **self._method_options())
         return True
 
     def cancel(self) -> None:
@@ -187,7 +201,9 @@ class TuneState(param.Parameterized):
             self._run.cancel()
             self.message = "cancelling..."
         if self.comparing:
-            self._compare_cancel.set()
+            self._compare_queue = []
+            if self._compare_run is not None:
+                self._compare_run.cancel()
 
     def poll(self) -> None:
         """Pull progress and new rows from the background run (call it periodically)."""
@@ -224,8 +240,9 @@ class TuneState(param.Parameterized):
     def compare(self) -> bool:
         """Run :attr:`compare_methods` one after another on the same budget, in the background.
 
-        UD uses ``n = budget``; the others their default settings and :attr:`seed`. The
-        results arrive in :attr:`comparison` as they finish (call :meth:`poll`).
+        Each method runs through :func:`udviz.search.start` (the UD methods with
+        ``n = budget``), at its default settings and :attr:`seed`. The results arrive in
+        :attr:`comparison` as they finish (call :meth:`poll_comparison`).
         """
         if self.comparing or self.running:
             self.message = "wait for the running search or comparison to end"
@@ -233,53 +250,63 @@ class TuneState(param.Parameterized):
         if self.validate():
             self.message = "fix the form first: " + "; ".join(self.errors)
             return False
-        problem, budget = self.make_problem(), self.budget
+        self._compare_problem, budget = self.make_problem(), self.budget
         methods = list(self.compare_methods)
-        self._compare_cancel = threading.Event()
-        self._compare_results: dict[str, SearchResult] = {}
+        self._compare_budget = budget
+        self._compare_queue = methods
+        self._compare_error: str | None = None
         self.comparison = {}
-        self._compare_done = False
-        self._compare_error: BaseException | None = None
-
-        def work() -> None:
-            try:
-                for m in methods:
-                    if self._compare_cancel.is_set():
-                        break
-                    r = METHODS[m](problem, budget, seed=self.seed,
-                                   cancel=self._compare_cancel)
-                    with self._lock:
-                        self._compare_results[m] = r
-            except Exception as exc:  # shown as a message by poll()
-                self._compare_error = exc
-            finally:
-                self._compare_done = True
-
-        self._compare_thread = threading.Thread(target=work, daemon=True)
-        self._compare_thread.start()
         self.comparing = True
         self.message = f"comparing {', '.join(methods)} at a budget of {budget} runs"
+        self._next_comparison()
         return True
 
+    def _next_comparison(self) -> None:
+        if not self._compare_queue:
+            self._compare_run = None
+            return
+        m, self._compare_queue = self._compare_queue[0], self._compare_queue[1:]
+        self._compare_method = m
+        self._compare_run = start(self._compare_problem, m, self._compare_budget,
+                                  seed=self.seed)
+
     def poll_comparison(self) -> None:
-        """Pull finished comparison results (call it periodically)."""
+        """Pull finished comparison results and start the next method (call it periodically)."""
         if not self.comparing:
             return
-        with self._lock:
-            results = dict(self._compare_results)
+        run = self._compare_run
         update: dict[str, Any] = {}
-        if len(results) != len(self.comparison):
-            update["comparison"] = results
-        if self._compare_done:
+        if run is not None and run.done():
+            if run.status == "failed":
+                self._compare_error = f"{type(run.error).__name__}: {run.error}"
+                self._compare_queue = []
+            else:
+                update["comparison"] = {**self.comparison,
+                                        self._compare_method: run.result()}
+            self._next_comparison()
+        if self._compare_run is None:
             update["comparing"] = False
             update["message"] = (f"comparison failed: {self._compare_error}"
                                  if self._compare_error else "comparison done")
         if update:
             self.param.update(**update)
 
+    def wait_comparison(self, timeout: float | None = None) -> bool:
+        """Block until the comparison ends (for tests and scripts); False on timeout."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self.comparing:
+            run = self._compare_run
+            left = None if deadline is None else deadline - time.monotonic()
+            if left is not None and left <= 0:
+                return False
+            if run is not None:
+                run.wait(left)
+            self.poll_comparison()
+        return True
+
     def comparison_table(self) -> pd.DataFrame:
         """Best cost, runs and seconds of each compared method."""
-        rows = [{"method": METHOD_LABELS[m], "best cost": float(r.best["cost"]),
+        rows = [{"method": METHODS[m].label, "best cost": float(r.best["cost"]),
                  "runs": len(r.runs), "seconds": r.timings["total"]}
                 for m, r in self.comparison.items() if len(r.runs)]
         return pd.DataFrame(rows, columns=["method", "best cost", "runs", "seconds"])

@@ -1,34 +1,60 @@
-"""Search: UD search, sequential UD and baselines against the Problem interface."""
+"""Search: UD search, sequential UD and baselines against the Problem interface.
+
+Every method is a :class:`SearchMethod` (ask for a batch given the history, be told the
+results) registered by name in :data:`METHODS`; :func:`search` runs any of them on a
+problem, and :func:`start` runs a search in the background. The functions
+:func:`ud_search`, :func:`sequential_ud`, :func:`adaptive_ga`, :func:`random_search`,
+:func:`lhs_search`, :func:`sobol_search` and :func:`de_search` are shorthands.
+"""
 
 from udviz.search.baselines import adaptive_ga, de_search, lhs_search, random_search, sobol_search
 from udviz.search.core import Constraint, Evaluator, parse_constraint, sequential_ud, ud_search
+from udviz.search.de import DifferentialEvolution
+from udviz.search.ga import AdaptiveGA
+from udviz.search.orchestrate import search
+from udviz.search.protocol import Batch, History, SearchMethod, SizeKind
+from udviz.search.registry import (
+    METHODS,
+    MethodSpec,
+    method_names,
+    method_spec,
+    register_method,
+    unregister_method,
+)
 from udviz.search.result import SearchResult, read_report
 from udviz.search.run import SearchRun, start
-
-METHODS = {
-    "ud": ud_search,
-    "sequd": sequential_ud,
-    "ga": adaptive_ga,
-    "random": random_search,
-    "lhs": lhs_search,
-    "sobol": sobol_search,
-    "de": de_search,
-}
+from udviz.search.sampling import QuasiRandom
+from udviz.search.ud import SequentialUD, UniformDesignSearch
 
 __all__ = [
     "METHODS",
+    "AdaptiveGA",
+    "Batch",
     "Constraint",
+    "DifferentialEvolution",
     "Evaluator",
+    "History",
+    "MethodSpec",
+    "QuasiRandom",
+    "SearchMethod",
     "SearchResult",
     "SearchRun",
+    "SequentialUD",
+    "SizeKind",
+    "UniformDesignSearch",
     "adaptive_ga",
     "de_search",
     "lhs_search",
+    "method_names",
+    "method_spec",
     "parse_constraint",
     "random_search",
     "read_report",
+    "register_method",
+    "search",
     "sequential_ud",
     "sobol_search",
     "start",
     "ud_search",
+    "unregister_method",
 ]

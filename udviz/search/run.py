@@ -9,6 +9,8 @@ from typing import Any
 
 import pandas as pd
 
+from udviz.problems import Problem
+from udviz.search.orchestrate import search as _orchestrate
 from udviz.search.result import SearchResult
 
 __all__ = ["SearchRun", "start"]
@@ -122,17 +124,30 @@ class SearchRun:
         return self._result
 
 
-def start(search: Callable[..., SearchResult], *args: Any,
+def start(search: Callable[..., SearchResult] | Problem, *args: Any,
           on_progress: Callable | None = None, on_chunk: Callable | None = None,
           on_done: Callable | None = None, **kwargs: Any) -> SearchRun:
-    """Run ``search(*args, **kwargs)`` in a worker thread and return at once.
+    """Run a search in a worker thread and return at once.
+
+    Two forms:
+
+    - ``start(problem, method, size, **kwargs)`` runs the orchestrator,
+      ``udviz.search.search(problem, method, size, **kwargs)``, e.g.
+      ``start(problem, "sequd", 601, seed=1, n_per_stage=40)``;
+    - ``start(search, *args, **kwargs)`` runs ``search(*args, **kwargs)`` for any search
+      function: ``start(ud_search, problem, 31)``, ``start(METHODS["ga"], problem, 500)``
+      or ``start(udviz.search.search, problem, "de", 300)``.
 
     Parameters
     ----------
-    search : callable
-        One of the search functions (``ud_search``, ``sequential_ud``, ...).
+    search : Problem or callable
+        The problem (orchestrator form), or one of the search functions (``ud_search``,
+        ``sequential_ud``, ..., a :class:`~udviz.search.MethodSpec`, or
+        :func:`~udviz.search.search`).
     *args, **kwargs
-        Its arguments (``cancel``, ``on_progress`` and ``on_chunk`` are supplied here).
+        The method and size, then the search's arguments (orchestrator form), or the
+        function's arguments. ``cancel``, ``on_progress`` and ``on_chunk`` are supplied
+        here.
     on_progress : callable, optional
         ``on_progress(done, total, best)``, called in the worker thread.
     on_chunk : callable, optional
@@ -143,10 +158,20 @@ def start(search: Callable[..., SearchResult], *args: Any,
     Returns
     -------
     SearchRun
+
+    Raises
+    ------
+    ValueError
+        If ``cancel`` is passed, or ``search`` is neither a Problem nor callable.
     """
     for name in ("cancel",):
         if name in kwargs:
             raise ValueError(f"{name} is supplied by start(); use SearchRun.cancel()")
+    if isinstance(search, Problem):
+        search, args = _orchestrate, (search, *args)
+    elif not callable(search):
+        raise ValueError(f"start() takes a Problem (then a method and a size) or a search "
+                         f"function, got {type(search).__name__}")
     run = SearchRun(search, args, kwargs, on_progress, on_chunk, on_done)
     run._thread.start()
     return run

@@ -323,9 +323,7 @@ def machine_for_problem(problem: Any) -> Machine:
     problem : udviz.problems.Problem
         Its ``machine`` (a key of :data:`MACHINES`, or None) says which machine draws it
         and its ``params`` (a plant-parameters dataclass, or None for the defaults) to
-        what scale. A problem without those attributes is looked up by its ``name`` and
-        drawn from its ``options["params"]``, as :func:`~udviz.problems.helicopter_pid`
-        and :func:`~udviz.problems.quadrotor_backstepping` record them.
+        what scale.
 
     Returns
     -------

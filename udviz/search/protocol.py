@@ -1,0 +1,239 @@
+"""The ask/tell protocol every search method follows.
+
+A search method proposes batches of gain vectors and learns from their results; the
+orchestrator (:func:`udviz.search.search`) owns everything else: the budget, chunking,
+executors, progress, cancellation, constraints, ranking and the report. One search goes
+
+1. ``method.start(space, total, seed, constraints)``, once;
+2. ``batch = method.ask(history)``; ``None`` ends the search;
+3. the orchestrator evaluates ``batch`` (cut to the runs left in the budget) and calls
+   ``method.tell(batch, rows)``; back to 2 while runs are left;
+4. ``method.info()`` for the report, and ``method.close()`` in all cases.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+import pandas as pd
+
+from udviz._validation import check_int
+from udviz.search.evaluation import Constraint, _order
+
+if TYPE_CHECKING:
+    from udviz.space import ParameterSpace
+
+__all__ = ["Batch", "History", "SearchMethod", "SizeKind", "check_size"]
+
+#: What the run count of a method is: the UD's ``n`` or a ``budget``.
+SizeKind = Literal["n", "budget"]
+
+
+@dataclass(frozen=True, eq=False)
+class Batch:
+    """Gain vectors a method asks to have evaluated.
+
+    Parameters
+    ----------
+    K : array_like, shape (m, s)
+        One gain vector per row, in real units, columns in the space's order.
+    stage : int
+        Stage (or generation) number reported in the ``stage`` column, >= 1.
+    levels : array_like of int, shape (m, s), optional
+        Design levels of each row (reported as ``level_<gain>`` columns).
+    """
+
+    K: np.ndarray
+    stage: int = 1
+    levels: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        try:
+            K = np.asarray(self.K, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError("Batch K must be a numeric array of shape (m, s)") from None
+        if K.ndim != 2:
+            raise ValueError(f"Batch K must be a 2-D array of shape (m, s), got shape {K.shape}")
+        object.__setattr__(self, "K", K)
+        object.__setattr__(self, "stage", check_int("stage", self.stage, minimum=1))
+        if self.levels is not None:
+            levels = np.asarray(self.levels)
+            if levels.shape != K.shape:
+                raise ValueError(f"Batch levels must have the shape of K {K.shape}, got "
+                                 f"{levels.shape}")
+            object.__setattr__(self, "levels", levels)
+
+    def __len__(self) -> int:
+        return len(self.K)
+
+    def head(self, m: int) -> Batch:
+        """The first ``m`` rows (the orchestrator cuts a batch to the budget left)."""
+        return Batch(self.K[:m], self.stage, None if self.levels is None else self.levels[:m])
+
+
+class History:
+    """The runs of a search so far, in run order (what :meth:`SearchMethod.ask` sees).
+
+    Parameters
+    ----------
+    s : int
+        Number of gains.
+    """
+
+    def __init__(self, s: int) -> None:
+        self._s = s
+        self._parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self._joined: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def add(self, K: np.ndarray, cost: np.ndarray, feasible: np.ndarray,
+            stage: int) -> None:
+        """Append evaluated runs (called by the orchestrator)."""
+        K = np.array(K, dtype=float).reshape(-1, self._s)
+        self._parts.append((K, np.array(cost, dtype=float), np.array(feasible, dtype=bool),
+                            np.full(len(K), stage, dtype=int)))
+        self._joined = None
+
+    def _arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        if self._joined is None:
+            if self._parts:
+                joined = tuple(np.concatenate(col) for col in zip(*self._parts, strict=True))
+            else:
+                joined = (np.empty((0, self._s)), np.empty(0), np.empty(0, dtype=bool),
+                          np.empty(0, dtype=int))
+            for a in joined:
+                a.setflags(write=False)
+            self._joined = joined  # type: ignore[assignment]
+        return self._joined  # type: ignore[return-value]
+
+    def __len__(self) -> int:
+        return sum(len(p[0]) for p in self._parts)
+
+    @property
+    def K(self) -> np.ndarray:
+        """Gains of every run so far, shape (runs, s), read-only."""
+        return self._arrays()[0]
+
+    @property
+    def cost(self) -> np.ndarray:
+        """Cost of every run (``inf`` for a diverged run), read-only."""
+        return self._arrays()[1]
+
+    @property
+    def feasible(self) -> np.ndarray:
+        """Whether each run kept every constraint and did not diverge, read-only."""
+        return self._arrays()[2]
+
+    @property
+    def stage(self) -> np.ndarray:
+        """Stage number of each run, read-only."""
+        return self._arrays()[3]
+
+    def best(self) -> int:
+        """Position (0-based) of the best run: feasible first, then cost, then run order.
+
+        Raises
+        ------
+        ValueError
+            If no run has been evaluated yet.
+        """
+        if not len(self):
+            raise ValueError("the history holds no runs yet")
+        return int(_order(self.cost, self.feasible)[0])
+
+
+class SearchMethod(abc.ABC):
+    """Base class of search methods: propose batches (``ask``), learn results (``tell``).
+
+    Subclasses set the class attributes, take their own options as keyword-only
+    constructor arguments (checked there), and implement at least :meth:`ask`. An
+    instance serves one search at a time; :meth:`start` resets it.
+
+    Attributes
+    ----------
+    name : str
+        Short name written to the report (``info["method"]``).
+    label : str
+        Human label, e.g. ``"Sequential UD"``.
+    size : {"n", "budget"}
+        Whether the run count is the UD's ``n`` or a budget (the report's key for it).
+    design_seconds : float
+        Seconds spent making designs (reported as ``timings["design"]``).
+    """
+
+    name: str = ""
+    label: str = ""
+    size: SizeKind = "budget"
+    design_seconds: float = 0.0
+
+    def start(self, space: ParameterSpace, total: int, seed: int,
+              constraints: Sequence[Constraint] = ()) -> None:
+        """Prepare a search; called once by the orchestrator before any :meth:`ask`.
+
+        Subclasses extend it (calling ``super().start(...)``) to check ``total`` against
+        their own limits and to reset their state.
+
+        Parameters
+        ----------
+        space : ParameterSpace
+            The gains and their ranges.
+        total : int
+            Runs the search may evaluate in all (``n`` or the budget).
+        seed : int
+            Seed of every random choice the method makes.
+        constraints : sequence of Constraint
+            The search's constraints (``rows["feasible"]`` in :meth:`tell` already
+            accounts for them).
+        """
+        self.space = space
+        self.total = total
+        self.seed = seed
+        self.constraints = tuple(constraints)
+        self.design_seconds = 0.0
+
+    @abc.abstractmethod
+    def ask(self, history: History) -> Batch | None:
+        """The next batch to evaluate given the runs so far, or None when finished.
+
+        A batch larger than the runs left is cut to them by the orchestrator.
+        """
+
+    def tell(self, batch: Batch, rows: pd.DataFrame) -> None:  # noqa: B027 (optional hook)
+        """Learn the results of ``batch``.
+
+        Parameters
+        ----------
+        batch : Batch
+            The batch as evaluated (cut to the budget left, if it was too large).
+        rows : pandas.DataFrame
+            One row per run of ``batch``: ``stage``, ``run``, levels, gains, ``cost``,
+            ``diverged``, the metrics and ``feasible``.
+        """
+
+    def info(self) -> dict[str, Any]:
+        """Method-specific fields of the report (``SearchResult.info``).
+
+        They go between ``method``, ``n``/``budget`` and ``seed``, which the orchestrator
+        writes (and which a method's fields of those names do not replace).
+        """
+        return {}
+
+    def close(self) -> None:  # noqa: B027 (optional hook)
+        """Release resources (threads, files); called by the orchestrator in all cases."""
+
+
+def check_size(name: str, size: object, s: int) -> int:
+    """``size`` (a UD's ``n`` or a budget) as an int, at least gains + 1.
+
+    The one owner of this rule: the UD methods check it when they start, and
+    :meth:`~udviz.search.MethodSpec.check` (what the CLI and the dashboard call before
+    a run) for every method.
+    """
+    size = check_int(name, size, minimum=1)
+    if size < max(2, s + 1):
+        raise ValueError(f"{name} must be >= {max(2, s + 1)} (gains + 1) for {s} gains, "
+                         f"got {size}")
+    return size
