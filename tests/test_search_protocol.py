@@ -325,3 +325,19 @@ def test_bad_methods_and_options_name_the_argument():
     assert run.status == "failed"
     with pytest.raises(ValueError, match="takes a Problem"):
         start("helicopter", "ud", 10)
+
+
+def test_a_name_and_size_given_at_registration_reach_the_report():
+    import functools
+
+    from udviz.search import QuasiRandom, register_method, search, unregister_method
+
+    register_method(functools.partial(QuasiRandom, engine="lhs"), name="lhs-alias",
+                    label="LHS, counted as n", size="n")
+    try:
+        space = ParameterSpace([Factor("a", 0, 1), Factor("b", 0, 1)])
+        p = Problem.from_function(lambda K: K.sum(1), space, vectorized=True)
+        r = search(p, "lhs-alias", 20)
+        assert r.info["method"] == "lhs-alias" and r.info["n"] == 20 and "budget" not in r.info
+    finally:
+        unregister_method("lhs-alias")

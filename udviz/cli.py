@@ -17,7 +17,6 @@ import numpy as np
 __all__ = ["main"]
 
 
-
 class UsageError(Exception):
     """Bad command-line input: reported as one line, exit code 2."""
 
@@ -128,12 +127,6 @@ def _problem(name: str, **options):
     return problem_spec(name).make(**options)
 
 
-def _problems():
-    from udviz.problems import PROBLEMS
-
-    return PROBLEMS
-
-
 def _search(args: argparse.Namespace) -> int:
     from udviz.search import method_spec, parse_constraint, start
 
@@ -209,19 +202,19 @@ def _search(args: argparse.Namespace) -> int:
 
 
 def _scene(args: argparse.Namespace) -> int:
+    from udviz.problems import PROBLEMS
     from udviz.search import method_spec, ud_search
     from udviz.viz import MACHINES, MAX_FPS, Replay
 
-    problem = _problem(args.problem) if args.horizon is None else _problem(
-        args.problem, horizon=args.horizon)
+    options = {} if args.horizon is None else {"horizon": args.horizon}
+    problem = _problem(args.problem, **options)
     if problem.machine not in MACHINES:
-        with_3d = [n for n, spec in _problems().items() if spec.machine in MACHINES]
+        with_3d = [n for n, spec in PROBLEMS.items() if spec.machine in MACHINES]
         raise UsageError(f"problem {args.problem!r} has no 3D model; those with one: "
                          f"{', '.join(with_3d)}")
     _check_writable(args.html, "--html")
     if not (math.isfinite(args.fps) and 0 < args.fps <= MAX_FPS):
         raise UsageError(f"--fps must be in (0, {MAX_FPS:g}], got {args.fps:g}")
-    options = {} if args.horizon is None else {"horizon": args.horizon}
     names = problem.space.names
     if args.gains is not None:
         try:

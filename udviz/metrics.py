@@ -180,7 +180,7 @@ def metric_names(output: str, *, step: bool) -> list[str]:
 
 def columns(acc: np.ndarray, outputs: tuple[str, ...],
             steps: tuple[bool, ...]) -> dict[str, np.ndarray]:
-    """Result columns from accumulator rows ``acc`` of shape (runs, outputs, >= 10).
+    """Result columns from accumulator rows ``acc`` of shape (runs, outputs, N_ACC).
 
     Overshoot is ``100 max(0, peak_excess) / |S|`` (NaN for a zero step), the rise time
     ``t_high - t_low``; see :func:`metric_names` for the names and their order.
@@ -190,7 +190,7 @@ def columns(acc: np.ndarray, outputs: tuple[str, ...],
         for q, m in enumerate(INTEGRAL_INDICES):
             cols[f"{m}_{o}"] = acc[:, j, q]
         if is_step:
-            size = np.abs(acc[:, j, _STEP]) if acc.shape[2] > _STEP else np.nan
+            size = np.abs(acc[:, j, _STEP])
             with np.errstate(invalid="ignore", divide="ignore"):
                 os_ = 100.0 * np.maximum(acc[:, j, PEAK_EXCESS], 0.0) / size
             cols[f"overshoot_{o}"] = np.where(size == 0, np.nan, os_)

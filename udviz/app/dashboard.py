@@ -229,7 +229,8 @@ class TuneApp(pn.viewable.Viewer):
 
     def _refresh_comparison(self, *_) -> None:
         self._compare_table.value = self.state.comparison_table()
-        labels = {method_labels()[m]: r for m, r in self.state.comparison.items()}
+        names = method_labels()
+        labels = {names[m]: r for m, r in self.state.comparison.items()}
         self._compare_plot.object = views.best_so_far(labels)
         self._compare.disabled = self.state.comparing
 

@@ -8,8 +8,9 @@ problem, and :func:`start` runs a search in the background. The functions
 """
 
 from udviz.search.baselines import adaptive_ga, de_search, lhs_search, random_search, sobol_search
-from udviz.search.core import Constraint, Evaluator, parse_constraint, sequential_ud, ud_search
+from udviz.search.core import sequential_ud, ud_search
 from udviz.search.de import DifferentialEvolution
+from udviz.search.evaluation import Constraint, Evaluator, parse_constraint
 from udviz.search.ga import AdaptiveGA
 from udviz.search.orchestrate import search
 from udviz.search.protocol import Batch, History, SearchMethod, SizeKind

@@ -68,7 +68,8 @@ def de_search(problem: Problem, budget: int, *, seed: int = 0, popsize: int = 15
     Defaults as scipy recommends (``best1bin``, ``popsize=15``, mutation (0.5, 1),
     recombination 0.7), no final polish (it would spend runs outside the budget), Latin
     hypercube initialisation. Diverged runs get cost ``1e30`` inside DE (it needs finite
-    values); the report keeps ``inf``.
+    values) and constraint-breaking runs ``1e15`` more; the report keeps the real costs.
+    See :class:`~udviz.search.DifferentialEvolution`.
     """
     return search(problem, DifferentialEvolution(popsize=popsize), budget, seed=seed,
                   constraints=constraints, executor=executor, chunk=chunk,

@@ -6,8 +6,7 @@ vectors, split into chunks, evaluated in-process or on an executor, with a progr
 callback and cooperative cancellation between chunks.
 
 The functions here are thin wrappers of :func:`udviz.search.search` with the methods of
-:mod:`udviz.search.ud`; the evaluation machinery lives in :mod:`udviz.search.evaluation`
-(re-exported here).
+:mod:`udviz.search.ud`; the evaluation machinery lives in :mod:`udviz.search.evaluation`.
 """
 
 from __future__ import annotations
@@ -17,13 +16,12 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from udviz.problems import Problem
-from udviz.search.evaluation import Cancelled, Constraint, Evaluator, parse_constraint
+from udviz.search.evaluation import Constraint
 from udviz.search.orchestrate import search
 from udviz.search.result import SearchResult
 from udviz.search.ud import SequentialUD, UniformDesignSearch
 
-__all__ = ["Cancelled", "Constraint", "Evaluator", "parse_constraint", "sequential_ud",
-           "ud_search"]
+__all__ = ["sequential_ud", "ud_search"]
 
 
 def ud_search(problem: Problem, n: int, *, design: str = "auto", seed: int = 0,

@@ -20,7 +20,7 @@ import pandas as pd
 from scipy.optimize import differential_evolution
 
 from udviz._validation import check_int
-from udviz.search.evaluation import Constraint
+from udviz.search.evaluation import Constraint, _holds
 from udviz.search.protocol import Batch, History, SearchMethod
 from udviz.space import ParameterSpace
 
@@ -59,7 +59,6 @@ class DifferentialEvolution(SearchMethod):
         """Check the budget; see :meth:`SearchMethod.start`."""
         self.close()
         super().start(space, total, seed, constraints)
-        check_int("budget", total, minimum=1)
         self._requests: queue.Queue[tuple[str, Any]] = queue.Queue()
         self._replies: queue.Queue[tuple[str, Any]] = queue.Queue()
         self._pending: np.ndarray | None = None
@@ -117,9 +116,7 @@ class DifferentialEvolution(SearchMethod):
             self._finished = True
             return
         cost = rows["cost"].to_numpy(dtype=float)
-        ok = np.ones(len(rows), dtype=bool)
-        for c in self.constraints:
-            ok &= c.holds(rows)
+        ok = _holds(rows, self.constraints)  # not rows["feasible"]: diverged runs get 1e30 only
         self._replies.put(("costs", np.where(np.isfinite(cost), cost, 1e30)
                            + np.where(ok, 0.0, 1e15)))
 

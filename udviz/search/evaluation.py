@@ -155,8 +155,9 @@ class Evaluator:
               levels: np.ndarray | None = None) -> pd.DataFrame | None:
         """Evaluate one stage and append its rows to ``frames``.
 
-        Returns the stage's rows, or None if the search was cancelled (the rows done
-        before the cancellation are appended all the same).
+        Returns the stage's full rows (stage, run, levels, gains, cost, metrics: what is
+        appended), or None if the search was cancelled (the rows done before the
+        cancellation are appended all the same).
         """
         names = self.problem.space.names
         try:
@@ -168,16 +169,13 @@ class Evaluator:
                                            None if levels is None else levels[:m]))
             return None
         frames.append(_stage_frame(stage, K, names, out, levels))
-        return out
+        return frames[-1]
 
     def _got(self, frame: pd.DataFrame, stage: int, K: np.ndarray,
              levels: np.ndarray | None) -> pd.DataFrame:
         first = self.done + 1
         self.done += len(frame)
-        ok = np.ones(len(frame), dtype=bool)
-        for c in self.constraints:
-            ok &= c.holds(frame)
-        cost = frame["cost"].to_numpy()[ok]
+        cost = frame["cost"].to_numpy()[_holds(frame, self.constraints)]
         if cost.size:
             self.best = min(self.best, float(cost.min()))
         if self.on_chunk is not None:
@@ -189,12 +187,17 @@ class Evaluator:
         return frame
 
 
+def _holds(frame: pd.DataFrame, constraints: Sequence[Constraint]) -> np.ndarray:
+    """Boolean per row: every constraint holds (NaN, a diverged run, never does)."""
+    ok = np.ones(len(frame), dtype=bool)
+    for c in constraints:
+        ok &= c.holds(frame)
+    return ok
+
+
 def _feasible(frame: pd.DataFrame, constraints: Sequence[Constraint]) -> np.ndarray:
     """Boolean per row: not diverged, and every constraint holds."""
-    feasible = ~frame["diverged"].to_numpy(dtype=bool)
-    for c in constraints:
-        feasible &= c.holds(frame)
-    return feasible
+    return ~frame["diverged"].to_numpy(dtype=bool) & _holds(frame, constraints)
 
 
 def _order(cost: np.ndarray, feasible: np.ndarray) -> np.ndarray:

@@ -23,8 +23,8 @@ class AdaptiveGA(SearchMethod):
     Fitness ``f = 1 / (1 + J)`` (0 for an infeasible run); roulette-wheel selection,
     single-point crossover and bit-flip mutation with the article's adaptive
     probabilities (at least ``floor``), and the best individual kept. Each generation is
-    one batch (stage); generations go on until the budget is spent. See
-    :func:`udviz.search.adaptive_ga` for the details.
+    one batch (stage); generations go on until the budget is spent. The adaptive
+    probabilities are spelled out in :func:`udviz.search.adaptive_ga`, its shorthand.
 
     Parameters
     ----------
@@ -53,7 +53,6 @@ class AdaptiveGA(SearchMethod):
                 raise ValueError(f"{name} must be in [0, 1], got {v}")
         self.k = [k1, k2, k3, k4]
         self.floor = floor
-        self._gen = 0
 
     def start(self, space: ParameterSpace, total: int, seed: int,
               constraints: Sequence[Constraint] = ()) -> None:
@@ -65,8 +64,6 @@ class AdaptiveGA(SearchMethod):
         self._weights = 2.0 ** np.arange(self.bits - 1, -1, -1)
         self._shift = 0.0  # lowest cost seen, if negative: fitness needs J - shift >= 0
         self._gen = 0
-        self._done = False
-        self._B = self._F = self._pending = np.empty(0)
 
     def _decode(self, B: np.ndarray) -> np.ndarray:
         lows, highs = self.space.lows, self.space.highs
@@ -112,8 +109,6 @@ class AdaptiveGA(SearchMethod):
 
     def ask(self, history: History) -> Batch | None:
         """The first (random) generation, then the children of each one."""
-        if self._done:
-            return None
         if self._gen == 0:
             B = self._rng.random((self.population, self.space.s * self.bits)) < 0.5
         else:
@@ -130,7 +125,6 @@ class AdaptiveGA(SearchMethod):
             self._B, self._F = C, Fc
             return
         if len(rows) < self.population:  # cut to the budget: the last generation
-            self._done = True
             return
         best_old = int(np.argmax(self._F))
         if self._F[best_old] > Fc.max():  # keep the best individual
@@ -141,4 +135,4 @@ class AdaptiveGA(SearchMethod):
     def info(self) -> dict[str, Any]:
         """``population``, ``bits``, ``k``, ``floor`` and ``generations``."""
         return {"population": self.population, "bits": self.bits, "k": list(self.k),
-                "floor": self.floor, "generations": max(self._gen, 1)}
+                "floor": self.floor, "generations": self._gen}

@@ -5,7 +5,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -14,10 +14,8 @@ from udviz._validation import check_int
 from udviz.problems import Problem
 from udviz.search.evaluation import Constraint, Evaluator, _feasible, _rank, parse_constraint
 from udviz.search.protocol import Batch, History, SearchMethod
+from udviz.search.registry import MethodSpec, method_spec
 from udviz.search.result import SearchResult
-
-if TYPE_CHECKING:
-    from udviz.search.registry import MethodSpec
 
 __all__ = ["search"]
 
@@ -89,10 +87,11 @@ def search(problem: Problem, method: str | MethodSpec | SearchMethod, size: int,
             batch = _checked(batch, method, problem.space.s)
             if len(batch) > size - len(history):
                 batch = batch.head(size - len(history))
-            if ev.stage(frames, batch.stage, batch.K, batch.levels) is None:
+            rows = ev.stage(frames, batch.stage, batch.K, batch.levels)
+            if rows is None:
                 cancelled = True
                 break
-            rows = frames[-1].copy()
+            rows = rows.copy()
             rows["run"] = np.arange(len(history) + 1, len(history) + len(rows) + 1)
             rows["feasible"] = _feasible(rows, constraints)
             history.add(batch.K, rows["cost"].to_numpy(), rows["feasible"].to_numpy(),
@@ -108,8 +107,6 @@ def search(problem: Problem, method: str | MethodSpec | SearchMethod, size: int,
 
 
 def _resolve(method: str | MethodSpec | SearchMethod, options: dict[str, Any]) -> SearchMethod:
-    from udviz.search.registry import MethodSpec, method_spec
-
     if isinstance(method, SearchMethod):
         if options:
             raise ValueError(f"options {sorted(options)} are for a method given by name; "

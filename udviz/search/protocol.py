@@ -86,7 +86,9 @@ class History:
 
     def __init__(self, s: int) -> None:
         self._s = s
-        self._parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self._n = 0
+        self._parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = [
+            (np.empty((0, s)), np.empty(0), np.empty(0, dtype=bool), np.empty(0, dtype=int))]
         self._joined: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def add(self, K: np.ndarray, cost: np.ndarray, feasible: np.ndarray,
@@ -95,22 +97,19 @@ class History:
         K = np.array(K, dtype=float).reshape(-1, self._s)
         self._parts.append((K, np.array(cost, dtype=float), np.array(feasible, dtype=bool),
                             np.full(len(K), stage, dtype=int)))
+        self._n += len(K)
         self._joined = None
 
     def _arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         if self._joined is None:
-            if self._parts:
-                joined = tuple(np.concatenate(col) for col in zip(*self._parts, strict=True))
-            else:
-                joined = (np.empty((0, self._s)), np.empty(0), np.empty(0, dtype=bool),
-                          np.empty(0, dtype=int))
+            joined = tuple(np.concatenate(col) for col in zip(*self._parts, strict=True))
             for a in joined:
                 a.setflags(write=False)
             self._joined = joined  # type: ignore[assignment]
         return self._joined  # type: ignore[return-value]
 
     def __len__(self) -> int:
-        return sum(len(p[0]) for p in self._parts)
+        return self._n
 
     @property
     def K(self) -> np.ndarray:
@@ -233,7 +232,6 @@ def check_size(name: str, size: object, s: int) -> int:
     a run) for every method.
     """
     size = check_int(name, size, minimum=1)
-    if size < max(2, s + 1):
-        raise ValueError(f"{name} must be >= {max(2, s + 1)} (gains + 1) for {s} gains, "
-                         f"got {size}")
+    if size < s + 1:  # a space has one gain at least: s + 1 >= 2
+        raise ValueError(f"{name} must be >= {s + 1} (gains + 1) for {s} gains, got {size}")
     return size

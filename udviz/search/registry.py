@@ -9,9 +9,9 @@ from __future__ import annotations
 import functools
 import inspect
 import re
-import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 from udviz._validation import check_choice
@@ -73,6 +73,7 @@ class MethodSpec:
         if not isinstance(method, SearchMethod):
             raise TypeError(f"the factory of method {self.name!r} made a "
                             f"{type(method).__name__}, not a SearchMethod")
+        method.name, method.size = self.name, self.size  # as registered (the report says so)
         return method
 
     def check(self, space: ParameterSpace, size: int, **options: Any) -> int:
@@ -109,10 +110,10 @@ class MethodSpec:
         return search(problem, self, size, seed=seed, constraints=constraints, **kwargs)
 
 
-#: Registered methods by name, in registration order. Read it (or use
-#: :func:`method_spec`); add to it with :func:`register_method`.
-METHODS: dict[str, MethodSpec] = {}
-_LOCK = threading.Lock()
+_registry: dict[str, MethodSpec] = {}
+#: Registered methods by name, in registration order (read-only; add to it with
+#: :func:`register_method`).
+METHODS = MappingProxyType(_registry)
 
 
 def _options(factory: Callable[..., Any]) -> tuple[str, ...]:
@@ -161,19 +162,17 @@ def register_method(factory: type[SearchMethod] | Callable[..., SearchMethod], *
         raise ValueError(f"label must be a non-empty string, got {label!r}")
     size = check_choice("size", size, ("n", "budget"))  # type: ignore[assignment]
     spec = MethodSpec(name, label, size, factory, _options(factory))  # type: ignore[arg-type]
-    with _LOCK:
-        if name in METHODS and not replace:
-            raise ValueError(f"method {name!r} is already registered (pass replace=True "
-                             "to replace it)")
-        METHODS[name] = spec
+    if name in _registry and not replace:
+        raise ValueError(f"method {name!r} is already registered (pass replace=True "
+                         "to replace it)")
+    _registry[name] = spec
     return spec
 
 
 def unregister_method(name: str) -> MethodSpec:
     """Remove a registered method and return its spec (``ValueError`` if unknown)."""
-    with _LOCK:
-        spec = method_spec(name)
-        del METHODS[name]
+    spec = method_spec(name)
+    del _registry[name]
     return spec
 
 

@@ -6,12 +6,12 @@ import time
 import warnings
 from collections.abc import Mapping, Sequence
 from types import MappingProxyType
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 from scipy.stats import qmc
 
-from udviz._validation import check_choice, check_int
+from udviz._validation import check_choice
 from udviz.search.evaluation import Constraint
 from udviz.search.protocol import Batch, History, SearchMethod
 from udviz.space import ParameterSpace
@@ -43,13 +43,11 @@ class QuasiRandom(SearchMethod):
         self.engine = check_choice("engine", engine, tuple(self.ENGINES))
         self.name = self.engine
         self.label = self.ENGINES[self.engine]
-        self._asked = False
 
     def start(self, space: ParameterSpace, total: int, seed: int,
               constraints: Sequence[Constraint] = ()) -> None:
         """Check the budget; see :meth:`SearchMethod.start`."""
         super().start(space, total, seed, constraints)
-        check_int("budget", total, minimum=1)
         self._asked = False
 
     def ask(self, history: History) -> Batch | None:
@@ -70,6 +68,3 @@ class QuasiRandom(SearchMethod):
         self.design_seconds += time.perf_counter() - t0
         return Batch(self.space.scale(x), 1)
 
-    def info(self) -> dict[str, Any]:
-        """No fields of its own (the engine is the method's name)."""
-        return {}

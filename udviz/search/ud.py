@@ -119,16 +119,14 @@ class SequentialUD(SearchMethod):
         self._half = (self._highs - self._lows) / 2
         self._stage, self._cd2_first = 0, None
         self._seen: set[tuple[float, ...]] = set()
-        self._evaluated = False  # whether the last batch asked has been run since
 
     def ask(self, history: History) -> Batch | None:
         """The next stage's UD over the shrunk box, or None when nothing new can be run."""
         lows, highs, s = self._lows, self._highs, self.space.s
-        if self._evaluated:  # centre on the best run so far, shrink the box
-            self._center = np.asarray(history.K[history.best()], dtype=float)
+        if len(history):  # the last stage has run: centre on the best so far, shrink
+            self._center = history.K[history.best()]
             self._half = self._half * self.shrink
-            self._evaluated = False
-        while len(history) < self.total:
+        while True:
             if np.all(self._half <= 1e-9 * (highs - lows)):
                 return None  # the box has shrunk to a point: nothing new can be run
             self._stage += 1
@@ -153,9 +151,7 @@ class SequentialUD(SearchMethod):
             if not fresh.any():
                 self._half = self._half * self.shrink
                 continue
-            self._evaluated = True
             return Batch(K[fresh], self._stage, d.table[fresh])
-        return None
 
     def info(self) -> dict[str, Any]:
         """``n_per_stage``, ``shrink``, ``stages``, ``design`` and the first ``cd2_squared``."""

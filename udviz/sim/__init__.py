@@ -8,7 +8,6 @@ The simulator layer imports only what is below it (:mod:`udviz.metrics`,
 """
 
 from udviz.sim.compiled import (
-    KINDS,
     LOOPS,
     METRICS,
     CompiledLoop,
@@ -19,5 +18,5 @@ from udviz.sim.compiled import (
 from udviz.sim.response import Trajectories
 from udviz.sim.rhs import simulate_rhs
 
-__all__ = ["KINDS", "LOOPS", "METRICS", "CompiledLoop", "Trajectories", "simulate_metrics",
+__all__ = ["LOOPS", "METRICS", "CompiledLoop", "Trajectories", "simulate_metrics",
            "simulate_rhs", "simulate_trajectories", "warm_up"]

@@ -39,7 +39,7 @@ from udviz.metrics import ACCUMULATED, N_ACC, RISE_LEVELS, SETTLING_BAND, acc_st
 from udviz.plants import HelicopterParams, QuadrotorParams
 from udviz.sim.response import Trajectories
 
-__all__ = ["KINDS", "LOOPS", "METRICS", "CompiledLoop", "simulate_metrics",
+__all__ = ["LOOPS", "METRICS", "CompiledLoop", "simulate_metrics",
            "simulate_trajectories", "warm_up"]
 
 
@@ -77,8 +77,6 @@ LOOPS: dict[str, CompiledLoop] = {
     "quadrotor_backstepping": CompiledLoop(
         1, 16, 4, 6, 12, 6, 7, lambda: (QuadrotorParams().as_array(), backstepping_settings())),
 }
-#: ``name -> (kind id, states, inputs, outputs)`` (a view of :data:`LOOPS`).
-KINDS = {k: (v.kid, v.states, v.inputs, v.outputs) for k, v in LOOPS.items()}
 #: What :func:`simulate_metrics` returns per output (:data:`udviz.metrics.ACCUMULATED`).
 METRICS = ACCUMULATED
 _CHUNK = 4096

@@ -24,7 +24,7 @@ Geometry. Z is up, lengths are metres and to scale where the model has them:
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -68,8 +68,8 @@ class Machine:
         ----------
         params : object, optional
             An instance of :attr:`params_class` (e.g. a
-            :class:`~udviz.plants.HelicopterParams`), or a mapping of its fields (what a
-            problem's ``options["params"]`` holds); None draws the default plant.
+            :class:`~udviz.plants.HelicopterParams`, a problem's ``params``); None draws
+            the default plant.
 
         Returns
         -------
@@ -85,8 +85,6 @@ class Machine:
         if cls.params_class is None:
             raise TypeError(f"{cls.__name__} takes no plant parameters, got "
                             f"{type(params).__name__}")
-        if isinstance(params, Mapping):
-            params = cls.params_class(**params)
         if not isinstance(params, cls.params_class):
             raise TypeError(f"{cls.__name__} is drawn from {cls.params_class.__name__}, "
                             f"got {type(params).__name__}")

@@ -17,8 +17,6 @@ import numpy as np
 if TYPE_CHECKING:
     import viser
 
-    from udviz.sim import Trajectories
-    from udviz.viz.machines import Machine
 
 __all__ = ["Player"]
 
@@ -29,22 +27,11 @@ _SHOW_LOCK = threading.RLock()
 class Player:
     """Live playback of a replay on a viser server (mixed into :class:`~udviz.viz.Replay`).
 
-    The replay supplies the runs and frames (the attributes annotated below) and draws
-    the scene (``_draw``, ``_build``, ``_unbuild``, ``_apply``); the player keeps the
-    server, the panel's controls and the playback thread.
+    The replay supplies the runs and frames (``traj``, ``labels``, ``fps``, ``times``,
+    ``main``, ``ghost``, ``frame``) and draws the scene (``_draw``, ``_build``,
+    ``_unbuild``, ``_apply``); the player keeps the server, the panel's controls and the
+    playback thread.
     """
-
-    # From the replay.
-    traj: Trajectories
-    machine: Machine
-    labels: list[str]
-    fps: float
-    times: np.ndarray
-    main: int
-    ghost: int | None
-    frame: int
-    _handles: dict[str, dict]
-    _roots: dict
 
     def _init_player(self) -> None:
         """The player's state when off any server."""
@@ -84,10 +71,7 @@ class Player:
         self.server = server
         server.scene.reset()
         server.gui.reset()
-        position, look_at = self.machine.camera(self.traj)
-        server.initial_camera.position = position
-        server.initial_camera.look_at = look_at
-        self._draw(server.scene)
+        self._draw(server)
         gui = server.gui
         with gui.add_folder("Replay"):
             self._play = gui.add_button("Play", icon=None)

@@ -7,7 +7,6 @@
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -18,8 +17,7 @@ from udviz._validation import check_int
 from udviz.viz.server import quiet
 
 if TYPE_CHECKING:
-    from udviz.sim import Trajectories
-    from udviz.viz.machines import Machine
+    pass
 
 __all__ = ["Embedded", "Recorder"]
 
@@ -50,22 +48,10 @@ class Embedded:
 class Recorder:
     """Recording a replay as standalone HTML (mixed into :class:`~udviz.viz.Replay`).
 
-    The replay supplies the runs and frames (the attributes annotated below) and draws
-    the scene (``_draw``, ``_apply``); a shallow copy of it draws on a private recording
-    server, so a live viewer of the same replay is left alone.
+    The replay supplies the runs and frames (``labels``, ``fps``, ``times``) and draws
+    the scene (``_view``, ``_draw``, ``_apply``); a view of it draws on a private
+    recording server, so a live viewer of the same replay is left alone.
     """
-
-    # From the replay.
-    traj: Trajectories
-    machine: Machine
-    labels: list[str]
-    fps: float
-    times: np.ndarray
-    main: int
-    ghost: int | None
-    frame: int
-    _handles: dict[str, dict]
-    _roots: dict
 
     def embed(self, *, runs: Sequence[int] | None = None, height: int = 480) -> Embedded:
         """The standalone replay (:meth:`to_html`) for a notebook cell to show inline.
@@ -117,15 +103,8 @@ class Recorder:
         with quiet():
             server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
         try:
-            position, look_at = self.machine.camera(self.traj)
-            server.initial_camera.position = position
-            server.initial_camera.look_at = look_at
-            # A shallow copy shares the computed poses; it gets its own handles on the
-            # recording server and leaves a live viewer of this replay alone.
-            rec = copy.copy(self)
-            rec._handles, rec._roots, rec.frame = {}, {}, 0
-            rec.main, rec.ghost = chosen[0], (chosen[1] if len(chosen) > 1 else None)
-            rec._draw(server.scene)
+            rec = self._view(chosen[0], chosen[1] if len(chosen) > 1 else None)
+            rec._draw(server)
             serializer = server.get_scene_serializer()
             steps = np.diff(self.times, append=self.times[-1] + 1.0 / self.fps)
             for frame, step in enumerate(steps):  # played in simulated time

@@ -9,6 +9,7 @@ them.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -64,8 +65,8 @@ class Replay(Player, Recorder):
         if self.fps > MAX_FPS:
             raise ValueError(f"fps must be at most {MAX_FPS:g}, got {fps!r}")
         dt = float(traj.t[1] - traj.t[0]) if len(traj.t) > 1 else 1.0
-        self._stride = max(1, round(1.0 / (self.fps * dt)))
-        self.frames = np.arange(0, len(traj.t), self._stride)
+        stride = max(1, round(1.0 / (self.fps * dt)))
+        self.frames = np.arange(0, len(traj.t), stride)
         self.times = traj.t[self.frames]
         self._poses = [self.machine.poses(traj.outputs[k][self.frames]) for k in range(runs)]
         self._handles: dict[str, dict] = {}
@@ -123,8 +124,23 @@ class Replay(Player, Recorder):
             handle.remove()  # and everything under it
         self._handles.pop(root, None)
 
-    def _draw(self, scene: viser.SceneApi) -> None:
-        """The scene of the current main (and ghost) run at the current frame."""
+    def _view(self, main: int, ghost: int | None) -> Replay:
+        """A copy showing ``main`` (and ``ghost``) from frame 0, with handles of its own.
+
+        It shares the computed poses, so drawing it elsewhere (a recording) leaves a live
+        viewer of this replay alone.
+        """
+        view = copy.copy(self)
+        view._handles, view._roots, view.frame = {}, {}, 0
+        view.main, view.ghost = main, ghost
+        return view
+
+    def _draw(self, server: viser.ViserServer) -> None:
+        """Camera and scene of the current main (and ghost) run at the current frame."""
+        position, look_at = self.machine.camera(self.traj)
+        server.initial_camera.position = position
+        server.initial_camera.look_at = look_at
+        scene = server.scene
         self.machine.reference(scene, self.traj)
         self._build(scene, self.main, "/main", ghost=False)
         if self.ghost is not None:
