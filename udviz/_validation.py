@@ -102,3 +102,10 @@ def check_gain_matrix(K: object, s: int, names: list[str] | None = None) -> np.n
         rows = np.flatnonzero(~np.isfinite(K).all(axis=1))
         raise ValueError(f"K must be finite; rows {rows[:5].tolist()} hold NaN or inf")
     return np.ascontiguousarray(K)
+
+
+def check_bool(name: str, value: object) -> bool:
+    """``value`` as a bool; only ``True`` and ``False`` (numpy's too) are accepted."""
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    raise ValueError(f"{name} must be True or False, got {value!r}")

@@ -5,8 +5,9 @@ Usage::
     python -m udviz.design.build_tables            # every default size (about 15 min, 2 cores)
     python -m udviz.design.build_tables --sizes 13x4 30x3   # rebuild these, keep the rest
 
-Sizes: every n in 2..100 with s <= 8, and n in {101, 151, 201, 301, 401, 501, 601, 801,
-1001} with s <= 12 (s never above :func:`udviz.design.max_factors`). Each table starts from
+Sizes: every n in 2..100 with s <= 12, and n in {101, 151, 201, 301, 401, 501, 601, 801,
+1001} with s <= 12 (s never above :func:`udviz.design.max_factors`), so that every stage
+design of sequential UD up to 12 gains is read, not optimised at run time. Each table starts from
 the better GLP / GLP-LOO lattice and is improved by threshold accepting with a fixed
 iteration count and seed, so the build is reproducible. The output is written atomically:
 an interrupted build leaves the old files in place.
@@ -36,7 +37,7 @@ SEED = 20260101
 
 def default_sizes() -> list[tuple[int, int]]:
     """Every (n, s) the project stores."""
-    sizes = [(n, s) for n in range(2, 101) for s in range(1, 9)]
+    sizes = [(n, s) for n in range(2, 101) for s in range(1, 13)]
     sizes += [(n, s) for n in LARGE_N for s in range(1, 13)]
     return [(n, s) for n, s in sizes if s <= max_factors(n)]
 
@@ -45,6 +46,8 @@ def effort(n: int, s: int) -> tuple[int, int]:
     """Iterations per restart and restarts used for a stored table."""
     if s == 1:
         return 1, 1  # every permutation of 1..n is the same one-column design
+    if s > 8 and n <= 100:  # the 9..12-column tables of sequential UD's stages
+        return 500_000, 4
     if n <= 30:
         return 2_000_000, 20
     if n <= 100:

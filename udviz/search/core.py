@@ -60,21 +60,17 @@ def ud_search(problem: Problem, n: int, *, design: str = "auto", seed: int = 0,
                   on_progress=on_progress, on_chunk=on_chunk, cancel=cancel)
 
 
-def sequential_ud(problem: Problem, budget: int, *, n_per_stage: int | None = None,
-                  n_first: int | None = None, shrink: float = 0.6, design: str = "auto",
-                  seed: int = 0,
+def sequential_ud(problem: Problem, budget: int, *, n_first: int | None = None,
+                  n_per_stage: int | None = None, radius: float = 0.1, shrink: float = 0.5,
+                  regions: int = 2, design: str = "auto", seed: int = 0,
                   constraints: Sequence[str | Constraint] | None = None,
                   executor: Any = None, chunk: int = 128, on_progress: Callable | None = None,
                   on_chunk: Callable | None = None,
                   cancel: threading.Event | None = None) -> SearchResult:
-    """Sequential uniform design: after each UD, zoom in around the best run so far.
+    """Sequential uniform design: a UD over the ranges, then UD trust regions with a metamodel.
 
-    Stage 1 is a UD of ``n_first`` runs over the full ranges. Each later stage lays a new
-    UD of ``n_per_stage`` runs over a box centred on the best run so far (feasible runs
-    first), each half-width ``shrink`` times the previous one, cut to the original ranges
-    (so that a best run near a bound gets a box that crowds that bound, where PID optima
-    often lie). Gain vectors already run are not run again. Stages continue until
-    ``budget`` runs are spent; a remainder smaller than gains + 1 joins the last stage.
+    ``search(problem, SequentialUD(...), budget, ...)``; the algorithm and its options are
+    described in :class:`~udviz.search.SequentialUD`.
 
     Parameters
     ----------
@@ -82,22 +78,17 @@ def sequential_ud(problem: Problem, budget: int, *, n_per_stage: int | None = No
         What to evaluate.
     budget : int
         Total runs.
-    n_per_stage : int, optional
-        Runs per stage; default a quarter of the budget, at most 100 (and at least the
-        number of gains + 1).
-    n_first : int, optional
-        Runs of the first stage; default ``n_per_stage``.
-    shrink : float
-        Box half-width factor per stage, in (0, 1); default 0.6.
-    design, seed, constraints, executor, chunk, on_progress, on_chunk, cancel
-        As for :func:`ud_search`; stage ``k`` uses ``seed + k - 1`` (for sizes with no
-        stored table, each stage then gets its own optimised table).
+    n_first, n_per_stage, radius, shrink, regions, design
+        Options of :class:`~udviz.search.SequentialUD`.
+    seed, constraints, executor, chunk, on_progress, on_chunk, cancel
+        As for :func:`ud_search`; the seed reflects and permutes the later stages' tables.
 
     Returns
     -------
     SearchResult
     """
-    return search(problem, SequentialUD(n_per_stage=n_per_stage, n_first=n_first,
-                                        shrink=shrink, design=design),
+    return search(problem, SequentialUD(n_first=n_first, n_per_stage=n_per_stage,
+                                        radius=radius, shrink=shrink, regions=regions,
+                                        design=design),
                   budget, seed=seed, constraints=constraints, executor=executor, chunk=chunk,
                   on_progress=on_progress, on_chunk=on_chunk, cancel=cancel)

@@ -4,16 +4,18 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from udviz._validation import check_choice, check_int, check_real
+from udviz._validation import check_bool, check_choice, check_int, check_real
 from udviz.design import METHODS as DESIGN_METHODS
-from udviz.design import UniformDesign, uniform_design
-from udviz.search.evaluation import Constraint
+from udviz.design import UniformDesign, max_factors, uniform_design
+from udviz.search import _quadratic
+from udviz.search.evaluation import Constraint, _order
 from udviz.search.protocol import Batch, History, SearchMethod, check_size
-from udviz.space import Factor, ParameterSpace
+from udviz.space import ParameterSpace
 
 __all__ = ["SequentialUD", "UniformDesignSearch"]
 
@@ -62,45 +64,93 @@ class UniformDesignSearch(SearchMethod):
 
 
 class SequentialUD(SearchMethod):
-    """Sequential uniform design: after each UD, zoom in around the best run so far.
+    """Sequential uniform design: a UD over the ranges, then UD trust regions with a metamodel.
 
-    Stage 1 is a UD of ``n_first`` runs over the full ranges. Each later stage lays a new
-    UD of ``n_per_stage`` runs over a box centred on the best run so far (feasible runs
-    first), each half-width ``shrink`` times the previous one, cut to the original ranges.
-    Gain vectors already run are not run again. Stages continue until the budget is
-    spent; a remainder smaller than gains + 1 joins the last stage. Stage ``k`` uses the
-    seed ``seed + k - 1``.
+    Stage 1 is a UD of ``n_first`` runs over the full ranges (global coverage). With
+    ``probe``, stage 2 is one run: the minimiser over the ranges of a quadratic
+    metamodel of stage 1 (where the trend of the whole design points). Then ``regions``
+    trust regions start at the best runs that lie apart (no two closer than
+    ``2 * radius`` of the range in any gain). Each later stage is one batch
+    holding, for every region, ``n_per_stage`` runs in a box of half-width ``r`` (a
+    fraction of each range) around the region's best run:
+
+    - the minimiser of a quadratic metamodel of the log cost, fitted by weighted ridge
+      regression to every run so far (weights fall off outside the box), over the box
+      and over the box twice as wide (the classical UD workflow's "fit a metamodel,
+      optimise it, confirm", Fang, Li and Sudjianto 2006, ch. 7);
+    - the rest a stored UD table laid over the box (reflected and permuted per stage by
+      the seed, which keeps its discrepancy) and cut to the ranges, so runs on a bound,
+      where optimal gains often sit, are tried.
+
+    A region whose stage improved on its best run moves there and, if the move reached
+    ``0.8 r``, doubles ``r`` (at most 0.5); otherwise ``r`` is multiplied by ``shrink``
+    (trust-region rule, Conn, Gould and Toint 2000). When half of the runs after stage
+    1 are spent, only the region holding the best run goes on. A region shrunk to
+    nothing (1e-9 of the range) starts again from ``radius`` around its best run.
+    Gain vectors already run are not run again. Ranking, and so every "best", puts
+    feasible runs first (:meth:`History.best`); the metamodel is fitted to the feasible
+    runs when there are enough of them.
+
+    The zoom into a box around the best run follows SeqUD (Yang and Zhang, JMLR 22(149),
+    2021); the metamodel and the trust-region radius make it converge on smooth costs
+    instead of halving a fixed box.
 
     Parameters
     ----------
-    n_per_stage : int, optional
-        Runs per stage; default a quarter of the budget, at most 100 (and at least the
-        number of gains + 1).
     n_first : int, optional
-        Runs of the first stage; default ``n_per_stage``.
+        Runs of the first, global stage. Default ``min(10 s, budget // 4, 100)``, at
+        least ``2 s + 2``, for ``s`` gains: enough for global coverage (a costly basin
+        is not mistaken for the best one), little enough to leave most runs to zoom in.
+    n_per_stage : int, optional
+        Runs per region and stage, at least 3 (two metamodel points and one UD point);
+        default ``max(4, s // 2 + 2)``.
+    radius : float
+        Starting half-width of a trust region, a fraction of each range, in (0, 0.5].
     shrink : float
-        Box half-width factor per stage, in (0, 1).
+        Factor of the half-width after a stage without improvement, in (0, 1).
+    regions : int
+        Trust regions run side by side until half of the later runs are spent, >= 1.
+    probe : bool
+        Whether stage 2 tries the minimiser of a metamodel of stage 1 over the ranges.
     design : {"auto", "glp", "glp-loo", "optimized"}
-        How each table is made (:func:`udviz.uniform_design`).
+        How the first stage's table is made (:func:`udviz.uniform_design`); the later
+        stages use stored tables (``"auto"``).
+
+    References
+    ----------
+    .. [1] Z. Yang and A. Zhang, "Hyperparameter optimization via sequential uniform
+       designs", JMLR 22(149), 2021.
+    .. [2] K.-T. Fang, R. Li and A. Sudjianto, "Design and Modeling for Computer
+       Experiments", Chapman & Hall/CRC, 2006.
+    .. [3] A. R. Conn, N. I. M. Gould and Ph. L. Toint, "Trust-Region Methods", SIAM,
+       2000.
     """
 
     name = "sequd"
     label = "Sequential UD"
     size = "budget"
 
-    def __init__(self, *, n_per_stage: int | None = None, n_first: int | None = None,
-                 shrink: float = 0.6, design: str = "auto") -> None:
-        # n_per_stage and n_first are checked against the gains and budget in start()
+    def __init__(self, *, n_first: int | None = None, n_per_stage: int | None = None,
+                 radius: float = 0.1, shrink: float = 0.5, regions: int = 2,
+                 probe: bool = True, design: str = "auto") -> None:
+        # n_first and n_per_stage are checked against the gains and budget in start()
+        self.n_first = None if n_first is None else check_int("n_first", n_first)
         self.n_per_stage = None if n_per_stage is None else check_int("n_per_stage",
                                                                        n_per_stage)
-        self.n_first = None if n_first is None else check_int("n_first", n_first)
+        self.radius = check_real("radius", radius, positive=True)
+        if self.radius > 0.5:
+            raise ValueError(f"radius must be in (0, 0.5], got {self.radius}")
         self.shrink = check_real("shrink", shrink, positive=True)
         if self.shrink >= 1:
             raise ValueError(f"shrink must be in (0, 1), got {self.shrink}")
+        self.regions = check_int("regions", regions, minimum=1)
+        self.probe = check_bool("probe", probe)
         self.design = check_choice("design", design, DESIGN_METHODS)
         self._stage = 0
         self._cd2_first: float | None = None
+        self._first = self.n_first
         self._per_stage = self.n_per_stage
+        self._ended: str | None = None
 
     def start(self, space: ParameterSpace, total: int, seed: int,
               constraints: Sequence[Constraint] = ()) -> None:
@@ -108,52 +158,211 @@ class SequentialUD(SearchMethod):
         super().start(space, total, seed, constraints)
         s = space.s
         budget = check_size("budget", total, s)
-        per = self.n_per_stage
-        if per is None:
-            per = max(s + 1, min(100, budget // 4))
-        self._per_stage = check_int("n_per_stage", per, minimum=s + 1, maximum=budget)
-        self._first = (self._per_stage if self.n_first is None
-                       else check_int("n_first", self.n_first, minimum=2, maximum=budget))
+        first = self.n_first
+        if first is None:
+            first = min(budget, max(2 * s + 2, min(10 * s, budget // 4, 100)))
+        self._first = check_int("n_first", first, minimum=2, maximum=budget)
+        per = max(4, s // 2 + 2) if self.n_per_stage is None else self.n_per_stage
+        self._per_stage = check_int("n_per_stage", per, minimum=3, maximum=budget)
         self._lows, self._highs = space.lows, space.highs
-        self._center = (self._lows + self._highs) / 2
-        self._half = (self._highs - self._lows) / 2
-        self._stage, self._cd2_first = 0, None
+        self._stage, self._cd2_first, self._ended = 0, None, None
         self._seen: set[tuple[float, ...]] = set()
+        self._rng = np.random.default_rng(seed)
+        self._regions: list[_Region] = []
+        self._split = self._first + (budget - self._first) // 2  # where one region is left
+        self._asked: list[tuple[_Region, int, int]] = []  # region, first and end row
+        self._probed = False
+
+    # -- unit cube <-> gains ------------------------------------------------------------
+    def _to_unit(self, K: np.ndarray) -> np.ndarray:
+        return (K - self._lows) / (self._highs - self._lows)
+
+    def _to_gains(self, U: np.ndarray) -> np.ndarray:
+        return self._lows + U * (self._highs - self._lows)
+
+    def _fresh(self, U: np.ndarray) -> np.ndarray:
+        """Rows of ``U`` not run (nor asked in this batch) before; marks them as seen."""
+        keep = np.zeros(len(U), dtype=bool)
+        for k, u in enumerate(np.round(U, 12)):
+            key = tuple(u)
+            if key not in self._seen:
+                self._seen.add(key)
+                keep[k] = True
+        return keep
 
     def ask(self, history: History) -> Batch | None:
-        """The next stage's UD over the shrunk box, or None when nothing new can be run."""
-        lows, highs, s = self._lows, self._highs, self.space.s
-        if len(history):  # the last stage has run: centre on the best so far, shrink
-            self._center = history.K[history.best()]
-            self._half = self._half * self.shrink
-        while True:
-            if np.all(self._half <= 1e-9 * (highs - lows)):
-                return None  # the box has shrunk to a point: nothing new can be run
-            self._stage += 1
-            left = self.total - len(history)
-            n = min(self._first if self._stage == 1 else self._per_stage, left)
-            if left - n < max(2, s + 1):
-                n = left  # a remainder too small for a stage of its own joins this one
-            lo = np.maximum(lows, self._center - self._half)
-            hi = np.minimum(highs, self._center + self._half)
-            sub = ParameterSpace(Factor(f.name, a, b, f.unit)
-                                 for f, a, b in zip(self.space.factors, lo, hi, strict=True))
+        """Stage 1's UD over the ranges, then one batch of every trust region's runs."""
+        if self._ended is not None:
+            return None
+        s = self.space.s
+        if self._stage == 0:
             t0 = time.perf_counter()
-            d = uniform_design(n, s, method=self.design, seed=(self.seed + self._stage - 1)
-                               % 2**63)
+            d = uniform_design(self._first, s, method=self.design, seed=self.seed)
             self.design_seconds += time.perf_counter() - t0
-            if self._cd2_first is None:
-                self._cd2_first = d.cd2_squared
-            K = np.clip(sub.candidates(d).to_numpy(), lows, highs)
-            keys = [tuple(np.round(k, 12)) for k in K]
-            fresh = np.array([k not in self._seen for k in keys])
-            self._seen.update(keys)
-            if not fresh.any():
-                self._half = self._half * self.shrink
+            self._cd2_first = d.cd2_squared
+            self._stage = 1
+            self._fresh(d.points)
+            return Batch(self._to_gains(d.points), 1, d.table)
+        t0 = time.perf_counter()
+        U = self._to_unit(history.K)
+        order = _order(history.cost, history.feasible)
+        if not self._regions and not self._probed and self.probe:
+            self._probed = True
+            P = self._probe(U, _fit_target(history.cost, history.feasible, s))
+            keep = self._fresh(P)
+            if keep.any():
+                self._stage += 1
+                self.design_seconds += time.perf_counter() - t0
+                return Batch(self._to_gains(P[keep]), self._stage)
+        if not self._regions:
+            self._regions = self._open(U, order)
+        else:
+            self._update(history, order)
+        if len(history) >= self._split and len(self._regions) > 1:
+            rank = {int(k): r for r, k in enumerate(order)}
+            self._regions = [min(self._regions, key=lambda g: rank[g.best])]
+        target = _fit_target(history.cost, history.feasible, s)
+        left = self.total - len(history)
+        parts, self._asked, row = [], [], 0
+        for region in self._regions:
+            for _ in range(60):  # shrink until the region offers something new
+                Ur = self._propose(region, U, target, min(self._per_stage, left - row))
+                keep = self._fresh(Ur)
+                if keep.any():
+                    break
+                region.radius *= self.shrink
+                if region.radius < 1e-9:
+                    region.radius = self.radius
+            else:
                 continue
-            return Batch(K[fresh], self._stage, d.table[fresh])
+            Ur = Ur[keep]
+            parts.append(Ur)
+            self._asked.append((region, row, row + len(Ur)))
+            row += len(Ur)
+            if row >= left:
+                break
+        self.design_seconds += time.perf_counter() - t0
+        if not parts:
+            self._ended = "no new gain vector could be proposed"
+            return None
+        self._stage += 1
+        return Batch(self._to_gains(np.vstack(parts)), self._stage)
+
+    def _probe(self, U: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """The minimiser over the whole box of a quadratic metamodel of every run so far."""
+        use = np.isfinite(target)
+        c = np.full(self.space.s, 0.5)
+        if use.sum() <= self.space.s + 1:
+            return np.empty((0, self.space.s))
+        g, H = _quadratic.fit((U[use] - c) / 0.5, target[use], np.ones(use.sum()))
+        z, _ = _quadratic.minimize_box(g, H, -np.ones_like(c), np.ones_like(c))
+        return (c + 0.5 * z)[None]
+
+    def _open(self, U: np.ndarray, order: np.ndarray) -> list[_Region]:
+        """The trust regions' starts: best runs no closer than 2 radius to each other."""
+        regions: list[_Region] = []
+        for k in order:
+            u = U[k]
+            if all(np.max(np.abs(u - U[g.best])) > 2 * self.radius for g in regions):
+                regions.append(_Region(int(k), self.radius))
+            if len(regions) == self.regions:
+                break
+        return regions
+
+    def _update(self, history: History, order: np.ndarray) -> None:
+        """Move, grow or shrink each region from the runs it asked for last."""
+        rank = np.empty(len(order), dtype=int)
+        rank[order] = np.arange(len(order))
+        start = len(history) - sum(b - a for _, a, b in self._asked)
+        U = None
+        for region, a, b in self._asked:
+            rows = np.arange(start + a, min(start + b, len(history)))
+            if not len(rows):
+                continue
+            k = int(rows[np.argmin(rank[rows])])
+            if rank[k] < rank[region.best]:
+                if U is None:
+                    U = self._to_unit(history.K)
+                step = np.max(np.abs(U[k] - U[region.best]))
+                region.best = k
+                if step > 0.8 * region.radius:
+                    region.radius = min(2 * region.radius, 0.5)
+            else:
+                region.radius *= self.shrink
+                if region.radius < 1e-9:
+                    region.radius = self.radius
+
+    def _propose(self, region: _Region, U: np.ndarray, target: np.ndarray,
+                 m: int) -> np.ndarray:
+        """``m`` points of a region: metamodel minimisers, then a UD over its box."""
+        s = self.space.s
+        c, r = U[region.best], region.radius
+        d = np.max(np.abs(U - c), axis=1) / r
+        w = np.exp(-2.0 * np.maximum(d - 1.0, 0.0) ** 2)
+        use = np.isfinite(target) & (w > 1e-3)
+        points = []
+        if use.sum() > s + 1:
+            g, H = _quadratic.fit((U[use] - c) / r, target[use], w[use])
+            for scale in (1.0, 2.0):
+                lo_k = (np.maximum(c - scale * r, 0.0) - c) / r
+                hi_k = (np.minimum(c + scale * r, 1.0) - c) / r
+                z, _ = _quadratic.minimize_box(g, H, lo_k, hi_k)
+                points.append(c + r * z)
+        points = points[:m]
+        n = m - len(points)
+        if n > 0:
+            P = _stage_design(n, s, self._rng)
+            points.extend(np.clip(c + r * (2.0 * P - 1.0), 0.0, 1.0))
+        return np.array(points).reshape(-1, s)
 
     def info(self) -> dict[str, Any]:
-        """``n_per_stage``, ``shrink``, ``stages``, ``design`` and the first ``cd2_squared``."""
-        return {"n_per_stage": self._per_stage, "shrink": self.shrink, "stages": self._stage,
-                "design": self.design, "cd2_squared": self._cd2_first}
+        """The resolved options, ``stages``, and the first stage's ``cd2_squared``.
+
+        ``ended`` says why the search stopped before its budget (None if it did not).
+        """
+        return {"n_first": self._first, "n_per_stage": self._per_stage,
+                "radius": self.radius, "shrink": self.shrink, "regions": self.regions,
+                "stages": self._stage, "design": self.design,
+                "cd2_squared": self._cd2_first, "ended": self._ended}
+
+
+@dataclass
+class _Region:
+    """A trust region: its best run (position in the history) and half-width."""
+
+    best: int
+    radius: float
+
+
+def _fit_target(cost: np.ndarray, feasible: np.ndarray, s: int) -> np.ndarray:
+    """What the metamodel fits: a log of the cost above the best, NaN where not used.
+
+    ``log1p((cost - best) / scale)`` is the log cost ratio for positive costs and stays
+    defined for costs of any sign. Diverged runs are left out, and so are infeasible
+    ones when more than ``s + 1`` runs are feasible.
+    """
+    use = np.isfinite(cost)
+    if (feasible & use).sum() > s + 1:
+        use = use & feasible
+    if not use.any():
+        return np.full(len(cost), np.nan)
+    best = cost[use].min()
+    spread = np.median(cost[use]) - best
+    scale = max(abs(best), 1e-3 * spread, 1e-300)
+    out = np.full(len(cost), np.nan)
+    out[use] = np.log1p((cost[use] - best) / scale)
+    return out
+
+
+def _stage_design(n: int, s: int, rng: np.random.Generator) -> np.ndarray:
+    """A stored ``n``-run UD in the unit cube, columns permuted and reflected by ``rng``.
+
+    Permuting and reflecting columns keeps a design's centred L2 discrepancy; the table
+    is read from the stored ones (optimised once and cached where none is stored).
+    """
+    if n == 1 or s > max_factors(n):  # too few runs for s distinct columns (and a
+        return rng.random((n, s))       # one-run "design" would be the centre, which has run)
+    P = uniform_design(n, s, method="auto", seed=0).points[:, rng.permutation(s)]
+    flip = rng.random(s) < 0.5
+    P[:, flip] = 1.0 - P[:, flip]
+    return P

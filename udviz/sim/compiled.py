@@ -20,9 +20,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-from numba import literally, njit, prange
+from numba import literally, njit, prange, typeof
 
 from udviz._parallel import PARALLEL_LOCK
 from udviz._validation import check_choice, check_gain_matrix, check_steps
@@ -185,6 +186,26 @@ def _run_batch(kind, K, p, c, x0, dt, n_steps, bounds, n_in, n_out, acc,
         diverged[run] = not ok
 
 
+def _kernel(kid: int, args: tuple) -> Any:
+    """The compiled ``_run_batch`` for closed loop ``kid`` and these argument types, or None.
+
+    ``literally`` makes numba's dispatcher retype every call (its first, non-literal
+    attempt fails on purpose), which costs milliseconds a call; the compiled overload for
+    the literal signature is looked up once per argument types and called directly.
+    """
+    types = tuple(typeof(a) for a in args)
+    entry = _KERNELS.get((kid, types))
+    if entry is None:
+        for sig, cres in _run_batch.overloads.items():
+            if getattr(sig[0], "literal_value", None) == kid and tuple(sig[1:]) == types:
+                entry = _KERNELS[kid, types] = cres.entry_point
+                break
+    return entry
+
+
+_KERNELS: dict[tuple[int, tuple], Any] = {}
+
+
 def _check(kind: str, K: object, x0: np.ndarray, bounds: np.ndarray, dt: float,
            horizon: float, params: np.ndarray,
            settings: np.ndarray) -> tuple[CompiledLoop, np.ndarray, int]:
@@ -238,9 +259,14 @@ def simulate_metrics(kind: str, K: np.ndarray, params: np.ndarray, settings: np.
     diverged = np.zeros(runs, dtype=np.bool_)
     for a in range(0, runs, _CHUNK):  # chunks keep the working set bounded
         b = min(a + _CHUNK, runs)
+        args = (K[a:b], params, settings, x0, float(dt), n_steps, bounds, loop.inputs,
+                loop.outputs, acc[a:b], diverged[a:b])
         with PARALLEL_LOCK:  # numba's parallel layers are not all safe for concurrent launches
-            _run_batch(loop.kid, K[a:b], params, settings, x0, dt, n_steps, bounds,
-                       loop.inputs, loop.outputs, acc[a:b], diverged[a:b])
+            kernel = _kernel(loop.kid, args)
+            if kernel is None:  # the first call compiles (or loads) the specialisation
+                _run_batch(loop.kid, *args)
+            else:
+                kernel(loop.kid, *args)
     return acc, diverged
 
 
