@@ -16,7 +16,7 @@ from udviz.search import read_report, ud_search
 
 def test_opens_on_the_helicopter_with_the_papers_ranges():
     s = TuneState()
-    assert s.problem == "helicopter" and s.method == "ud" and s.n == 301
+    assert s.problem == "helicopter" and s.method == "sequd" and s.budget == 601
     assert s.ranges["k_ele_i"] == [0.0, 30.0] and s.ranges["k_pit_i"] == [0.0, 6.0]
     assert s.ranges["k_ele_p"] == [0.0, 60.0]
     assert s.errors == []
@@ -25,7 +25,7 @@ def test_opens_on_the_helicopter_with_the_papers_ranges():
 
 
 @pytest.mark.parametrize(("change", "message"), [
-    ({"n": 5}, "n must be >= 7 (gains + 1) for 6 gains"),
+    ({"method": "ud", "n": 5}, "n must be >= 7 (gains + 1) for 6 gains"),
     ({"ranges": "k_ele_p=10:5"}, "needs low < high, got low=10.0, high=5.0"),
     ({"ranges": "k_ele_p=none"}, "incomplete"),
     ({"constraints": "overshoot<5%"}, "constraint must look like"),
@@ -47,7 +47,7 @@ def test_bad_form_input_blocks_the_run(change, message):
 
 
 def test_run_poll_and_result_match_the_library():
-    s = TuneState(n=101)
+    s = TuneState(method="ud", n=101)
     assert s.run() is True and s.status == "running"
     s.wait(120)
     assert s.status == "done" and len(s.runs) == 101
@@ -57,7 +57,7 @@ def test_run_poll_and_result_match_the_library():
 
 
 def test_new_run_is_refused_while_one_is_going_and_cancel_keeps_partial():
-    s = TuneState(problem="quadrotor", n=1001)
+    s = TuneState(problem="quadrotor", method="ud", n=1001)
     assert s.run()
     assert s.run() is False and "already running" in s.message
     deadline = time.monotonic() + 120
@@ -81,7 +81,7 @@ def test_failed_search_is_a_message_not_a_crash(request):
     original = state_module.method_spec("ud").factory
     register_method(Broken, name="ud", replace=True)
     request.addfinalizer(lambda: register_method(original, name="ud", replace=True))
-    s = TuneState(n=31)
+    s = TuneState(method="ud", n=31)
     assert s.run()
     s.wait(60)
     assert s.status == "failed" and "RuntimeError: solver exploded" in s.message
@@ -90,7 +90,7 @@ def test_failed_search_is_a_message_not_a_crash(request):
 
 
 def test_dashboard_views_and_export_are_the_report():
-    app = TuneApp(state=TuneState(n=61))
+    app = TuneApp(state=TuneState(method="ud", n=61))
     app.run()
     app.state.wait(120)
     app._refresh()
@@ -107,7 +107,7 @@ def test_dashboard_views_and_export_are_the_report():
 
 
 def test_selecting_runs_in_a_figure_ticks_them_in_the_table_and_plots_them():
-    app = TuneApp(state=TuneState(n=31))
+    app = TuneApp(state=TuneState(method="ud", n=31))
     app.run()
     app.state.wait(120)
     app._refresh()
@@ -131,7 +131,7 @@ def test_selecting_runs_in_a_figure_ticks_them_in_the_table_and_plots_them():
 
 
 def test_twelve_gains_show_the_chosen_pair_of_the_design():
-    app = TuneApp(state=TuneState(problem="quadrotor", n=31))
+    app = TuneApp(state=TuneState(problem="quadrotor", method="ud", n=31))
     assert all(w.visible for w in app._pair) and len(app._design_streams) == 1
     def shown():
         (dmap,) = app._design.object.values()
@@ -157,7 +157,7 @@ def test_range_widgets_follow_the_problem():
 
 
 def test_large_unstored_designs_are_refused_with_a_reason():
-    s = TuneState(problem="quadrotor", n=3001)
+    s = TuneState(problem="quadrotor", method="ud", n=3001)
     assert any("no stored design for 12 gains" in e for e in s.errors)
     s.n = 1001  # stored
     assert s.errors == []
@@ -180,7 +180,7 @@ def test_comparison_runs_every_method_on_the_same_budget():
 
 
 def test_the_run_table_shows_gains_and_key_metrics_and_the_report_keeps_all():
-    s = TuneState(problem="quadrotor", n=31)
+    s = TuneState(problem="quadrotor", method="ud", n=31)
     s.run()
     s.wait(120)
     cols = s.table_columns(s.runs)
@@ -211,7 +211,7 @@ def _ran(app):
 
 
 def test_a_new_run_after_ticking_rows_starts_and_clears_the_ticks():
-    app = TuneApp(state=TuneState(n=31))
+    app = TuneApp(state=TuneState(method="ud", n=31))
     _ran(app)
     app.select_runs([2, 3])
     assert len(app._table.selection) == 2
@@ -226,7 +226,7 @@ def test_a_new_run_after_ticking_rows_starts_and_clears_the_ticks():
 
 
 def test_switching_problem_drops_the_old_search_and_the_page_keeps_working():
-    app = TuneApp(state=TuneState(n=31, budget=30, compare_methods=["random"]))
+    app = TuneApp(state=TuneState(method="ud", n=31, budget=30, compare_methods=["random"]))
     _ran(app)
     app.state.problem = "quadrotor"
     assert app.state.result is None and app.state.runs is None
@@ -250,7 +250,7 @@ def test_switching_problem_mid_run_cancels_it_and_ignores_its_rows():
 
 
 def test_a_new_search_retires_the_3d_replay_of_the_last_one(monkeypatch):
-    app = TuneApp(state=TuneState(n=31))
+    app = TuneApp(state=TuneState(method="ud", n=31))
     _ran(app)
     shown = []
     monkeypatch.setattr(TuneApp, "show_3d", lambda self: shown.append(self.state.result))

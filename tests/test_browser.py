@@ -91,6 +91,11 @@ def wait_status(page, word, timeout=120):
     raise AssertionError(f"status never became {word!r}: {status_text(page)!r}")
 
 
+def use_ud(page):
+    """Pick the paper's one-shot UD (the form opens on sequential UD, the recommended one)."""
+    page.get_by_label("Method", exact=True).select_option(label="UD (the paper)")
+
+
 def set_number(page, label, value):
     box = page.get_by_label(label, exact=True)
     box.fill(str(value))
@@ -100,6 +105,7 @@ def set_number(page, label, value):
 def test_run_plots_table_and_download(page, tmp_path):
     from udviz.search import read_report
 
+    use_ud(page)
     set_number(page, "n (UD runs)", 61)
     page.get_by_role("button", name="Run").click()
     text = wait_status(page, "done")
@@ -138,6 +144,7 @@ def test_cancel_a_long_run(page):
 
 
 def test_bad_input_shows_a_message_and_blocks_run(page):
+    use_ud(page)
     set_number(page, "n (UD runs)", 3)
     page.locator(".udviz-errors", has_text="n must be >= 7").wait_for(timeout=10_000)
     assert page.get_by_role("button", name="Run").is_disabled()
@@ -182,6 +189,7 @@ def test_widgets_answer_during_a_run_in_this_and_another_session(page, server):
 
 
 def test_tapping_a_bar_selects_that_run_in_the_table(page):
+    use_ud(page)
     set_number(page, "n (UD runs)", 31)
     page.locator(".bk-tab", has_text="Results").click()
     page.get_by_role("button", name="Run").click()
@@ -205,6 +213,7 @@ def test_tapping_a_bar_selects_that_run_in_the_table(page):
 
 
 def test_3d_tab_shows_the_viewer_connected_and_exports_the_replay(page, tmp_path):
+    use_ud(page)
     set_number(page, "n (UD runs)", 31)
     page.get_by_role("button", name="Run").click()
     wait_status(page, "done")

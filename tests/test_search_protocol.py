@@ -106,13 +106,16 @@ def sweep():
 
 
 def test_registry_names_labels_and_sizes():
-    assert method_names() == ("ud", "sequd", "ga", "random", "lhs", "sobol", "de")
+    assert method_names() == ("ud", "sequd", "ga", "random", "lhs", "sobol", "de", "cmaes",
+                              "nelder-mead", "tpe")
     labels = {n: METHODS[n].label for n in method_names()}
     assert labels == {"ud": "UD (the paper)", "sequd": "Sequential UD", "ga": "Adaptive GA",
                       "de": "Differential evolution", "random": "Random",
-                      "lhs": "Latin hypercube", "sobol": "Sobol"}
+                      "lhs": "Latin hypercube", "sobol": "Sobol", "cmaes": "CMA-ES (pycma)",
+                      "nelder-mead": "Nelder-Mead (scipy)", "tpe": "Optuna TPE"}
     assert {n for n in method_names() if METHODS[n].size == "n"} == {"ud"}
-    assert METHODS["sequd"].options == ("n_per_stage", "n_first", "shrink", "design")
+    assert METHODS["sequd"].options == ("n_first", "n_per_stage", "radius", "shrink", "regions",
+                                        "probe", "design")
     assert METHODS["lhs"].options == ()  # the engine is bound by the registration
     assert method_spec("sobol").create().engine == "sobol"
 
@@ -241,11 +244,11 @@ def test_every_method_is_deterministic_and_matches_its_function(name):
     p = quadratic()
     a = search(p, name, 70, seed=5)
     b = METHODS[name](p, 70, seed=5)
-    c = WRAPPERS[name](p, 70, seed=5)
+    c = WRAPPERS[name](p, 70, seed=5) if name in WRAPPERS else b  # the peers have none
     pd.testing.assert_frame_equal(a.runs, b.runs)
     pd.testing.assert_frame_equal(a.runs, c.runs)
     assert a.info == c.info and a.info["method"] == name and a.info["seed"] == 5
-    if name in ("ga", "random", "lhs", "sobol", "de"):
+    if name in ("ga", "random", "lhs", "sobol", "de", "cmaes", "nelder-mead", "tpe"):
         other = search(p, name, 70, seed=6)
         assert not np.array_equal(other.runs[p.space.names], a.runs[p.space.names])
 
@@ -291,10 +294,11 @@ def test_history_best_uses_the_ranking():
 def test_bad_methods_and_options_name_the_argument():
     p = quadratic()
     with pytest.raises(ValueError, match=r"method must be one of 'ud', 'sequd', 'ga', "
-                                         r"'random', 'lhs', 'sobol', 'de', got 'nope'"):
+                                         r"'random', 'lhs', 'sobol', 'de', 'cmaes', "
+                                         r"'nelder-mead', 'tpe', got 'nope'"):
         search(p, "nope", 10)
     with pytest.raises(ValueError, match=r"method 'sequd' has no option 'bogus'; its "
-                                         r"options are: n_per_stage, n_first, shrink"):
+                                         r"options are: n_first, n_per_stage, radius, shrink"):
         search(p, "sequd", 50, bogus=1)
     with pytest.raises(ValueError, match="method 'random' has no option 'engine'"):
         search(p, "random", 50, engine="sobol")

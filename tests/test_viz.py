@@ -160,7 +160,7 @@ def test_the_dashboard_shows_the_port_the_viewer_really_has(taken_port):
     from udviz.app.dashboard import TuneApp
     from udviz.app.state import TuneState
 
-    app = TuneApp(state=TuneState(n=31))
+    app = TuneApp(state=TuneState(method="ud", n=31))
     try:
         assert not app.show_3d()  # nothing to show yet: a note, no viewer
         assert "Run a search first" in app._viewer_note.object

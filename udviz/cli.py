@@ -36,7 +36,9 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     s = sub.add_parser("search", help="search the gains of a problem")
     s.add_argument("problem", help=f"one of {problems}")
-    s.add_argument("--method", default="ud", choices=list(METHODS))
+    s.add_argument("--method", choices=list(METHODS),
+                   help="search method (default sequd, the recommended one; ud when --n is "
+                        "given)")
     s.add_argument("--n", type=int, help=f"runs of the UD (methods {', '.join(by_n)}; "
                                          "default 301)")
     s.add_argument("--budget", type=int, help="runs in all (other methods; default 601)")
@@ -140,6 +142,8 @@ def _search(args: argparse.Namespace) -> int:
     if args.horizon is not None:
         options["horizon"] = args.horizon
     problem = _problem(args.problem, **options)
+    if args.method is None:  # --n names the one-shot UD's size; otherwise the recommended one
+        args.method = "ud" if args.n is not None else "sequd"
     method = method_spec(args.method)
     if method.size == "n":
         if args.budget is not None:

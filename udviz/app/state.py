@@ -44,8 +44,9 @@ class TuneState(param.Parameterized):
 
     problem = param.Selector(default="helicopter", objects=list(PROBLEMS),
                              doc="a registered problem (udviz.problems.PROBLEMS)")
-    method = param.Selector(default="ud", objects=list(METHODS),
-                            doc="a registered search method (udviz.search.METHODS)")
+    method = param.Selector(default="sequd", objects=list(METHODS),
+                            doc="a registered search method (udviz.search.METHODS); "
+                                "default the recommended one, sequential UD")
     n = param.Integer(default=301, doc="runs of a UD search")
     budget = param.Integer(default=601, doc="runs of the other methods")
     n_per_stage = param.Integer(default=0, doc="runs per stage of sequential UD (0: default)")
@@ -62,7 +63,7 @@ class TuneState(param.Parameterized):
     elapsed = param.Number(default=0.0)
     runs = param.DataFrame(default=None, allow_None=True, doc="rows so far")
     result = param.ClassSelector(class_=SearchResult, default=None, allow_None=True)
-    compare_methods = param.ListSelector(default=["ud", "sequd", "ga"],
+    compare_methods = param.ListSelector(default=["sequd", "cmaes", "nelder-mead", "ud", "ga"],
                                          objects=list(METHODS))
     comparison = param.Dict(default={}, doc="method -> SearchResult, same budget")
     comparing = param.Boolean(default=False)

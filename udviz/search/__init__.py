@@ -2,16 +2,21 @@
 
 Every method is a :class:`SearchMethod` (ask for a batch given the history, be told the
 results) registered by name in :data:`METHODS`; :func:`search` runs any of them on a
-problem, and :func:`start` runs a search in the background. The functions
+problem, and :func:`start` runs a search in the background. Peer optimisers from other
+libraries: :class:`CMAES` (pycma), :class:`NelderMead` (scipy) and :class:`OptunaTPE`
+(optuna, optional). The functions
 :func:`ud_search`, :func:`sequential_ud`, :func:`adaptive_ga`, :func:`random_search`,
 :func:`lhs_search`, :func:`sobol_search` and :func:`de_search` are shorthands.
 """
 
 from udviz.search.baselines import adaptive_ga, de_search, lhs_search, random_search, sobol_search
+from udviz.search.cmaes import CMAES
 from udviz.search.core import sequential_ud, ud_search
 from udviz.search.de import DifferentialEvolution
 from udviz.search.evaluation import Constraint, Evaluator, parse_constraint
 from udviz.search.ga import AdaptiveGA
+from udviz.search.neldermead import NelderMead
+from udviz.search.optuna_tpe import OptunaTPE
 from udviz.search.orchestrate import search
 from udviz.search.protocol import Batch, History, SearchMethod, SizeKind
 from udviz.search.registry import (
@@ -28,6 +33,7 @@ from udviz.search.sampling import QuasiRandom
 from udviz.search.ud import SequentialUD, UniformDesignSearch
 
 __all__ = [
+    "CMAES",
     "METHODS",
     "AdaptiveGA",
     "Batch",
@@ -36,6 +42,8 @@ __all__ = [
     "Evaluator",
     "History",
     "MethodSpec",
+    "NelderMead",
+    "OptunaTPE",
     "QuasiRandom",
     "SearchMethod",
     "SearchResult",

@@ -20,13 +20,13 @@ def _pairs(s: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def fit(Z: np.ndarray, y: np.ndarray, w: np.ndarray, *, ridge: float = 1e-2,
-        ) -> tuple[np.ndarray, np.ndarray]:
-    """Weighted least-squares quadratic ``y ~ c + g.z + z.H.z / 2``; returns ``(g, H)``.
+        ) -> tuple[np.ndarray, np.ndarray, float]:
+    """Weighted least-squares quadratic ``y ~ c + g.z + z.H.z / 2``; returns ``(g, H, r2)``.
 
     The ``(s + 1)(s + 2) / 2`` coefficients are fitted with weights ``w`` and a ridge
     penalty ``ridge * sum(w)`` on the second-order ones only, so that with fewer points
     than coefficients the fit is the smoothest quadratic through them (the constant and
-    gradient are not shrunk).
+    gradient are not shrunk). ``r2`` is the weighted coefficient of determination.
     """
     n, s = Z.shape
     i, j = _pairs(s)
@@ -42,30 +42,98 @@ def fit(Z: np.ndarray, y: np.ndarray, w: np.ndarray, *, ridge: float = 1e-2,
     theta = np.linalg.solve(M, Aw.T @ y)
     H = np.zeros((s, s))
     H[i, j] = theta[1 + s:]
-    return theta[1:1 + s], H + H.T  # a z_k^2 coefficient c is H_kk = 2c
+    mean = (w @ y) / w.sum()
+    total = w @ (y - mean) ** 2
+    r2 = 1.0 - w @ (y - A @ theta) ** 2 / total if total > 0 else 1.0
+    return theta[1:1 + s], H + H.T, float(r2)  # a z_k^2 coefficient c is H_kk = 2c
 
 
 def minimize_box(g: np.ndarray, H: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
                  iterations: int = 500, tol: float = 1e-10) -> tuple[np.ndarray, float]:
-    """Minimise ``g.z + z.H.z / 2`` over the box ``lo <= z <= hi`` (``H`` may be indefinite).
+    """Minimise ``g.z + z.H.z / 2`` over the box ``lo <= z <= hi`` (``lo <= 0 <= hi``).
 
-    Projected gradient descent with step ``1 / ||H||_2`` (which never increases the
-    model), from the centre, the corner the gradient points to and the box's middle,
-    each until no coordinate moves by more than ``tol``; returns the best end point and
-    its model value (at most 0, the value at ``z = 0``).
+    ``H`` may be indefinite. First the convex model with ``H + mu I`` (``mu`` lifts the
+    smallest eigenvalue to ``1e-8`` of the largest; ``mu = 0`` for a convex model) is
+    solved exactly by a primal active-set method (Nocedal and Wright 2006, section 16.5);
+    then projected gradient descent with step ``1 / ||H||_2`` improves the true model from
+    that point, from the corner the gradient points to and from the box's middle, each
+    until no coordinate moves by more than ``tol``. Returns the best point and its model
+    value (at most 0, the value at ``z = 0``).
     """
-    norm = float(np.abs(np.linalg.eigvalsh(H)).max())
-    step = 1.0 / norm if norm > 1e-12 else 1e12
     g, H = np.ascontiguousarray(g, dtype=float), np.ascontiguousarray(H, dtype=float)
     lo, hi = np.ascontiguousarray(lo, dtype=float), np.ascontiguousarray(hi, dtype=float)
-    z, value = _projected_gradient(g, H, lo, hi, step, iterations, tol)
+    eig = np.linalg.eigvalsh(H)
+    norm = float(np.abs(eig).max())
+    if norm <= 1e-300:
+        z = np.where(g > 0, lo, np.where(g < 0, hi, 0.0))
+        return z, float(g @ z)
+    mu = max(0.0, 1e-8 * norm - float(eig[0]))
+    z0 = _active_set(g, H + mu * np.eye(len(g)), lo, hi)
+    z, value = _projected_gradient(g, H, lo, hi, z0, 1.0 / (norm + mu), iterations, tol)
     if value > 0:
         return np.zeros_like(g), 0.0
     return z, value
 
 
 @njit(cache=True)
-def _projected_gradient(g, H, lo, hi, step, iterations, tol):  # pragma: no cover - compiled
+def _active_set(g, H, lo, hi):  # pragma: no cover - compiled
+    """Exact minimiser of a convex box QP from the feasible start 0 (primal active set)."""
+    s = g.shape[0]
+    z = np.zeros(s)
+    state = np.zeros(s, dtype=np.int64)  # 0 free, -1 at lo, +1 at hi
+    for _ in range(10 * s + 10):
+        free = np.where(state == 0)[0]
+        target = z.copy()
+        if free.size:
+            rhs = -g[free].copy()
+            for a in range(free.size):
+                for j in range(s):
+                    if state[j] != 0:
+                        rhs[a] -= H[free[a], j] * z[j]
+            sub = np.empty((free.size, free.size))
+            for a in range(free.size):
+                for b in range(free.size):
+                    sub[a, b] = H[free[a], free[b]]
+            sol = np.linalg.solve(sub, rhs)
+            for a in range(free.size):
+                target[free[a]] = sol[a]
+        # step from z towards target until a free coordinate meets its bound
+        t, hit, side = 1.0, -1, 0
+        for i in free:
+            d = target[i] - z[i]
+            if d < 0 and z[i] + d < lo[i]:
+                ti, si = (lo[i] - z[i]) / d, -1
+            elif d > 0 and z[i] + d > hi[i]:
+                ti, si = (hi[i] - z[i]) / d, 1
+            else:
+                continue
+            if ti < t:
+                t, hit, side = ti, i, si
+        for i in free:
+            z[i] += t * (target[i] - z[i])
+        if hit >= 0:
+            state[hit] = side
+            z[hit] = lo[hit] if side < 0 else hi[hit]
+            continue
+        # at the minimiser on this face: release the bound whose multiplier is wrongest
+        worst, which = 0.0, -1
+        for i in range(s):
+            if state[i] == 0:
+                continue
+            grad = g[i]
+            for j in range(s):
+                grad += H[i, j] * z[j]
+            wrong = -grad if state[i] == -1 else grad  # at lo the gradient must be >= 0
+            if wrong > worst:
+                worst, which = wrong, i
+        if which < 0:
+            break
+        state[which] = 0
+    return z
+
+
+@njit(cache=True)
+def _projected_gradient(g, H, lo, hi, z0, step, iterations, tol):  # pragma: no cover
     s = g.shape[0]
     best = np.zeros(s)
     best_value = 0.0
@@ -74,7 +142,7 @@ def _projected_gradient(g, H, lo, hi, step, iterations, tol):  # pragma: no cove
     for start in range(3):
         for i in range(s):
             if start == 0:
-                z[i] = 0.0
+                z[i] = z0[i]
             elif start == 1:
                 z[i] = lo[i] if g[i] > 0 else hi[i]
             else:

@@ -194,8 +194,11 @@ def method_spec(name: str) -> MethodSpec:
 
 
 def _register_builtins() -> None:
+    from udviz.search.cmaes import CMAES
     from udviz.search.de import DifferentialEvolution
     from udviz.search.ga import AdaptiveGA
+    from udviz.search.neldermead import NelderMead
+    from udviz.search.optuna_tpe import OptunaTPE
     from udviz.search.sampling import QuasiRandom
     from udviz.search.ud import SequentialUD, UniformDesignSearch
 
@@ -206,6 +209,9 @@ def _register_builtins() -> None:
         register_method(functools.partial(QuasiRandom, engine=engine), name=engine,
                         label=label, size="budget")
     register_method(DifferentialEvolution)
+    register_method(CMAES)
+    register_method(NelderMead)
+    register_method(OptunaTPE)  # needs optuna (an optional dependency) only when it runs
 
 
 _register_builtins()

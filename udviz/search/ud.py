@@ -8,11 +8,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from udviz._validation import check_bool, check_choice, check_int, check_real
 from udviz.design import METHODS as DESIGN_METHODS
 from udviz.design import UniformDesign, max_factors, uniform_design
 from udviz.search import _quadratic
+from udviz.search._penalty import violations
 from udviz.search.evaluation import Constraint, _order
 from udviz.search.protocol import Batch, History, SearchMethod, check_size
 from udviz.space import ParameterSpace
@@ -129,6 +131,10 @@ class SequentialUD(SearchMethod):
     name = "sequd"
     label = "Sequential UD"
     size = "budget"
+    _falloff = 2.0  # metamodel weights exp(-falloff (d - 1)^2) at d box half-widths out
+    _ridge = 1e-6   # ridge on the metamodel's curvature, relative to the weights' sum
+    _grow = "double"
+    _scales = (1.0, 2.0)
 
     def __init__(self, *, n_first: int | None = None, n_per_stage: int | None = None,
                  radius: float = 0.1, shrink: float = 0.5, regions: int = 2,
@@ -172,6 +178,7 @@ class SequentialUD(SearchMethod):
         self._split = self._first + (budget - self._first) // 2  # where one region is left
         self._asked: list[tuple[_Region, int, int]] = []  # region, first and end row
         self._probed = False
+        self._violations: list[np.ndarray] = []
 
     # -- unit cube <-> gains ------------------------------------------------------------
     def _to_unit(self, K: np.ndarray) -> np.ndarray:
@@ -201,8 +208,9 @@ class SequentialUD(SearchMethod):
             self.design_seconds += time.perf_counter() - t0
             self._cd2_first = d.cd2_squared
             self._stage = 1
-            self._fresh(d.points)
-            return Batch(self._to_gains(d.points), 1, d.table)
+            K = self.space.candidates(d).to_numpy()  # the paper's level mapping, as "ud"
+            self._fresh(self._to_unit(K))
+            return Batch(K, 1, d.table)
         t0 = time.perf_counter()
         U = self._to_unit(history.K)
         order = _order(history.cost, history.feasible)
@@ -222,11 +230,12 @@ class SequentialUD(SearchMethod):
             rank = {int(k): r for r, k in enumerate(order)}
             self._regions = [min(self._regions, key=lambda g: rank[g.best])]
         target = _fit_target(history.cost, history.feasible, s)
+        V = np.vstack(self._violations) if self.constraints else None
         left = self.total - len(history)
         parts, self._asked, row = [], [], 0
         for region in self._regions:
             for _ in range(60):  # shrink until the region offers something new
-                Ur = self._propose(region, U, target, min(self._per_stage, left - row))
+                Ur = self._propose(region, U, target, V, min(self._per_stage, left - row))
                 keep = self._fresh(Ur)
                 if keep.any():
                     break
@@ -250,11 +259,11 @@ class SequentialUD(SearchMethod):
 
     def _probe(self, U: np.ndarray, target: np.ndarray) -> np.ndarray:
         """The minimiser over the whole box of a quadratic metamodel of every run so far."""
-        use = np.isfinite(target)
+        use = np.isfinite(target[0])
         c = np.full(self.space.s, 0.5)
         if use.sum() <= self.space.s + 1:
             return np.empty((0, self.space.s))
-        g, H = _quadratic.fit((U[use] - c) / 0.5, target[use], np.ones(use.sum()))
+        g, H = _best_fit((U[use] - c) / 0.5, target[:, use], np.ones(use.sum()), self._ridge)
         z, _ = _quadratic.minimize_box(g, H, -np.ones_like(c), np.ones_like(c))
         return (c + 0.5 * z)[None]
 
@@ -285,7 +294,9 @@ class SequentialUD(SearchMethod):
                     U = self._to_unit(history.K)
                 step = np.max(np.abs(U[k] - U[region.best]))
                 region.best = k
-                if step > 0.8 * region.radius:
+                if self._grow == "step":
+                    region.radius = min(max(region.radius, 2 * step), 0.5)
+                elif step > 0.8 * region.radius:
                     region.radius = min(2 * region.radius, 0.5)
             else:
                 region.radius *= self.shrink
@@ -293,27 +304,36 @@ class SequentialUD(SearchMethod):
                     region.radius = self.radius
 
     def _propose(self, region: _Region, U: np.ndarray, target: np.ndarray,
-                 m: int) -> np.ndarray:
-        """``m`` points of a region: metamodel minimisers, then a UD over its box."""
+                 V: np.ndarray | None, m: int) -> np.ndarray:
+        """``m`` points of a region: metamodel minimisers, then a UD over its box.
+
+        With constraints (``V``: their values per run, > 0 where broken), the minimisers
+        keep to the side of each constraint's linear metamodel where it holds.
+        """
         s = self.space.s
         c, r = U[region.best], region.radius
         d = np.max(np.abs(U - c), axis=1) / r
-        w = np.exp(-2.0 * np.maximum(d - 1.0, 0.0) ** 2)
-        use = np.isfinite(target) & (w > 1e-3)
+        w = np.exp(-self._falloff * np.maximum(d - 1.0, 0.0) ** 2)
+        use = np.isfinite(target[0]) & (w > 1e-3)
         points = []
         if use.sum() > s + 1:
-            g, H = _quadratic.fit((U[use] - c) / r, target[use], w[use])
-            for scale in (1.0, 2.0):
+            g, H = _best_fit((U[use] - c) / r, target[:, use], w[use], self._ridge)
+            limits = [] if V is None else _linear_limits((U - c) / r, V, w)
+            for scale in self._scales:
                 lo_k = (np.maximum(c - scale * r, 0.0) - c) / r
                 hi_k = (np.minimum(c + scale * r, 1.0) - c) / r
-                z, _ = _quadratic.minimize_box(g, H, lo_k, hi_k)
-                points.append(c + r * z)
+                points.append(c + r * _minimize_within(g, H, lo_k, hi_k, limits))
         points = points[:m]
         n = m - len(points)
         if n > 0:
             P = _stage_design(n, s, self._rng)
             points.extend(np.clip(c + r * (2.0 * P - 1.0), 0.0, 1.0))
         return np.array(points).reshape(-1, s)
+
+    def tell(self, batch: Batch, rows: pd.DataFrame) -> None:
+        """Keep the constraints' values of the runs (for their metamodels)."""
+        if self.constraints:
+            self._violations.append(violations(rows, self.constraints))
 
     def info(self) -> dict[str, Any]:
         """The resolved options, ``stages``, and the first stage's ``cd2_squared``.
@@ -335,23 +355,78 @@ class _Region:
 
 
 def _fit_target(cost: np.ndarray, feasible: np.ndarray, s: int) -> np.ndarray:
-    """What the metamodel fits: a log of the cost above the best, NaN where not used.
+    """What the metamodel may fit: the cost and a log of it, shape (2, runs); NaN: unused.
 
-    ``log1p((cost - best) / scale)`` is the log cost ratio for positive costs and stays
-    defined for costs of any sign. Diverged runs are left out, and so are infeasible
-    ones when more than ``s + 1`` runs are feasible.
+    Row 0 is ``(cost - best) / scale``, row 1 ``log1p((cost - best) / scale)``, with
+    ``scale`` the larger of ``|best|`` and a tenth of the median cost's excess over the
+    best: row 1 is the log of the cost ratio where costs span decades above a positive
+    best (as ITAE costs do), close to row 0 near a best of 0, and defined for costs of any
+    sign. Diverged runs are left out, and so are infeasible ones when more than
+    ``s + 1`` runs are feasible.
     """
     use = np.isfinite(cost)
     if (feasible & use).sum() > s + 1:
         use = use & feasible
+    out = np.full((2, len(cost)), np.nan)
     if not use.any():
-        return np.full(len(cost), np.nan)
+        return out
     best = cost[use].min()
     spread = np.median(cost[use]) - best
-    scale = max(abs(best), 1e-3 * spread, 1e-300)
-    out = np.full(len(cost), np.nan)
-    out[use] = np.log1p((cost[use] - best) / scale)
+    scale = max(abs(best), 0.1 * spread, 1e-300)
+    out[0, use] = (cost[use] - best) / scale
+    out[1, use] = np.log1p(out[0, use])
     return out
+
+
+def _best_fit(Z: np.ndarray, targets: np.ndarray, w: np.ndarray,
+              ridge: float) -> tuple[np.ndarray, np.ndarray]:
+    """The quadratic of whichever target (cost or log cost) it fits better (weighted R^2)."""
+    fits = [_quadratic.fit(Z, t, w, ridge=ridge) for t in targets]
+    g, H, _ = max(fits, key=lambda f: f[2])
+    return g, H
+
+
+def _linear_limits(Z: np.ndarray, V: np.ndarray,
+                   w: np.ndarray) -> list[tuple[float, np.ndarray]]:
+    """Weighted linear fits ``b + a.z`` of each constraint's value, scaled to unit spread."""
+    limits = []
+    for v in V.T:
+        use = (w > 1e-3) & (np.abs(v) < 1e29)  # not diverged
+        if use.sum() <= Z.shape[1] + 1 or not (v[use] > 0).any():
+            continue  # too few runs, or never broken here: nothing to keep to
+        A = np.hstack([np.ones((use.sum(), 1)), Z[use]])
+        Aw = A * w[use, None]
+        theta = np.linalg.solve(Aw.T @ A + 1e-10 * np.eye(A.shape[1]), Aw.T @ v[use])
+        spread = max(float(np.sqrt(w[use] @ (v[use] - v[use].mean()) ** 2 / w[use].sum())),
+                     1e-300)
+        limits.append((theta[0] / spread, theta[1:] / spread))
+    return limits
+
+
+def _minimize_within(g: np.ndarray, H: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                     limits: list[tuple[float, np.ndarray]], *, weight: float = 1e6,
+                     margin: float = 1e-4) -> np.ndarray:
+    """Box minimiser of the quadratic, with a quadratic penalty on broken linear limits.
+
+    Limits the point breaks are added to the penalty until none more is broken (at most
+    five rounds): the penalty ``weight * (b + margin + a.z)^2`` of each is a quadratic,
+    so every round is one box-constrained quadratic; the margin (in units of the
+    constraint's spread) aims just inside, where an optimum on a constraint is met.
+    """
+    z, _ = _quadratic.minimize_box(g, H, lo, hi)
+    active: set[int] = set()
+    for _ in range(5):
+        broken = {j for j, (b, a) in enumerate(limits) if b + margin + a @ z > 0}
+        if broken <= active:
+            break
+        active |= broken
+        gp, Hp = g.copy(), H.copy()
+        for j in active:
+            b, a = limits[j]
+            gp += 2 * weight * (b + margin) * a
+            Hp += 2 * weight * np.outer(a, a)
+        z, _ = _quadratic.minimize_box(gp, Hp, lo, hi)
+    return z
 
 
 def _stage_design(n: int, s: int, rng: np.random.Generator) -> np.ndarray:

@@ -1,0 +1,203 @@
+"""Sequential UD: its metamodel against closed forms and scipy, and what the search does."""
+
+import threading
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from udviz import Factor, ParameterSpace, Problem
+from udviz.design import uniform_design
+from udviz.search import SequentialUD, search
+from udviz.search import _quadratic as quad
+
+
+def rosenbrock(d: int = 4) -> Problem:
+    """Rosenbrock on [-2, 2]^d: minimum 0 at (1, ..., 1), off the box's centre."""
+    space = ParameterSpace([Factor(f"x{i}", -2.0, 2.0) for i in range(d)])
+
+    def f(K):
+        return (100 * (K[:, 1:] - K[:, :-1] ** 2) ** 2 + (1 - K[:, :-1]) ** 2).sum(axis=1)
+
+    return Problem.from_function(f, space, name="rosenbrock", vectorized=True)
+
+
+def bound_optimum() -> Problem:
+    """A bowl whose minimum 0.25 lies on two bounds: (1, 0, 0.3) in [0, 1]^3."""
+    space = ParameterSpace([Factor("a", 0, 1), Factor("b", 0, 1), Factor("c", 0, 1)])
+    target = np.array([1.2, -0.3, 0.3])  # outside the box in a and b
+
+    def f(K):
+        return ((K - target) ** 2 * [2.0, 1.0, 3.0]).sum(axis=1) + 0.04
+
+    return Problem.from_function(f, space, name="bound", vectorized=True)
+
+
+def test_fit_recovers_a_quadratic_exactly():
+    rng = np.random.default_rng(1)
+    s = 4
+    A = rng.normal(size=(s, s))
+    H = A @ A.T - 2 * np.eye(s)  # indefinite
+    g = rng.normal(size=s)
+    Z = rng.uniform(-1, 1, size=(60, s))
+    y = 3.0 + Z @ g + 0.5 * np.einsum("ni,ij,nj->n", Z, H, Z)
+    g_fit, H_fit, r2 = quad.fit(Z, y, np.ones(len(Z)), ridge=0.0)
+    assert r2 == pytest.approx(1.0)
+    np.testing.assert_allclose(g_fit, g, atol=1e-8)
+    np.testing.assert_allclose(H_fit, H, atol=1e-8)
+
+
+def test_ridge_shrinks_only_the_curvature():
+    rng = np.random.default_rng(2)
+    Z = rng.uniform(-1, 1, size=(8, 3))  # fewer points than the 10 coefficients
+    y = 1.0 + Z @ np.array([1.0, -2.0, 0.5])  # a plane
+    g, H, _ = quad.fit(Z, y, np.ones(8), ridge=1e-2)
+    np.testing.assert_allclose(g, [1.0, -2.0, 0.5], atol=1e-6)
+    assert np.abs(H).max() < 1e-6
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_box_minimum_matches_scipy_on_convex_models(seed):
+    rng = np.random.default_rng(seed)
+    s = 6
+    A = rng.normal(size=(s, s))
+    H = A @ A.T + 0.1 * np.eye(s)
+    g = rng.normal(size=s) * 3
+    lo, hi = -rng.uniform(0.2, 1, s), rng.uniform(0.2, 1, s)
+    z, value = quad.minimize_box(g, H, lo, hi, iterations=20_000, tol=1e-13)
+    ref = minimize(lambda x: g @ x + 0.5 * x @ H @ x, np.zeros(s), jac=lambda x: g + H @ x,
+                   method="L-BFGS-B", bounds=list(zip(lo, hi, strict=True)),
+                   options={"ftol": 1e-15, "gtol": 1e-12, "maxiter": 10_000})
+    assert value == pytest.approx(ref.fun, rel=1e-6, abs=1e-9)
+    np.testing.assert_allclose(z, ref.x, atol=1e-4)
+    assert np.all(z >= lo) and np.all(z <= hi)
+
+
+def test_box_minimum_of_a_concave_model_is_a_corner():
+    g, H = np.array([0.1, -0.2]), -np.eye(2)
+    z, value = quad.minimize_box(g, H, -np.ones(2), np.ones(2))
+    corners = [np.array([a, b]) for a in (-1, 1) for b in (-1, 1)]
+    best = min(corners, key=lambda c: g @ c + 0.5 * c @ H @ c)
+    np.testing.assert_allclose(z, best)
+    assert value == pytest.approx(g @ best + 0.5 * best @ H @ best)
+
+
+def test_converges_on_rosenbrock_where_random_search_does_not():
+    p = rosenbrock(4)
+    r = search(p, "sequd", 600, seed=0)
+    rand = search(p, "random", 600, seed=0)
+    assert r.best["cost"] < 1e-3
+    assert rand.best["cost"] > 100 * r.best["cost"]
+    np.testing.assert_allclose(np.array(list(r.best_gains.values())), np.ones(4), atol=0.05)
+
+
+def test_finds_an_optimum_on_the_bounds_exactly():
+    r = search(bound_optimum(), "sequd", 200, seed=0)
+    best = np.array(list(r.best_gains.values()))
+    np.testing.assert_allclose(best, [1.0, 0.0, 0.3], atol=1e-6)
+    # f(1, 0, 0.3) = 2 * 0.2^2 + 0.3^2 + 0.04
+    assert r.best["cost"] == pytest.approx(2 * 0.04 + 0.09 + 0.04, abs=1e-9)
+
+
+def test_stages_budget_and_no_repeats():
+    p = rosenbrock(3)
+    r = search(p, SequentialUD(n_first=20, n_per_stage=5), 157, seed=4)
+    runs = r.runs
+    assert len(runs) == 157 and not r.info["cancelled"] and r.info["ended"] is None
+    gains = runs[p.space.names].to_numpy(dtype=float)
+    assert len(np.unique(gains.round(12), axis=0)) == len(runs)  # no run repeated
+    first = runs[runs.stage == 1]
+    assert len(first) == 20
+    d = uniform_design(20, 3)
+    np.testing.assert_allclose(first[p.space.names].to_numpy(dtype=float),
+                               p.space.candidates(d).to_numpy())
+    np.testing.assert_array_equal(first[[f"level_{n}" for n in p.space.names]], d.table)
+    stages = runs["stage"].to_numpy()
+    assert np.all(np.diff(stages) >= 0) and stages.max() == r.info["stages"]
+    assert r.info["n_first"] == 20 and r.info["n_per_stage"] == 5
+    # stage 2 is the probe (one run); later stages hold 5 runs per region at most
+    assert (runs.stage == 2).sum() == 1
+    assert runs.groupby("stage").size().iloc[2:].max() <= 5 * r.info["regions"]
+
+
+def test_default_stage_sizes_follow_the_gains():
+    for s, first, per in ((3, 30, 4), (6, 60, 5), (12, 100, 8)):
+        space = ParameterSpace([Factor(f"x{i}", 0, 1) for i in range(s)])
+        m = SequentialUD()
+        m.start(space, 601, 0)
+        assert (m.info()["n_first"], m.info()["n_per_stage"]) == (first, per)
+    m = SequentialUD()
+    m.start(ParameterSpace([Factor(f"x{i}", 0, 1) for i in range(6)]), 101, 0)
+    assert m.info()["n_first"] == 25  # a quarter of a small budget
+
+
+def test_deterministic_for_a_seed_and_seed_matters():
+    p = rosenbrock(3)
+    a = search(p, "sequd", 120, seed=3).runs
+    b = search(p, "sequd", 120, seed=3).runs
+    c = search(p, "sequd", 120, seed=4).runs
+    assert a.equals(b)
+    assert not a[p.space.names].equals(c[p.space.names])
+
+
+def test_diverged_runs_are_left_out_of_the_model():
+    space = ParameterSpace([Factor("a", -1, 1), Factor("b", -1, 1)])
+
+    def f(K):
+        cost = ((K - [0.5, 0.5]) ** 2).sum(axis=1)
+        return np.where(K[:, 0] + K[:, 1] > 1.2, np.inf, cost)  # diverges beyond a line
+
+    r = search(Problem.from_function(f, space, vectorized=True), "sequd", 150, seed=0)
+    assert r.best["cost"] < 1e-8
+    assert r.runs["diverged"].any()
+
+
+def test_constraints_steer_the_search_to_the_feasible_side():
+    space = ParameterSpace([Factor("a", 0, 1), Factor("b", 0, 1)])
+
+    def f(K):
+        return {"cost": ((K - 0.5) ** 2).sum(axis=1), "g": K[:, 0]}
+
+    p = Problem.from_function(f, space, vectorized=True)
+    r = search(p, "sequd", 150, seed=0, constraints=["g<=0.3"])
+    best = r.best
+    assert best["feasible"] and best["g"] <= 0.3
+    assert best["cost"] == pytest.approx(0.2 ** 2, abs=1e-4)  # at a = 0.3, b = 0.5
+
+
+def test_cancel_keeps_what_ran_and_their_stages():
+    p = rosenbrock(3)
+    cancel = threading.Event()
+    seen = []
+
+    def progress(done, total, best):
+        seen.append(done)
+        if done >= 40:
+            cancel.set()
+
+    r = search(p, "sequd", 500, seed=0, cancel=cancel, on_progress=progress, chunk=4)
+    assert r.info["cancelled"] and 40 <= len(r.runs) < 500
+    assert r.info["stages"] >= r.runs["stage"].max()
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    ({"radius": 0.0}, "radius must be > 0"),
+    ({"radius": 0.7}, r"radius must be in \(0, 0.5\], got 0.7"),
+    ({"shrink": 1.0}, r"shrink must be in \(0, 1\), got 1.0"),
+    ({"regions": 0}, "regions must be >= 1"),
+    ({"probe": "no"}, "probe must be True or False, got 'no'"),
+    ({"design": "best"}, "design must be one of"),
+])
+def test_bad_options_name_the_argument(options, message):
+    with pytest.raises(ValueError, match=message):
+        SequentialUD(**options)
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    ({"n_per_stage": 2}, "n_per_stage must be >= 3"),
+    ({"n_first": 1}, "n_first must be >= 2"),
+    ({"n_first": 900}, "n_first must be <= 100"),
+])
+def test_stage_sizes_are_checked_against_the_budget(options, message):
+    with pytest.raises(ValueError, match=message):
+        search(rosenbrock(3), SequentialUD(**options), 100)
