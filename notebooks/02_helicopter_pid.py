@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -16,7 +18,8 @@
 #
 # The paper's first example end to end: two PID loops (elevation and pitch, six gains), the
 # gain ranges, UD search at n = 301 and 601, sequential UD, the adaptive GA, the paper's
-# Tables 3-4 beside udviz's figures, responses, and the CSV report.
+# Tables 3-4 beside udviz's figures, every search method's best cost so far against the
+# best known, responses, and the CSV report.
 #
 # udviz's choices where the paper is wrong or silent (all in `docs/choices.md`): the model
 # divides by the inertias Je and Jp, which the paper's equations drop; the two integral
@@ -33,7 +36,8 @@ import pandas as pd
 
 from udviz import helicopter_pid
 from udviz.paper import HELICOPTER_RESULTS, helicopter_table
-from udviz.search import adaptive_ga, read_report, sequential_ud, ud_search
+from udviz.problems import BEST_KNOWN
+from udviz.search import METHODS, adaptive_ga, read_report, search, sequential_ud, ud_search
 
 hv.extension("bokeh")
 
@@ -49,7 +53,8 @@ pd.DataFrame([{"gain": f.name, "min": f.low, "max": f.high, "unit": f.unit}
 # ## Searches on the same problem
 #
 # UD at n = 301 and 601 (stored tables of minimal CD2), sequential UD with a budget of 601
-# (boxes shrinking around the best run), and the adaptive GA with the same budget.
+# (a UD over the ranges, then UD trust regions around the best runs with a quadratic
+# metamodel), and the paper's adaptive GA with the same budget.
 
 # %%
 results = {
@@ -107,13 +112,38 @@ best.round(3)
 # below it. ITAE alone does not penalise overshoot: add a constraint such as
 # `constraints=["overshoot_pit<=5"]` to any search to rank such runs last.
 #
-# ## Best cost so far: how fast each search gets there
+# ## Best cost so far: every method against the best known
+#
+# Every registered method at the same budget of 601 runs and seed 0, against the best
+# known cost (`udviz.problems.BEST_KNOWN`: long CMA-ES restarts). The gap is
+# `cost / best known - 1`; `benchmarks/bench_search.py` gives medians over seeds.
 
 # %%
-hv.Overlay([hv.Curve((np.arange(1, len(r.runs) + 1), r.best_so_far()), "runs", "best cost",
-                     label=name) for name, r in results.items()]).opts(
-    logy=True, width=700, height=320, legend_position="top_right",
-    title="Helicopter: best cost after each run")
+best_known, _ = BEST_KNOWN["helicopter"]
+every = {}
+for name, spec in METHODS.items():
+    try:
+        every[spec.label] = search(heli, name, 601, seed=0)
+    except ImportError as exc:  # an optional peer (Optuna) that is not installed
+        print(f"skipped {spec.label}: {exc}")
+gaps = pd.DataFrame([{"method": label, "best cost": r.best["cost"],
+                      "gap %": 100 * (r.best["cost"] / best_known - 1),
+                      "seconds": r.timings["total"]} for label, r in every.items()])
+gaps.sort_values("best cost").set_index("method").round(4)
+
+# %%
+def gap_curve(r, label):
+    """Best cost so far over the best known, minus 1 (NaN until a run has not diverged)."""
+    gap = r.best_so_far() / best_known - 1
+    gap = np.where(np.isfinite(gap), np.maximum(gap, 1e-9), np.nan)
+    return hv.Curve((np.arange(1, len(gap) + 1), gap), "runs", "gap to the best known",
+                    label=label)
+
+
+hv.Overlay([gap_curve(r, label) for label, r in every.items()
+            if np.isfinite(r.best["cost"])]).opts(
+    logy=True, width=750, height=360, legend_position="right",
+    title="Helicopter: best cost so far against the best known (601 runs each)")
 
 # %% [markdown]
 # ## Responses: udviz's UD n=601 best against the paper's UD case 2

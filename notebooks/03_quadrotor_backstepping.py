@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -27,7 +29,8 @@ import pandas as pd
 
 from udviz import quadrotor_backstepping
 from udviz.paper import QUADROTOR_GAINS
-from udviz.search import sequential_ud, ud_search
+from udviz.problems import BEST_KNOWN
+from udviz.search import METHODS, search, sequential_ud, ud_search
 from udviz.viz import Replay
 
 hv.extension("bokeh")
@@ -45,6 +48,41 @@ seq = sequential_ud(quad, 601)
 pd.DataFrame([{"search": name, "runs": len(r.runs), "seconds": r.timings["total"],
                "diverged": int(r.runs["diverged"].sum()), "best cost": r.best["cost"]}
               for name, r in [("UD n=301", ud), ("sequential UD, 601 runs", seq)]])
+
+# %% [markdown]
+# ## Best cost so far: every method against the best known
+#
+# Every registered method at 601 runs and seed 0, against the best known cost
+# (`udviz.problems.BEST_KNOWN`: long CMA-ES restarts). Most random gain vectors of this
+# problem diverge, so a method that starts with a simplex at the centre (Nelder-Mead) may
+# never see a stable run. `benchmarks/bench_search.py` gives medians over seeds.
+
+# %%
+best_known, _ = BEST_KNOWN["quadrotor"]
+every = {}
+for name, spec in METHODS.items():
+    try:
+        every[spec.label] = search(quad, name, 601, seed=0)
+    except ImportError as exc:  # an optional peer (Optuna) that is not installed
+        print(f"skipped {spec.label}: {exc}")
+pd.DataFrame([{"method": label, "best cost": r.best["cost"],
+               "gap %": 100 * (r.best["cost"] / best_known - 1),
+               "seconds": r.timings["total"]} for label, r in every.items()]
+             ).sort_values("best cost").set_index("method").round(5)
+
+# %%
+def gap_curve(r, label):
+    """Best cost so far over the best known, minus 1 (NaN until a run has not diverged)."""
+    gap = r.best_so_far() / best_known - 1
+    gap = np.where(np.isfinite(gap), np.maximum(gap, 1e-9), np.nan)
+    return hv.Curve((np.arange(1, len(gap) + 1), gap), "runs", "gap to the best known",
+                    label=label)
+
+
+hv.Overlay([gap_curve(r, label) for label, r in every.items()
+            if np.isfinite(r.best["cost"])]).opts(
+    logy=True, width=750, height=360, legend_position="right",
+    title="Quadrotor: best cost so far against the best known (601 runs each)")
 
 # %% [markdown]
 # The paper's quoted gains, under the two readings of which gain is which: one flips the

@@ -5,6 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from conftest import ROOT
 from udviz import Factor, ParameterSpace
 from udviz.problems import Problem, helicopter_pid, quadrotor_backstepping
 
@@ -300,3 +301,20 @@ def test_trajectories_are_a_response_object():
         tr.to_pandas(2)
     with pytest.raises(ValueError, match="one label per run"):
         tr.plot([0], labels=["a", "b"])
+
+
+@pytest.mark.parametrize("name", ["helicopter", "quadrotor"])
+def test_best_known_gains_give_their_cost_and_match_the_benchmark(name):
+    import json
+
+    from udviz.problems import BEST_KNOWN, problem_spec
+
+    cost, gains = BEST_KNOWN[name]
+    p = problem_spec(name).make()
+    K = np.array([[gains[g] for g in p.space.names]])
+    assert p.evaluate(K)["cost"].iloc[0] == pytest.approx(cost, rel=1e-9)
+    stored = json.loads((ROOT / "benchmarks" / "best_known.json").read_text())[name]
+    assert stored["cost"] == pytest.approx(cost, rel=1e-9)
+    # no run of any search may beat it by more than rounding: a random UD does not
+    assert p.evaluate(p.space.scale(np.random.default_rng(0).random((200, p.space.s))))[
+        "cost"].min() > cost

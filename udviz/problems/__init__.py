@@ -14,6 +14,7 @@ run has cost ``inf`` and NaN metrics.
 
 from udviz.problems.base import INDICES, Problem, Signal
 from udviz.problems.builtin import (
+    BEST_KNOWN,
     HELICOPTER_GAINS,
     QUADROTOR_GAINS,
     helicopter_pid,
@@ -33,6 +34,6 @@ register_problem("helicopter", helicopter_pid, label="3-DOF helicopter, PID",
 register_problem("quadrotor", quadrotor_backstepping, label="Quadrotor, backstepping",
                  description="The paper's Example 2: backstepping on a quadrotor (12 gains).")
 
-__all__ = ["HELICOPTER_GAINS", "INDICES", "PROBLEMS", "QUADROTOR_GAINS", "Problem",
+__all__ = ["BEST_KNOWN", "HELICOPTER_GAINS", "INDICES", "PROBLEMS", "QUADROTOR_GAINS", "Problem",
            "ProblemSpec", "Signal", "helicopter_pid", "problem_names", "problem_spec",
            "quadrotor_backstepping", "register_problem", "unregister_problem"]

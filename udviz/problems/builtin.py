@@ -19,7 +19,25 @@ from udviz.plants import HelicopterParams, QuadrotorParams
 from udviz.problems.base import Problem, Signal, _CostSpec, compiled_problem
 from udviz.space import Factor, ParameterSpace
 
-__all__ = ["HELICOPTER_GAINS", "QUADROTOR_GAINS", "helicopter_pid", "quadrotor_backstepping"]
+__all__ = ["BEST_KNOWN", "HELICOPTER_GAINS", "QUADROTOR_GAINS", "helicopter_pid",
+           "quadrotor_backstepping"]
+
+#: Best known cost and gains of the two problems at their defaults (``helicopter_pid()``
+#: and ``quadrotor_backstepping()``): the best of long CMA-ES restarts, about 15,000 and
+#: 30,000 runs (``benchmarks/bench_search.py --refresh-best`` finds them again and stores
+#: them in ``benchmarks/best_known.json``). Gains are rounded to 10 digits; on a bound
+#: they are the bound. The helicopter's has k_ele_p and k_pit_p on their upper bound and
+#: k_pit_i on its lower one: its optimum may lie beyond the default ranges. The
+#: quadrotor's cost hardly depends on k5 and k6 (the yaw loop, whose reference is 0).
+BEST_KNOWN: dict[str, tuple[float, dict[str, float]]] = {
+    "helicopter": (0.7088215504, {
+        "k_ele_p": 60.0, "k_ele_d": 41.25188756, "k_ele_i": 20.5267865, "k_pit_p": 60.0,
+        "k_pit_d": 16.96753107, "k_pit_i": 0.0}),
+    "quadrotor": (0.00433639686, {
+        "k1": 25.0, "k2": 25.0, "k3": 25.0, "k4": 25.0, "k5": 1.872658653,
+        "k6": 23.4658383, "k7": 3.672168052, "k8": 11.30038127, "k9": 12.82013313,
+        "k10": 6.353578115, "k11": 25.0, "k12": 25.0}),
+}
 
 
 def _check_rate(name: str, rate: float, dt: float, limit: float) -> None:
