@@ -242,6 +242,19 @@ def test_tpe_without_optuna_names_the_extra():
     assert out.stdout.strip() == "method 'tpe' needs optuna: pip install 'udviz[optuna]'"
 
 
+def test_cli_without_optuna_says_so_in_one_line():
+    code = ("import sys\n"
+            "sys.modules['optuna'] = None\n"
+            "from udviz.cli import main\n"
+            "sys.exit(main(['search', 'helicopter', '--method', 'tpe', '--budget', '20', "
+            "'--quiet']))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        "udviz: error: method 'tpe' needs optuna: pip install 'udviz[optuna]'"]
+
+
 # (e) what the optimisers are told for diverged and constraint-breaking runs
 
 

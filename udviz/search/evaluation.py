@@ -224,4 +224,6 @@ def _stage_frame(stage: int, K: np.ndarray, names: list[str], out: pd.DataFrame,
             cols[f"level_{n}"] = levels[:, i]
     for i, n in enumerate(names):
         cols[n] = K[:, i]
-    return pd.concat([pd.DataFrame(cols), out.reset_index(drop=True)], axis=1)
+    for c in out.columns:  # one frame built from columns: cheaper than a concat per stage
+        cols[c] = out[c].to_numpy()
+    return pd.DataFrame(cols)
