@@ -76,10 +76,12 @@ class SequentialUD(SearchMethod):
     holding, for every region, ``n_per_stage`` runs in a box of half-width ``r`` (a
     fraction of each range) around the region's best run:
 
-    - the minimiser of a quadratic metamodel of the log cost, fitted by weighted ridge
-      regression to every run so far (weights fall off outside the box), over the box
-      and over the box twice as wide (the classical UD workflow's "fit a metamodel,
-      optimise it, confirm", Fang, Li and Sudjianto 2006, ch. 7);
+    - the minimisers, over the box and over the box twice as wide, of a quadratic
+      metamodel fitted by weighted least squares to every run so far (weights fall off
+      outside the box), of the cost or of its log, whichever fits better; with
+      constraints, keeping to the side of their linear metamodels where they hold (the
+      classical UD workflow's "fit a metamodel, optimise it, confirm", Fang, Li and
+      Sudjianto 2006, ch. 7);
     - the rest a stored UD table laid over the box (reflected and permuted per stage by
       the seed, which keeps its discrepancy) and cut to the ranges, so runs on a bound,
       where optimal gains often sit, are tried.
@@ -131,9 +133,11 @@ class SequentialUD(SearchMethod):
     name = "sequd"
     label = "Sequential UD"
     size = "budget"
-    _falloff = 2.0  # metamodel weights exp(-falloff (d - 1)^2) at d box half-widths out
-    _ridge = 1e-6   # ridge on the metamodel's curvature, relative to the weights' sum
-    _grow = "double"
+    # Metamodel weights exp(-falloff (d - 1)^2) for a run d half-widths from the centre
+    # (1 inside the box); a ridge on its curvature, relative to the weights' sum, that only
+    # keeps an under-determined fit solvable; its minimisers over the box times these.
+    _falloff = 2.0
+    _ridge = 1e-6
     _scales = (1.0, 2.0)
 
     def __init__(self, *, n_first: int | None = None, n_per_stage: int | None = None,
@@ -294,9 +298,7 @@ class SequentialUD(SearchMethod):
                     U = self._to_unit(history.K)
                 step = np.max(np.abs(U[k] - U[region.best]))
                 region.best = k
-                if self._grow == "step":
-                    region.radius = min(max(region.radius, 2 * step), 0.5)
-                elif step > 0.8 * region.radius:
+                if step > 0.8 * region.radius:
                     region.radius = min(2 * region.radius, 0.5)
             else:
                 region.radius *= self.shrink
