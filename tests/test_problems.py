@@ -318,3 +318,15 @@ def test_best_known_gains_give_their_cost_and_match_the_benchmark(name):
     # no run of any search may beat it by more than rounding: a random UD does not
     assert p.evaluate(p.space.scale(np.random.default_rng(0).random((200, p.space.s))))[
         "cost"].min() > cost
+
+
+def test_the_direct_kernel_call_gives_what_numba_dispatch_gives(monkeypatch):
+    import udviz.sim.compiled as compiled
+
+    p = quadrotor_backstepping(horizon=5.0)
+    K = p.space.scale(np.random.default_rng(3).random((7, p.space.s)))
+    p.evaluate(K)  # compiles (or loads) the specialisation
+    direct = p.evaluate(K)
+    assert compiled._KERNELS  # the later calls skip numba's dispatcher
+    monkeypatch.setattr(compiled, "_kernel", lambda kid, args: None)  # dispatch every call
+    pd.testing.assert_frame_equal(direct, p.evaluate(K))

@@ -70,7 +70,7 @@ class SequentialUD(SearchMethod):
 
     Stage 1 is a UD of ``n_first`` runs over the full ranges (global coverage). With
     ``probe``, stage 2 is one run: the minimiser over the ranges of a quadratic
-    metamodel of stage 1 (where the trend of the whole design points). Then ``regions``
+    metamodel of stage 1 (where the trend of the whole design points to). Then ``regions``
     trust regions start at the best runs that lie apart (no two closer than
     ``2 * radius`` of the range in any gain). Each later stage is one batch
     holding, for every region, ``n_per_stage`` runs in a box of half-width ``r`` (a
