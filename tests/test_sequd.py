@@ -201,3 +201,24 @@ def test_bad_options_name_the_argument(options, message):
 def test_stage_sizes_are_checked_against_the_budget(options, message):
     with pytest.raises(ValueError, match=message):
         search(rosenbrock(3), SequentialUD(**options), 100)
+
+
+def test_a_converged_region_restarts_in_another_basin(monkeypatch):
+    # The best stage-1 run lies in a basin whose floor is 0.02; the global minimum 0 is in
+    # a steeper basin the first stage samples less well.
+    space = ParameterSpace([Factor("a", 0, 1), Factor("b", 0, 1)])
+    x1, x2 = np.array([0.25, 0.3]), np.array([0.8, 0.75])
+
+    def f(K):
+        return np.minimum(((K - x1) ** 2).sum(1) + 0.02, 6 * ((K - x2) ** 2).sum(1))
+
+    p = Problem.from_function(f, space, vectorized=True)
+    method = SequentialUD(regions=1, probe=False, n_first=20)
+    r = search(p, method, 300, seed=0)
+    first = r.runs[r.runs.stage == 1].sort_values("cost").iloc[0]
+    assert first["a"] < 0.5  # stage 1's best is in the local basin
+    assert r.best["cost"] < 1e-4
+    np.testing.assert_allclose(list(r.best_gains.values()), x2, atol=0.01)
+    monkeypatch.setattr(SequentialUD, "_converged_radius", 0.0)  # never restart
+    stuck = search(p, SequentialUD(regions=1, probe=False, n_first=20), 300, seed=0)
+    assert stuck.best["cost"] == pytest.approx(0.02, abs=1e-9)

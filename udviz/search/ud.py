@@ -88,9 +88,13 @@ class SequentialUD(SearchMethod):
 
     A region whose stage improved on its best run moves there and, if the move reached
     ``0.8 r``, doubles ``r`` (at most 0.5); otherwise ``r`` is multiplied by ``shrink``
-    (trust-region rule, Conn, Gould and Toint 2000). When half of the runs after stage
-    1 are spent, only the region holding the best run goes on. A region shrunk to
-    nothing (1e-9 of the range) starts again from ``radius`` around its best run.
+    (trust-region rule, Conn, Gould and Toint 2000). The regions are halved
+    successively: the worst stops after ``1 / (regions - 1)`` of the first half of the
+    later runs, and so on, so that in the second half only the region holding the best
+    run goes on. A region shrunk below 1e-4 of the ranges has converged: it starts again
+    with half-width ``radius`` at the best run lying at least 0.1 of the ranges from
+    every converged and running region (a restart, as IPOP-CMA-ES restarts, Auger and
+    Hansen 2005), so that a budget left after a local minimum goes to another basin.
     Gain vectors already run are not run again. Ranking, and so every "best", puts
     feasible runs first (:meth:`History.best`); the metamodel is fitted to the feasible
     runs when there are enough of them.
@@ -113,7 +117,7 @@ class SequentialUD(SearchMethod):
     shrink : float
         Factor of the half-width after a stage without improvement, in (0, 1).
     regions : int
-        Trust regions run side by side until half of the later runs are spent, >= 1.
+        Trust regions run side by side at first (successively halved), >= 1.
     probe : bool
         Whether stage 2 tries the minimiser of a metamodel of stage 1 over the ranges.
     design : {"auto", "glp", "glp-loo", "optimized"}
@@ -128,6 +132,8 @@ class SequentialUD(SearchMethod):
        Experiments", Chapman & Hall/CRC, 2006.
     .. [3] A. R. Conn, N. I. M. Gould and Ph. L. Toint, "Trust-Region Methods", SIAM,
        2000.
+    .. [4] A. Auger and N. Hansen, "A restart CMA evolution strategy with increasing
+       population size", IEEE CEC 2005.
     """
 
     name = "sequd"
@@ -139,6 +145,12 @@ class SequentialUD(SearchMethod):
     _falloff = 2.0
     _ridge = 1e-6
     _scales = (1.0, 2.0)
+    # A region this small (a fraction of the ranges) has converged and restarts at the best
+    # run at least _restart_gap from every converged and running region.
+    _converged_radius = 1e-4
+    _restart_gap = 0.1
+    # Share of the later runs (after stage 1) by which all regions but one have stopped.
+    _split_share = 0.5
 
     def __init__(self, *, n_first: int | None = None, n_per_stage: int | None = None,
                  radius: float = 0.1, shrink: float = 0.5, regions: int = 2,
@@ -179,10 +191,15 @@ class SequentialUD(SearchMethod):
         self._seen: set[tuple[float, ...]] = set()
         self._rng = np.random.default_rng(seed)
         self._regions: list[_Region] = []
-        self._split = self._first + (budget - self._first) // 2  # where one region is left
+        # Successive halving of the regions: with R regions, the worst one stops after
+        # 1/R, 2/R, ... of the first half of the later runs, the last but one at half.
+        later = budget - self._first
+        self._drops = [self._first + int(later * self._split_share * k / (self.regions - 1))
+                       for k in range(1, self.regions)] if self.regions > 1 else []
         self._asked: list[tuple[_Region, int, int]] = []  # region, first and end row
         self._probed = False
         self._violations: list[np.ndarray] = []
+        self._converged: list[np.ndarray] = []
 
     # -- unit cube <-> gains ------------------------------------------------------------
     def _to_unit(self, K: np.ndarray) -> np.ndarray:
@@ -230,9 +247,10 @@ class SequentialUD(SearchMethod):
             self._regions = self._open(U, order)
         else:
             self._update(history, order)
-        if len(history) >= self._split and len(self._regions) > 1:
+        keep = self.regions - sum(len(history) >= d for d in self._drops)
+        if len(self._regions) > keep:
             rank = {int(k): r for r, k in enumerate(order)}
-            self._regions = [min(self._regions, key=lambda g: rank[g.best])]
+            self._regions = sorted(self._regions, key=lambda g: rank[g.best])[:keep]
         target = _fit_target(history.cost, history.feasible, s)
         V = np.vstack(self._violations) if self.constraints else None
         left = self.total - len(history)
@@ -244,8 +262,8 @@ class SequentialUD(SearchMethod):
                 if keep.any():
                     break
                 region.radius *= self.shrink
-                if region.radius < 1e-9:
-                    region.radius = self.radius
+                if region.radius < self._converged_radius:
+                    self._restart(region, U, order)
             else:
                 continue
             Ur = Ur[keep]
@@ -270,6 +288,16 @@ class SequentialUD(SearchMethod):
         g, H = _best_fit((U[use] - c) / 0.5, target[:, use], np.ones(use.sum()), self._ridge)
         z, _ = _quadratic.minimize_box(g, H, -np.ones_like(c), np.ones_like(c))
         return (c + 0.5 * z)[None]
+
+    def _restart(self, region: _Region, U: np.ndarray, order: np.ndarray) -> None:
+        """A converged region starts again at the best run away from every converged one."""
+        self._converged.append(U[region.best].copy())
+        region.radius = self.radius
+        others = [U[g.best] for g in self._regions if g is not region] + self._converged
+        for k in order:
+            if all(np.max(np.abs(U[k] - c)) > self._restart_gap for c in others):
+                region.best = int(k)
+                return
 
     def _open(self, U: np.ndarray, order: np.ndarray) -> list[_Region]:
         """The trust regions' starts: best runs no closer than 2 radius to each other."""
@@ -302,8 +330,10 @@ class SequentialUD(SearchMethod):
                     region.radius = min(2 * region.radius, 0.5)
             else:
                 region.radius *= self.shrink
-                if region.radius < 1e-9:
-                    region.radius = self.radius
+                if region.radius < self._converged_radius:
+                    if U is None:
+                        U = self._to_unit(history.K)
+                    self._restart(region, U, order)
 
     def _propose(self, region: _Region, U: np.ndarray, target: np.ndarray,
                  V: np.ndarray | None, m: int) -> np.ndarray:
