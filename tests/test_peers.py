@@ -424,3 +424,27 @@ def test_bad_options_name_the_argument():
         search(p, "tpe", 50, popsize=3)
     with pytest.raises(ValueError, match="budget must be >= 5 \\(gains \\+ 1\\)"):
         method_spec("nelder-mead").check(SPACE, 4)
+
+
+def test_the_inverted_loop_hands_over_values_errors_and_stops():
+    from udviz.search._inverted import InvertedLoop
+
+    got = []
+
+    def main():
+        got.append(loop.request("first"))
+        raise RuntimeError("boom")
+
+    loop = InvertedLoop(main, "udviz-test-loop")
+    assert loop.next() == "first"
+    loop.reply(42)
+    with pytest.raises(RuntimeError, match="boom"):
+        loop.next()
+    assert got == [42] and loop.next() is None  # ended: no more requests
+
+    endless = InvertedLoop(lambda: [endless.request(k) for k in range(10**9)], "udviz-test-2")
+    assert endless.next() == 0
+    endless.reply(None)
+    assert endless.next() == 1
+    endless.close()  # the waiting request raises inside the helper, which ends
+    assert not [t for t in threading.enumerate() if t.name.startswith("udviz-test")]

@@ -1,17 +1,14 @@
 """scipy's Nelder-Mead simplex method behind the ask/tell protocol.
 
 ``scipy.optimize.minimize(method="Nelder-Mead")`` drives its own loop and evaluates one
-point at a time, so control is inverted as for differential evolution
-(:mod:`udviz.search.de`): scipy runs in a helper thread whose objective hands each point
-to :meth:`NelderMead.ask` (through a queue) and waits for :meth:`NelderMead.tell` to send
-its value back. :meth:`NelderMead.close` makes the waiting objective raise, which ends
-scipy, and joins the thread.
+point at a time, so, as for differential evolution (:mod:`udviz.search.de`), it runs in a
+helper thread (:class:`udviz.search._inverted.InvertedLoop`) whose objective hands each
+point to :meth:`NelderMead.ask` and waits for :meth:`NelderMead.tell` to send its value
+back; :meth:`NelderMead.close` ends scipy's loop and joins the thread.
 """
 
 from __future__ import annotations
 
-import queue
-import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -19,6 +16,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import minimize
 
+from udviz.search._inverted import InvertedLoop
 from udviz.search._penalty import penalised
 from udviz.search.evaluation import Constraint
 from udviz.search.protocol import Batch, History, SearchMethod
@@ -31,10 +29,6 @@ FIRST_STEP = 0.025
 #: Smallest edge of a restart's simplex: below it (a 1e-12 part of a gain's range, the
 #: tolerance of a strict problem's range check) the search ends.
 LEAST_STEP = 1e-12
-
-
-class _Stop(Exception):
-    """Raised in the helper thread's objective to end scipy's loop."""
 
 
 def _simplex(x: np.ndarray, step: float) -> np.ndarray | None:
@@ -94,7 +88,7 @@ class NelderMead(SearchMethod):
             raise ValueError(f"adaptive must be True or False, got {adaptive!r} "
                              f"({type(adaptive).__name__})")
         self.adaptive = bool(adaptive)
-        self._thread: threading.Thread | None = None
+        self._loop: InvertedLoop | None = None
 
     def start(self, space: ParameterSpace, total: int, seed: int,
               constraints: Sequence[Constraint] = ()) -> None:
@@ -103,10 +97,8 @@ class NelderMead(SearchMethod):
         super().start(space, total, seed, constraints)
         rng = np.random.default_rng(seed)
         self._x0 = 0.5 + 0.05 * (rng.random(space.s) - 0.5)
-        self._requests: queue.Queue[tuple[str, Any]] = queue.Queue()
-        self._replies: queue.Queue[tuple[str, Any]] = queue.Queue()
+        self._loop = InvertedLoop(self._main, "udviz-nelder-mead")
         self._pending = False
-        self._finished = False
         self._stage = 1  # last stage asked (read in this thread)
         self._thread_stage = 1  # stage of scipy's current simplex (written by the helper)
         self._evals = 0
@@ -115,33 +107,22 @@ class NelderMead(SearchMethod):
     def _main(self) -> None:
         s = self.space.s
         x0, simplex, restarts = self._x0, None, 0
-        try:
-            while True:
-                minimize(self._objective, x0, method="Nelder-Mead", bounds=[(0.0, 1.0)] * s,
-                         options={"maxfev": self.total - self._evals,
-                                  "adaptive": self.adaptive, "xatol": 0.0, "fatol": 0.0,
-                                  "initial_simplex": simplex})
-                if self._evals >= self.total:
-                    break
-                restarts += 1  # scipy stopped early: the simplex collapsed
-                x0 = self._best[1]
-                simplex = _simplex(x0, FIRST_STEP / 2**restarts)
-                if simplex is None:
-                    break
-                self._thread_stage = restarts + 1
-        except _Stop:
-            pass
-        except BaseException as exc:  # handed to ask(), in the search's thread
-            self._requests.put(("error", exc))
-            return
-        self._requests.put(("done", None))
+        while True:
+            minimize(self._objective, x0, method="Nelder-Mead", bounds=[(0.0, 1.0)] * s,
+                     options={"maxfev": self.total - self._evals, "adaptive": self.adaptive,
+                              "xatol": 0.0, "fatol": 0.0, "initial_simplex": simplex})
+            if self._evals >= self.total:
+                break
+            restarts += 1  # scipy stopped early: the simplex collapsed
+            x0 = self._best[1]
+            simplex = _simplex(x0, FIRST_STEP / 2**restarts)
+            if simplex is None:
+                break
+            self._thread_stage = restarts + 1
 
     def _objective(self, x: np.ndarray) -> float:
         x = np.array(x, dtype=float)
-        self._requests.put(("ask", (x, self._thread_stage)))
-        kind, value = self._replies.get()
-        if kind == "stop":
-            raise _Stop
+        value = self._loop.request((x, self._thread_stage))
         self._evals += 1
         if value < self._best[0]:
             self._best = (value, x)
@@ -149,24 +130,14 @@ class NelderMead(SearchMethod):
 
     def ask(self, history: History) -> Batch | None:
         """The point scipy wants evaluated next, or None once it has ended."""
-        if self._finished:
-            return None
         if self._pending:
             raise RuntimeError("ask() called again before tell() of the previous batch")
-        if self._thread is None:
-            self._thread = threading.Thread(target=self._main, name="udviz-nelder-mead",
-                                            daemon=True)
-            self._thread.start()
-        kind, payload = self._requests.get()
-        if kind == "ask":
-            x, self._stage = payload
-            self._pending = True
-            return Batch(self.space.scale(np.clip(x, 0.0, 1.0)[None, :]), self._stage)
-        self._finished = True
-        self.close()
-        if kind == "error":
-            raise payload
-        return None
+        request = self._loop.next()
+        if request is None:
+            return None
+        x, self._stage = request
+        self._pending = True
+        return Batch(self.space.scale(np.clip(x, 0.0, 1.0)[None, :]), self._stage)
 
     def tell(self, batch: Batch, rows: pd.DataFrame) -> None:
         """Send the run's value back to scipy."""
@@ -174,9 +145,9 @@ class NelderMead(SearchMethod):
             raise RuntimeError("tell() without a pending ask()")
         self._pending = False
         if len(rows) < 1:  # cut to the budget (an empty batch is never evaluated)
-            self._finished = True
+            self._loop.finished = True
             return
-        self._replies.put(("value", float(penalised(rows, self.constraints)[0])))
+        self._loop.reply(float(penalised(rows, self.constraints)[0]))
 
     def info(self) -> dict[str, Any]:
         """``adaptive`` and ``restarts`` (of the runs evaluated)."""
@@ -184,7 +155,5 @@ class NelderMead(SearchMethod):
 
     def close(self) -> None:
         """Stop scipy's loop if it is waiting for a value, and join its thread."""
-        thread, self._thread = self._thread, None
-        if thread is not None:
-            self._replies.put(("stop", None))
-            thread.join()
+        if self._loop is not None:
+            self._loop.close()
