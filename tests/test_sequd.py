@@ -195,7 +195,7 @@ def test_bad_options_name_the_argument(options, message):
 
 @pytest.mark.parametrize(("options", "message"), [
     ({"n_per_stage": 2}, "n_per_stage must be >= 3"),
-    ({"n_first": 1}, "n_first must be >= 2"),
+    ({"n_first": 3}, r"n_first must be >= 4 \(gains \+ 1\) for 3 gains, got 3"),
     ({"n_first": 900}, "n_first must be <= 100"),
 ])
 def test_stage_sizes_are_checked_against_the_budget(options, message):
@@ -222,3 +222,21 @@ def test_a_converged_region_restarts_in_another_basin(monkeypatch):
     monkeypatch.setattr(SequentialUD, "_converged_radius", 0.0)  # never restart
     stuck = search(p, SequentialUD(regions=1, probe=False, n_first=20), 300, seed=0)
     assert stuck.best["cost"] == pytest.approx(0.02, abs=1e-9)
+
+
+def test_a_flat_cost_still_spends_the_whole_budget():
+    # The metamodel's minimisers are the centre itself on a flat cost: UD points fill in.
+    space = ParameterSpace([Factor("a", 0, 1), Factor("b", 0, 1), Factor("c", 0, 1)])
+    p = Problem.from_function(lambda K: np.zeros(len(K)), space, vectorized=True)
+    r = search(p, SequentialUD(n_per_stage=3), 400, seed=0)
+    assert len(r.runs) == 400 and r.info["ended"] is None
+    gains = r.runs[p.space.names].to_numpy(dtype=float)
+    assert len(np.unique(gains.round(12), axis=0)) == 400
+
+
+def test_metrics_named_like_gains_are_refused():
+    space = ParameterSpace([Factor("a", 0, 1), Factor("b", 0, 1)])
+    p = Problem.from_function(lambda K: {"cost": K.sum(1), "a": K[:, 0] * 0 + 42.0}, space,
+                              vectorized=True)
+    with pytest.raises(ValueError, match=r"result columns \['a'\] have the names of gains"):
+        search(p, "ud", 11)

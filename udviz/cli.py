@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from udviz.search.protocol import MissingDependencyError
+
 __all__ = ["main"]
 
 
@@ -266,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
         args = _parser().parse_args(argv)
         commands = {"search": _search, "scene": _scene, "design": _design}
         return commands[args.command](args)
-    except (UsageError, ValueError, ImportError) as exc:  # ImportError: an optional peer
+    except (UsageError, ValueError, MissingDependencyError) as exc:
         print(f"udviz: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # a file that could not be written after all (disk full, ...)

@@ -18,7 +18,7 @@ from udviz.search.ga import AdaptiveGA
 from udviz.search.neldermead import NelderMead
 from udviz.search.optuna_tpe import OptunaTPE
 from udviz.search.orchestrate import search
-from udviz.search.protocol import Batch, History, SearchMethod, SizeKind
+from udviz.search.protocol import Batch, History, MissingDependencyError, SearchMethod, SizeKind
 from udviz.search.registry import (
     METHODS,
     MethodSpec,
@@ -42,6 +42,7 @@ __all__ = [
     "Evaluator",
     "History",
     "MethodSpec",
+    "MissingDependencyError",
     "NelderMead",
     "OptunaTPE",
     "QuasiRandom",

@@ -83,7 +83,8 @@ class InvertedLoop:
         self._replies.put(("value", value))
 
     def close(self) -> None:
-        """End the loop if it waits for a reply, and join its thread."""
+        """End the loop if it waits for a reply, and join its thread (for good)."""
+        self.finished = True
         thread, self._thread = self._thread, None
         if thread is not None:
             self._replies.put(("stop", None))

@@ -42,9 +42,12 @@ def fit(Z: np.ndarray, y: np.ndarray, w: np.ndarray, *, ridge: float = 1e-2,
     theta = np.linalg.solve(M, Aw.T @ y)
     H = np.zeros((s, s))
     H[i, j] = theta[1 + s:]
-    mean = (w @ y) / w.sum()
-    total = w @ (y - mean) ** 2
-    r2 = 1.0 - w @ (y - A @ theta) ** 2 / total if total > 0 else 1.0
+    with np.errstate(over="ignore", invalid="ignore"):
+        mean = (w @ y) / w.sum()
+        total = w @ (y - mean) ** 2
+        r2 = 1.0 - w @ (y - A @ theta) ** 2 / total if total > 0 else 1.0
+    if not np.isfinite(r2):  # a cost so large the fit overflowed: never the better fit
+        r2 = -np.inf
     return theta[1:1 + s], H + H.T, float(r2)  # a z_k^2 coefficient c is H_kk = 2c
 
 

@@ -224,6 +224,10 @@ def _stage_frame(stage: int, K: np.ndarray, names: list[str], out: pd.DataFrame,
             cols[f"level_{n}"] = levels[:, i]
     for i, n in enumerate(names):
         cols[n] = K[:, i]
+    clash = sorted(set(cols) & set(out.columns))
+    if clash:
+        raise ValueError(f"the problem's result columns {clash} have the names of gains or "
+                         "report columns (stage, run, level_<gain>); rename them")
     for c in out.columns:  # one frame built from columns: cheaper than a concat per stage
         cols[c] = out[c].to_numpy()
     return pd.DataFrame(cols)

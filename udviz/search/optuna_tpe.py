@@ -18,7 +18,7 @@ import pandas as pd
 from udviz._validation import check_int
 from udviz.search._penalty import DIVERGED, violations
 from udviz.search.evaluation import Constraint
-from udviz.search.protocol import Batch, History, SearchMethod
+from udviz.search.protocol import Batch, History, MissingDependencyError, SearchMethod
 from udviz.space import ParameterSpace
 
 __all__ = ["OptunaTPE"]
@@ -28,7 +28,8 @@ def _optuna() -> ModuleType:
     try:
         import optuna
     except ImportError as exc:
-        raise ImportError("method 'tpe' needs optuna: pip install 'udviz[optuna]'") from exc
+        raise MissingDependencyError(
+            "method 'tpe' needs optuna: pip install 'udviz[optuna]'") from exc
     return optuna
 
 
@@ -102,8 +103,8 @@ class OptunaTPE(SearchMethod):
 
         Raises
         ------
-        ImportError
-            If optuna is not installed.
+        MissingDependencyError
+            If optuna is not installed (an ``ImportError``).
         """
         super().start(space, total, seed, constraints)
         optuna = self._optuna = _optuna()

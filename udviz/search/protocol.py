@@ -27,7 +27,12 @@ from udviz.search.evaluation import Constraint, _order
 if TYPE_CHECKING:
     from udviz.space import ParameterSpace
 
-__all__ = ["Batch", "History", "SearchMethod", "SizeKind", "check_size"]
+__all__ = ["Batch", "History", "MissingDependencyError", "SearchMethod", "SizeKind",
+           "check_size"]
+
+class MissingDependencyError(ImportError):
+    """A method needs an optional package that is not installed (the message says which)."""
+
 
 #: What the run count of a method is: the UD's ``n`` or a ``budget``.
 SizeKind = Literal["n", "budget"]

@@ -71,8 +71,8 @@ class SequentialUD(SearchMethod):
     Stage 1 is a UD of ``n_first`` runs over the full ranges (global coverage). With
     ``probe``, stage 2 is one run: the minimiser over the ranges of a quadratic
     metamodel of stage 1 (where the trend of the whole design points to). Then ``regions``
-    trust regions start at the best runs that lie apart (no two closer than
-    ``2 * radius`` of the range in any gain). Each later stage is one batch
+    trust regions start at the best runs that lie apart (each differs from the others
+    by more than ``2 * radius`` of the range in some gain). Each later stage is one batch
     holding, for every region, ``n_per_stage`` runs in a box of half-width ``r`` (a
     fraction of each range) around the region's best run:
 
@@ -82,9 +82,10 @@ class SequentialUD(SearchMethod):
       constraints, keeping to the side of their linear metamodels where they hold (the
       classical UD workflow's "fit a metamodel, optimise it, confirm", Fang, Li and
       Sudjianto 2006, ch. 7);
-    - the rest a stored UD table laid over the box (reflected and permuted per stage by
-      the seed, which keeps its discrepancy) and cut to the ranges, so runs on a bound,
-      where optimal gains often sit, are tried.
+    - the rest a stored UD table laid over the box (its columns reflected and permuted
+      for each region and stage by the seed, which keeps its discrepancy; uniform random
+      points where the runs are too few for a table of ``s`` columns) and cut to the
+      ranges, so runs on a bound, where optimal gains often sit, are tried.
 
     A region whose stage improved on its best run moves there and, if the move reached
     ``0.8 r``, doubles ``r`` (at most 0.5); otherwise ``r`` is multiplied by ``shrink``
@@ -113,13 +114,16 @@ class SequentialUD(SearchMethod):
         Runs per region and stage, at least 3 (two metamodel points and one UD point);
         default ``max(4, s // 2 + 2)``.
     radius : float
-        Starting half-width of a trust region, a fraction of each range, in (0, 0.5].
+        Starting half-width of a trust region, a fraction of each range, in (0, 0.5];
+        default 0.1.
     shrink : float
-        Factor of the half-width after a stage without improvement, in (0, 1).
+        Factor of the half-width after a stage without improvement, in (0, 1); default
+        0.5.
     regions : int
-        Trust regions run side by side at first (successively halved), >= 1.
+        Trust regions run side by side at first (successively halved), >= 1; default 2.
     probe : bool
-        Whether stage 2 tries the minimiser of a metamodel of stage 1 over the ranges.
+        Whether stage 2 tries the minimiser of a metamodel of stage 1 over the ranges;
+        default True.
     design : {"auto", "glp", "glp-loo", "optimized"}
         How the first stage's table is made (:func:`udviz.uniform_design`); the later
         stages use stored tables (``"auto"``).
@@ -183,7 +187,7 @@ class SequentialUD(SearchMethod):
         first = self.n_first
         if first is None:
             first = min(budget, max(2 * s + 2, min(10 * s, budget // 4, 100)))
-        self._first = check_int("n_first", first, minimum=2, maximum=budget)
+        self._first = check_int("n_first", check_size("n_first", first, s), maximum=budget)
         per = max(4, s // 2 + 2) if self.n_per_stage is None else self.n_per_stage
         self._per_stage = check_int("n_per_stage", per, minimum=3, maximum=budget)
         self._lows, self._highs = space.lows, space.highs
@@ -192,12 +196,13 @@ class SequentialUD(SearchMethod):
         self._rng = np.random.default_rng(seed)
         self._regions: list[_Region] = []
         # Successive halving of the regions: with R regions, the worst one stops after
-        # 1/R, 2/R, ... of the first half of the later runs, the last but one at half.
+        # 1/(R - 1), 2/(R - 1), ... of the first half of the later runs.
         later = budget - self._first
         self._drops = [self._first + int(later * self._split_share * k / (self.regions - 1))
                        for k in range(1, self.regions)] if self.regions > 1 else []
         self._asked: list[tuple[_Region, int, int]] = []  # region, first and end row
         self._probed = False
+        self._base = 0  # history length when the last batch was asked
         self._violations: list[np.ndarray] = []
         self._converged: list[np.ndarray] = []
 
@@ -255,10 +260,16 @@ class SequentialUD(SearchMethod):
         V = np.vstack(self._violations) if self.constraints else None
         left = self.total - len(history)
         parts, self._asked, row = [], [], 0
+        self._base = len(history)
         for region in self._regions:
             for _ in range(60):  # shrink until the region offers something new
-                Ur = self._propose(region, U, target, V, min(self._per_stage, left - row))
+                m = min(self._per_stage, left - row)
+                Ur = self._propose(region, U, target, V, m)
                 keep = self._fresh(Ur)
+                if 0 < keep.sum() < m:  # fill with UD points what the metamodel repeated
+                    more = self._propose(region, U, target, V, m - int(keep.sum()),
+                                         model=False)
+                    Ur, keep = np.vstack([Ur, more]), np.concatenate([keep, self._fresh(more)])
                 if keep.any():
                     break
                 region.radius *= self.shrink
@@ -314,7 +325,7 @@ class SequentialUD(SearchMethod):
         """Move, grow or shrink each region from the runs it asked for last."""
         rank = np.empty(len(order), dtype=int)
         rank[order] = np.arange(len(order))
-        start = len(history) - sum(b - a for _, a, b in self._asked)
+        start = self._base
         U = None
         for region, a, b in self._asked:
             rows = np.arange(start + a, min(start + b, len(history)))
@@ -336,8 +347,8 @@ class SequentialUD(SearchMethod):
                     self._restart(region, U, order)
 
     def _propose(self, region: _Region, U: np.ndarray, target: np.ndarray,
-                 V: np.ndarray | None, m: int) -> np.ndarray:
-        """``m`` points of a region: metamodel minimisers, then a UD over its box.
+                 V: np.ndarray | None, m: int, model: bool = True) -> np.ndarray:
+        """``m`` points of a region: metamodel minimisers (with ``model``), then a UD.
 
         With constraints (``V``: their values per run, > 0 where broken), the minimisers
         keep to the side of each constraint's linear metamodel where it holds.
@@ -348,13 +359,15 @@ class SequentialUD(SearchMethod):
         w = np.exp(-self._falloff * np.maximum(d - 1.0, 0.0) ** 2)
         use = np.isfinite(target[0]) & (w > 1e-3)
         points = []
-        if use.sum() > s + 1:
+        if model and use.sum() > s + 1:
             g, H = _best_fit((U[use] - c) / r, target[:, use], w[use], self._ridge)
             limits = [] if V is None else _linear_limits((U - c) / r, V, w)
             for scale in self._scales:
                 lo_k = (np.maximum(c - scale * r, 0.0) - c) / r
                 hi_k = (np.minimum(c + scale * r, 1.0) - c) / r
-                points.append(c + r * _minimize_within(g, H, lo_k, hi_k, limits))
+                u = c + r * _minimize_within(g, H, lo_k, hi_k, limits)
+                if not any(np.max(np.abs(u - q)) <= 1e-9 for q in points):
+                    points.append(u)
         points = points[:m]
         n = m - len(points)
         if n > 0:
@@ -374,7 +387,7 @@ class SequentialUD(SearchMethod):
         """
         return {"n_first": self._first, "n_per_stage": self._per_stage,
                 "radius": self.radius, "shrink": self.shrink, "regions": self.regions,
-                "stages": self._stage, "design": self.design,
+                "probe": self.probe, "stages": self._stage, "design": self.design,
                 "cd2_squared": self._cd2_first, "ended": self._ended}
 
 
