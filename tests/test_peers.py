@@ -223,10 +223,14 @@ def test_nothing_is_printed_and_the_libraries_load_when_needed():
     assert out.stdout == "" and out.stderr == ""
 
 
+def _without_optuna(code):
+    """Run ``code`` in a fresh interpreter where optuna cannot be imported."""
+    return subprocess.run([sys.executable, "-c", "import sys\nsys.modules['optuna'] = None\n"
+                           + code], capture_output=True, text=True, timeout=300)
+
+
 def test_tpe_without_optuna_names_the_extra():
     code = (
-        "import sys\n"
-        "sys.modules['optuna'] = None\n"  # as if it were not installed
         "import udviz.search as s\n"
         "from udviz import Factor, ParameterSpace, Problem\n"
         "assert 'tpe' in s.METHODS and s.METHODS['tpe'].label == 'Optuna TPE'\n"
@@ -236,20 +240,15 @@ def test_tpe_without_optuna_names_the_extra():
         "    s.search(p, 'tpe', 20)\n"
         "except ImportError as exc:\n"
         "    print(exc)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=300)
+    out = _without_optuna(code)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "method 'tpe' needs optuna: pip install 'udviz[optuna]'"
 
 
 def test_cli_without_optuna_says_so_in_one_line():
-    code = ("import sys\n"
-            "sys.modules['optuna'] = None\n"
-            "from udviz.cli import main\n"
-            "sys.exit(main(['search', 'helicopter', '--method', 'tpe', '--budget', '20', "
-            "'--quiet']))\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=300)
+    out = _without_optuna("from udviz.cli import main\n"
+                          "sys.exit(main(['search', 'helicopter', '--method', 'tpe', "
+                          "'--budget', '20', '--quiet']))\n")
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == [
         "udviz: error: method 'tpe' needs optuna: pip install 'udviz[optuna]'"]

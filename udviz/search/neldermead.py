@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import minimize
 
+from udviz._validation import check_bool
 from udviz.search._inverted import InvertedLoop
 from udviz.search._penalty import penalised
 from udviz.search.evaluation import Constraint
@@ -84,10 +85,7 @@ class NelderMead(SearchMethod):
     size = "budget"
 
     def __init__(self, *, adaptive: bool = False) -> None:
-        if not isinstance(adaptive, bool | np.bool_):
-            raise ValueError(f"adaptive must be True or False, got {adaptive!r} "
-                             f"({type(adaptive).__name__})")
-        self.adaptive = bool(adaptive)
+        self.adaptive = check_bool("adaptive", adaptive)
         self._loop: InvertedLoop | None = None
 
     def start(self, space: ParameterSpace, total: int, seed: int,

@@ -240,9 +240,12 @@ class SequentialUD(SearchMethod):
         t0 = time.perf_counter()
         U = self._to_unit(history.K)
         order = _order(history.cost, history.feasible)
+        rank = np.empty(len(order), dtype=int)  # position of each run in the ranking
+        rank[order] = np.arange(len(order))
+        target = _fit_target(history.cost, history.feasible, s)
         if not self._regions and not self._probed and self.probe:
             self._probed = True
-            P = self._probe(U, _fit_target(history.cost, history.feasible, s))
+            P = self._probe(U, target)
             keep = self._fresh(P)
             if keep.any():
                 self._stage += 1
@@ -251,12 +254,10 @@ class SequentialUD(SearchMethod):
         if not self._regions:
             self._regions = self._open(U, order)
         else:
-            self._update(history, order)
+            self._update(U, rank, order)
         keep = self.regions - sum(len(history) >= d for d in self._drops)
         if len(self._regions) > keep:
-            rank = {int(k): r for r, k in enumerate(order)}
             self._regions = sorted(self._regions, key=lambda g: rank[g.best])[:keep]
-        target = _fit_target(history.cost, history.feasible, s)
         V = np.vstack(self._violations) if self.constraints else None
         left = self.total - len(history)
         parts, self._asked, row = [], [], 0
@@ -321,20 +322,15 @@ class SequentialUD(SearchMethod):
                 break
         return regions
 
-    def _update(self, history: History, order: np.ndarray) -> None:
+    def _update(self, U: np.ndarray, rank: np.ndarray, order: np.ndarray) -> None:
         """Move, grow or shrink each region from the runs it asked for last."""
-        rank = np.empty(len(order), dtype=int)
-        rank[order] = np.arange(len(order))
         start = self._base
-        U = None
         for region, a, b in self._asked:
-            rows = np.arange(start + a, min(start + b, len(history)))
+            rows = np.arange(start + a, min(start + b, len(U)))
             if not len(rows):
                 continue
             k = int(rows[np.argmin(rank[rows])])
             if rank[k] < rank[region.best]:
-                if U is None:
-                    U = self._to_unit(history.K)
                 step = np.max(np.abs(U[k] - U[region.best]))
                 region.best = k
                 if step > 0.8 * region.radius:
@@ -342,8 +338,6 @@ class SequentialUD(SearchMethod):
             else:
                 region.radius *= self.shrink
                 if region.radius < self._converged_radius:
-                    if U is None:
-                        U = self._to_unit(history.K)
                     self._restart(region, U, order)
 
     def _propose(self, region: _Region, U: np.ndarray, target: np.ndarray,
