@@ -99,8 +99,11 @@ def _pid_loop(e, y, rate, integ, w, kp, kd, ki, N, lo, hi, aw):  # pragma: no co
 
 
 @njit(cache=True, error_model="numpy")
-def helicopter_pid_closed_loop(t, x, K, p, c, dx, u):  # pragma: no cover - compiled
-    """Closed loop: ``K = (k_ele_p, k_ele_d, k_ele_i, k_pit_p, k_pit_d, k_pit_i)``."""
+def helicopter_pid_closed_loop(t, x, K, p, pm, c, dx, u):  # pragma: no cover - compiled
+    """Closed loop: ``K = (k_ele_p, k_ele_d, k_ele_i, k_pit_p, k_pit_d, k_pit_i)``.
+
+    ``p`` are the plant's parameters; PID uses no model, so ``pm`` is not read.
+    """
     r_e, r_p, N = c[0], c[1], c[2]
     u1, die, dwe = _pid_loop(r_e - x[0], x[0], x[1], x[4], x[6], K[0], K[1], K[2], N,
                              c[3], c[4], c[8])
@@ -203,9 +206,9 @@ def _backstep(a, da, ad, dad, ddad, ka, kb):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def _translational(x, K, p, refs):  # pragma: no cover - compiled
-    """U_x, U_y, U_z: backstepping on m d2(x, y, z) = (U_x, U_y, U_z - m g)."""
-    m, g = p[0], p[5]
+def _translational(x, K, pm, refs):  # pragma: no cover - compiled
+    """U_x, U_y, U_z: backstepping on m d2(x, y, z) = (U_x, U_y, U_z - m g), model ``pm``."""
+    m, g = pm[0], pm[5]
     rx, ry, rz = refs
     Ux = m * _backstep(x[6], x[7], rx[0], rx[1], rx[2], K[6], K[7])
     Uy = m * _backstep(x[8], x[9], ry[0], ry[1], ry[2], K[8], K[9])
@@ -223,13 +226,14 @@ def _desired_angles(Ux, Uy, Uz):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def quadrotor_backstepping_closed_loop(t, x, K, p, c, dx, u):  # pragma: no cover
+def quadrotor_backstepping_closed_loop(t, x, K, p, pm, c, dx, u):  # pragma: no cover
     """Closed loop with gains ``K = (k1..k12)``.
 
     Pairs: (phi k1, k2), (theta k3, k4), (psi k5, k6), (x k7, k8), (y k9, k10), (z k11, k12).
+    The law cancels the model ``pm`` (mass, arm, inertias, gravity); the plant has ``p``.
     """
-    l, Ix, Iy, Iz = p[1], p[2], p[3], p[4]
-    Ux, Uy, Uz = _translational(x, K, p, _position_refs(t, c))
+    l, Ix, Iy, Iz = pm[1], pm[2], pm[3], pm[4]
+    Ux, Uy, Uz = _translational(x, K, pm, _position_refs(t, c))
     U1, phi_d, theta_d = _desired_angles(Ux, Uy, Uz)
     U1 = _clip(U1, 0.0, c[5])
     wf, zf = c[3], c[4]
@@ -256,9 +260,9 @@ def quadrotor_backstepping_closed_loop(t, x, K, p, c, dx, u):  # pragma: no cove
 
 
 @njit(cache=True, error_model="numpy")
-def quadrotor_init(t, x, K, p, c):  # pragma: no cover - compiled
+def quadrotor_init(t, x, K, pm, c):  # pragma: no cover - compiled
     """Start both command filters at the desired angles of the state ``x``, at rest."""
-    Ux, Uy, Uz = _translational(x, K, p, _position_refs(t, c))
+    Ux, Uy, Uz = _translational(x, K, pm, _position_refs(t, c))
     _, phi_d, theta_d = _desired_angles(Ux, Uy, Uz)
     x[12] = phi_d
     x[13] = 0.0

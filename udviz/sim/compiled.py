@@ -12,8 +12,13 @@ Divergence guard: after each step, a run whose state is not finite or leaves its
 on. No warning is raised.
 
 The closed loops it knows are listed once, in :data:`LOOPS` (sizes of their arrays and
-their default parameters); numba's cache needs the three small dispatchers below
-(``_closed_loop``, ``_init``, ``_outputs``) to name each loop's compiled functions.
+their default parameters); numba's cache needs the loops' compiled functions named in
+``_run_one`` and the two small dispatchers ``_init`` and ``_outputs``.
+
+Plant parameters may differ from run to run (``params`` of shape (runs, params)): runs on
+plant variants are one flat batch. The controller's model parameters (``model``, what a
+model-based law such as backstepping cancels with) are the same for every run: a
+controller is built from the nominal model, whatever the plant it meets.
 """
 
 from __future__ import annotations
@@ -86,18 +91,10 @@ _BAND = SETTLING_BAND
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _closed_loop(kind, t, x, K, p, c, dx, u):  # pragma: no cover - compiled
-    if kind == 0:
-        helicopter_pid_closed_loop(t, x, K, p, c, dx, u)
-    else:
-        quadrotor_backstepping_closed_loop(t, x, K, p, c, dx, u)
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _init(kind, x, K, p, c):  # pragma: no cover - compiled
+def _init(kind, x, K, pm, c):  # pragma: no cover - compiled
     """Controller states that depend on the gains (the quadrotor's command filters)."""
     if kind == 1:
-        quadrotor_init(0.0, x, K, p, c)
+        quadrotor_init(0.0, x, K, pm, c)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -109,12 +106,17 @@ def _outputs(kind, t, x, c, y, r):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _run_one(kind, K, p, c, x0, dt, n_steps, bounds, n_in, n_out, acc,
+def _run_one(kind, K, p, pm, c, x0, dt, n_steps, bounds, n_in, n_out, acc,
              store, ys, rs, us):  # pragma: no cover - compiled
-    """Integrate one run; returns False if it diverged (metrics then NaN)."""
+    """Integrate one run; returns False if it diverged (metrics then NaN).
+
+    ``p`` are the plant's parameters, ``pm`` those of the controller's model. Each call
+    of the closed loop branches on ``kind`` where it is made: through a dispatching
+    function (or a stage loop with one call) the compiled run is about twice as slow.
+    """
     nx = x0.shape[0]
     x = x0.copy()
-    _init(kind, x, K, p, c)
+    _init(kind, x, K, pm, c)
     xs = np.empty(nx)
     k1 = np.empty(nx)
     k2 = np.empty(nx)
@@ -133,21 +135,34 @@ def _run_one(kind, K, p, c, x0, dt, n_steps, bounds, n_in, n_out, acc,
             ys[0, j] = y[j]
             rs[0, j] = r[j]
     h2 = 0.5 * dt
+    heli = kind == 0
     for i in range(n_steps):
         t = i * dt
-        _closed_loop(kind, t, x, K, p, c, k1, u)
+        if heli:
+            helicopter_pid_closed_loop(t, x, K, p, pm, c, k1, u)
+        else:
+            quadrotor_backstepping_closed_loop(t, x, K, p, pm, c, k1, u)
         if store:
             for q in range(n_in):
                 us[i, q] = u[q]
         for q in range(nx):
             xs[q] = x[q] + h2 * k1[q]
-        _closed_loop(kind, t + h2, xs, K, p, c, k2, ut)
+        if heli:
+            helicopter_pid_closed_loop(t + h2, xs, K, p, pm, c, k2, ut)
+        else:
+            quadrotor_backstepping_closed_loop(t + h2, xs, K, p, pm, c, k2, ut)
         for q in range(nx):
             xs[q] = x[q] + h2 * k2[q]
-        _closed_loop(kind, t + h2, xs, K, p, c, k3, ut)
+        if heli:
+            helicopter_pid_closed_loop(t + h2, xs, K, p, pm, c, k3, ut)
+        else:
+            quadrotor_backstepping_closed_loop(t + h2, xs, K, p, pm, c, k3, ut)
         for q in range(nx):
             xs[q] = x[q] + dt * k3[q]
-        _closed_loop(kind, t + dt, xs, K, p, c, k4, ut)
+        if heli:
+            helicopter_pid_closed_loop(t + dt, xs, K, p, pm, c, k4, ut)
+        else:
+            quadrotor_backstepping_closed_loop(t + dt, xs, K, p, pm, c, k4, ut)
         bad = False
         for q in range(nx):
             x[q] += dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
@@ -169,19 +184,23 @@ def _run_one(kind, K, p, c, x0, dt, n_steps, bounds, n_in, n_out, acc,
                 ys[i + 1, j] = y[j]
                 rs[i + 1, j] = r[j]
     if store:
-        _closed_loop(kind, n_steps * dt, x, K, p, c, k1, u)
+        if heli:
+            helicopter_pid_closed_loop(n_steps * dt, x, K, p, pm, c, k1, u)
+        else:
+            quadrotor_backstepping_closed_loop(n_steps * dt, x, K, p, pm, c, k1, u)
         for q in range(n_in):
             us[n_steps, q] = u[q]
     return True
 
 
 @njit(cache=True, parallel=True, nogil=True, error_model="numpy")
-def _run_batch(kind, K, p, c, x0, dt, n_steps, bounds, n_in, n_out, acc,
+def _run_batch(kind, K, P, pm, c, x0, dt, n_steps, bounds, n_in, n_out, acc,
                diverged):  # pragma: no cover - compiled
+    """Every run of ``K`` on its plant ``P[run]``, the controller's model ``pm``."""
     literally(kind)  # one specialisation per closed loop: the other's branch is pruned
     dummy = np.empty((1, 1))
     for run in prange(K.shape[0]):
-        ok = _run_one(kind, K[run], p, c, x0, dt, n_steps, bounds, n_in, n_out,
+        ok = _run_one(kind, K[run], P[run], pm, c, x0, dt, n_steps, bounds, n_in, n_out,
                       acc[run], False, dummy, dummy, dummy)
         diverged[run] = not ok
 
@@ -207,19 +226,34 @@ _KERNELS: dict[tuple[int, tuple], Any] = {}
 
 
 def _check(kind: str, K: object, x0: np.ndarray, bounds: np.ndarray, dt: float,
-           horizon: float, params: np.ndarray,
-           settings: np.ndarray) -> tuple[CompiledLoop, np.ndarray, int]:
+           horizon: float, params: np.ndarray, settings: np.ndarray,
+           model: np.ndarray | None) -> tuple[CompiledLoop, np.ndarray, int, np.ndarray,
+                                               np.ndarray]:
+    """Checked loop, gains, steps, per-run plant parameters (runs, params) and model."""
     loop = LOOPS[check_choice("kind", kind, tuple(LOOPS))]
     K = check_gain_matrix(K, loop.gains)
-    if params.shape != (loop.params,) or settings.shape != (loop.settings,):
-        raise ValueError(f"params and settings must have shapes ({loop.params},) and "
-                         f"({loop.settings},) for {kind}, got {params.shape} and "
+    runs = K.shape[0]
+    if params.shape not in ((loop.params,), (runs, loop.params)):
+        raise ValueError(f"params must have shape ({loop.params},) or (runs, {loop.params}) "
+                         f"= ({runs}, {loop.params}) for {kind}, got {params.shape}")
+    if model is None:
+        if params.ndim == 2:
+            raise ValueError("model (the controller's parameters) must be given when params "
+                             "differ from run to run")
+        model = params
+    model = np.ascontiguousarray(model, dtype=np.float64)
+    if model.shape != (loop.params,):
+        raise ValueError(f"model must have shape ({loop.params},) for {kind}, got "
+                         f"{model.shape}")
+    if settings.shape != (loop.settings,):
+        raise ValueError(f"settings must have shape ({loop.settings},) for {kind}, got "
                          f"{settings.shape}")
     if x0.shape != (loop.states,) or bounds.shape != (loop.states,):
         raise ValueError(f"x0 and bounds must have shape ({loop.states},) for {kind}, "
                          f"got {x0.shape} and {bounds.shape}")
     _, _, n_steps = check_steps(horizon, dt)
-    return loop, K, n_steps
+    P = np.ascontiguousarray(np.broadcast_to(params, (runs, loop.params)))
+    return loop, K, n_steps, P, model
 
 
 def _arrays(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -227,8 +261,8 @@ def _arrays(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
 
 
 def simulate_metrics(kind: str, K: np.ndarray, params: np.ndarray, settings: np.ndarray,
-                     x0: np.ndarray, bounds: np.ndarray, *, dt: float,
-                     horizon: float) -> tuple[np.ndarray, np.ndarray]:
+                     x0: np.ndarray, bounds: np.ndarray, *, dt: float, horizon: float,
+                     model: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Simulate a batch and return its accumulated metrics.
 
     Parameters
@@ -237,12 +271,17 @@ def simulate_metrics(kind: str, K: np.ndarray, params: np.ndarray, settings: np.
         A key of :data:`LOOPS`.
     K : numpy.ndarray, shape (runs, gains)
         One gain vector per run.
-    params, settings : numpy.ndarray
-        Plant parameters (``as_array()``) and controller settings.
+    params : numpy.ndarray, shape (params,) or (runs, params)
+        Plant parameters (``as_array()``), the same for every run or one row per run.
+    settings : numpy.ndarray
+        Controller settings.
     x0, bounds : numpy.ndarray, shape (states,)
         Initial closed-loop state and the divergence bound of each state.
     dt, horizon : float
         Time step and horizon, seconds; the horizon is a whole number of steps.
+    model : numpy.ndarray, shape (params,), optional
+        The parameters the controller is built from (a model-based law cancels them);
+        default ``params`` (then 1-D): the controller knows the plant.
 
     Returns
     -------
@@ -253,13 +292,14 @@ def simulate_metrics(kind: str, K: np.ndarray, params: np.ndarray, settings: np.
     diverged : numpy.ndarray of bool, shape (runs,)
     """
     params, settings, x0, bounds = _arrays(params, settings, x0, bounds)
-    loop, K, n_steps = _check(kind, K, x0, bounds, dt, horizon, params, settings)
+    loop, K, n_steps, P, model = _check(kind, K, x0, bounds, dt, horizon, params, settings,
+                                        model)
     runs = K.shape[0]
     acc = np.empty((runs, loop.outputs, N_ACC))
     diverged = np.zeros(runs, dtype=np.bool_)
     for a in range(0, runs, _CHUNK):  # chunks keep the working set bounded
         b = min(a + _CHUNK, runs)
-        args = (K[a:b], params, settings, x0, float(dt), n_steps, bounds, loop.inputs,
+        args = (K[a:b], P[a:b], model, settings, x0, float(dt), n_steps, bounds, loop.inputs,
                 loop.outputs, acc[a:b], diverged[a:b])
         with PARALLEL_LOCK:  # numba's parallel layers are not all safe for concurrent launches
             kernel = _kernel(loop.kid, args)
@@ -275,10 +315,12 @@ def simulate_trajectories(kind: str, K: np.ndarray, params: np.ndarray, settings
                           output_names: tuple[str, ...], input_names: tuple[str, ...],
                           output_units: tuple[str, ...] | None = None,
                           input_units: tuple[str, ...] | None = None,
-                          max_runs: int = 1000) -> Trajectories:
+                          max_runs: int = 1000,
+                          model: np.ndarray | None = None) -> Trajectories:
     """Simulate a few runs and keep every sample (see :func:`simulate_metrics`)."""
     params, settings, x0, bounds = _arrays(params, settings, x0, bounds)
-    loop, K, n_steps = _check(kind, K, x0, bounds, dt, horizon, params, settings)
+    loop, K, n_steps, P, model = _check(kind, K, x0, bounds, dt, horizon, params, settings,
+                                        model)
     if K.shape[0] > max_runs:
         raise ValueError(f"K has {K.shape[0]} runs; trajectories are kept for at most "
                          f"{max_runs} (use evaluate for metrics of large batches)")
@@ -289,8 +331,9 @@ def simulate_trajectories(kind: str, K: np.ndarray, params: np.ndarray, settings
     diverged = np.zeros(runs, dtype=bool)
     acc = np.empty((ny, N_ACC))
     for run in range(runs):
-        diverged[run] = not _run_one(loop.kid, K[run], params, settings, x0, dt, n_steps,
-                                     bounds, nu, ny, acc, True, ys[run], rs[run], us[run])
+        diverged[run] = not _run_one(loop.kid, K[run], P[run], model, settings, x0, dt,
+                                     n_steps, bounds, nu, ny, acc, True, ys[run], rs[run],
+                                     us[run])
     return Trajectories(np.arange(m) * dt, ys, rs, us, tuple(output_names),
                         tuple(input_names), diverged, output_units=output_units,
                         input_units=input_units)
