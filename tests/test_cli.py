@@ -57,6 +57,24 @@ def test_every_method_runs(method, capsys):
     (["search", "helicopter", "--seed", "-1"], "--seed must be >= 0"),
     (["search", "helicopter", "--method", "ga", "--budget", "10"], "population must be <= 10"),
     (["design", "12", "x"], "invalid int value"),
+    (["search", "helicopter", "--uncertain", "Jx=0.8:1.2"],
+     "uncertain names an unknown plant parameter 'Jx'; the parameters are Kf, La, Je"),
+    (["search", "helicopter", "--uncertain", "Je=1.2:0.8"],
+     "uncertain['Je'] must be (low, high) factors of the nominal value with 0 < low < high, "
+     "got (1.2, 0.8)"),
+    (["search", "helicopter", "--uncertain", "Je=1:1"], "0 < low < high, got (1, 1)"),
+    (["search", "helicopter", "--uncertain", "Je"], "--uncertain must look like "
+     "PARAM=LOW:HIGH (e.g. Je=0.8:1.2), got 'Je'"),
+    (["search", "helicopter", "--uncertain", "Je=0.8:1.2", "--samples", "1"],
+     "samples must be >= 2, got 1"),
+    (["search", "helicopter", "--uncertain", "Je=0.8:1.2", "--aggregate", "median"],
+     "aggregate must be 'mean', 'worst' or a quantile in (0, 1), got 'median'"),
+    (["search", "helicopter", "--uncertain", "Je=0.8:1.2", "--aggregate", "1.5"],
+     "a quantile in (0, 1), got 1.5"),
+    (["search", "helicopter", "--samples", "8"],
+     "--samples, --aggregate and --absolute need --uncertain"),
+    (["search", "helicopter", "--uncertain", "Je=-1:2", "--absolute"],
+     "uncertain['Je'] must be (low, high) values"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, message, capsys, tmp_path):
     target = tmp_path / "out.csv"
@@ -64,6 +82,24 @@ def test_bad_input_is_one_line_and_exit_2(argv, message, capsys, tmp_path):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err and "Traceback" not in err
     assert not target.exists()
+
+
+def test_robust_search_from_the_command_line(tmp_path, capsys):
+    path = tmp_path / "robust.csv"
+    assert main(["search", "helicopter", "--budget", "30", "--uncertain", "Je=0.8:1.2",
+                 "--uncertain", "Kf=0.85:1.15", "--samples", "5", "--aggregate", "0.9",
+                 "--quiet", "--csv", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "robust: 5 plant variants of Je, Kf, cost = 0.9 over them" in out
+    assert "cost_nominal" in out and "cost_worst" in out
+    report = read_report(path)
+    assert report.info["uncertain"] == {"Je": [0.8, 1.2], "Kf": [0.85, 1.15]}
+    assert report.info["samples"] == 5 and report.info["aggregate"] == 0.9
+    direct = helicopter_pid().robust({"Je": (0.8, 1.2), "Kf": (0.85, 1.15)}, samples=5,
+                                     aggregate=0.9)
+    best = report.best
+    again = direct.evaluate(np.array([[best[g] for g in direct.space.names]]))
+    assert again["cost"][0] == pytest.approx(best["cost"], rel=1e-12)
 
 
 def test_unwritable_report_path(tmp_path, capsys):

@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 
 from udviz import metrics
 from udviz.plants import HelicopterParams, QuadrotorParams
-from udviz.problems import helicopter_pid, quadrotor_backstepping
+from udviz.problems import BEST_KNOWN, helicopter_pid, quadrotor_backstepping
 
 HP = HelicopterParams()
 QP = QuadrotorParams()
@@ -43,27 +43,29 @@ def quad_refs(t):
             (t / 6, 1 / 6, 0.0))
 
 
-def quad_command(t, s, K):
+def quad_command(t, s, K, model=QP):
     (xd, yd, zd) = quad_refs(t)
-    Ux = QP.m * bs(s[6], s[7], *xd, K[6], K[7])
-    Uy = QP.m * bs(s[8], s[9], *yd, K[8], K[9])
-    Uz = QP.m * (bs(s[10], s[11], *zd, K[10], K[11]) + QP.g)
+    Ux = model.m * bs(s[6], s[7], *xd, K[6], K[7])
+    Uy = model.m * bs(s[8], s[9], *yd, K[8], K[9])
+    Uz = model.m * (bs(s[10], s[11], *zd, K[10], K[11]) + model.g)
     U1 = math.sqrt(Ux**2 + Uy**2 + Uz**2)
     return U1, math.asin(-Uy / U1), math.atan2(Ux, Uz)
 
 
-def quad_rhs(t, s, K, wf=20.0, zf=1.0):
+def quad_rhs(t, s, K, wf=20.0, zf=1.0, plant=QP, model=QP):
+    """The closed loop; the law is built from ``model``, the plant has ``plant``."""
     phi, dphi, th, dth, psi, dpsi, x, dx, y, dy, z, dz, pp, dpp, pt, dpt = s[:16]
-    U1, phi_d, th_d = quad_command(t, s, K)
+    U1, phi_d, th_d = quad_command(t, s, K, model)
     ddpp = wf**2 * (phi_d - pp) - 2 * zf * wf * dpp
     ddpt = wf**2 * (th_d - pt) - 2 * zf * wf * dpt
-    Ix, Iy, Iz, m, g, arm = QP.Ix, QP.Iy, QP.Iz, QP.m, QP.g, QP.l
+    Ix, Iy, Iz, arm = model.Ix, model.Iy, model.Iz, model.l
+    U2 = (bs(phi, dphi, pp, dpp, ddpp, K[0], K[1]) - dth * dpsi * (Iy - Iz) / Ix) * Ix / arm
+    U3 = (bs(th, dth, pt, dpt, ddpt, K[2], K[3]) - dphi * dpsi * (Iz - Ix) / Iy) * Iy / arm
+    U4 = (bs(psi, dpsi, 0.0, 0.0, 0.0, K[4], K[5]) - dphi * dth * (Ix - Iy) / Iz) * Iz
+    Ix, Iy, Iz, m, g, arm = plant.Ix, plant.Iy, plant.Iz, plant.m, plant.g, plant.l
     f1 = dth * dpsi * (Iy - Iz) / Ix
     f2 = dphi * dpsi * (Iz - Ix) / Iy
     f3 = dphi * dth * (Ix - Iy) / Iz
-    U2 = (bs(phi, dphi, pp, dpp, ddpp, K[0], K[1]) - f1) * Ix / arm
-    U3 = (bs(th, dth, pt, dpt, ddpt, K[2], K[3]) - f2) * Iy / arm
-    U4 = (bs(psi, dpsi, 0.0, 0.0, 0.0, K[4], K[5]) - f3) * Iz
     (xd, yd, zd) = quad_refs(t)
     errs = (pp - phi, pt - th, -psi, xd[0] - x, yd[0] - y, zd[0] - z)
     c, sn = math.cos, math.sin
@@ -121,3 +123,30 @@ def test_quadrotor_matches_solve_ivp():
         for j, name in enumerate(names):
             assert ours.loc[i, f"itae_{name}"] == pytest.approx(sol.y[16 + j, -1], rel=1e-3,
                                                                 abs=1e-10), (i, name)
+
+
+def test_quadrotor_on_a_plant_its_controller_does_not_know():
+    """Robust evaluation: the plant has a variant's parameters, the law the nominal ones."""
+    problem = quadrotor_backstepping().robust(
+        {"m": (0.85, 1.2), "Ix": (0.7, 1.3), "Iz": (0.8, 1.25), "l": (0.9, 1.1)}, samples=3)
+    u = problem.uncertainty
+    best = np.array(list(BEST_KNOWN["quadrotor"][1].values()))
+    K = np.array([0.9 * best, 0.6 * best])  # stable on every variant
+    tr_names = ["phi", "theta", "psi", "x", "y", "z"]
+    ours = problem.simulate_variants(K)
+    for i in range(2):
+        for j in range(3):
+            plant = QuadrotorParams(**dict(zip(u.names, u.variants[j], strict=True)))
+            s0 = [0.0] * 22
+            s0[8] = 0.5
+            _, s0[12], s0[14] = quad_command(0.0, s0, K[i])
+            sol = solve_ivp(lambda t, s, k, p=plant: quad_rhs(t, s, k, plant=p), (0, 50.0), s0,
+                            args=(K[i],), method="DOP853", rtol=1e-10, atol=1e-12,
+                            dense_output=True)
+            assert sol.success
+            run = i * 3 + j
+            assert not ours.diverged[run]
+            y = sol.sol(ours.t)
+            for q, name in enumerate(tr_names):
+                np.testing.assert_allclose(ours.outputs[run, :, q], y[2 * q], atol=2e-6,
+                                           err_msg=f"{name} of run {i} on variant {j}")

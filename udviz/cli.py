@@ -50,6 +50,17 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--horizon", type=float, help="simulated time, s")
     s.add_argument("--constraint", action="append", default=[],
                    help='a bound such as "overshoot_pit<=5" (repeatable)')
+    s.add_argument("--uncertain", action="append", default=[], metavar="PARAM=LOW:HIGH",
+                   help="an uncertain plant parameter and its range, as factors of the "
+                        "nominal value (e.g. Je=0.8:1.2; repeatable): the search scores "
+                        "every gain vector on plant variants")
+    s.add_argument("--samples", type=int,
+                   help="plant variants with --uncertain (a uniform design; default 16)")
+    s.add_argument("--aggregate",
+                   help="mean, worst (default) or a quantile in (0, 1) of the variants' "
+                        "costs, with --uncertain")
+    s.add_argument("--absolute", action="store_true",
+                   help="--uncertain ranges are values, not factors of the nominal value")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--csv", type=Path, help="write the report to this file")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -70,7 +81,9 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _parse_range(text: str) -> tuple[str, tuple[float, float]]:
+def _parse_range(text: str, option: str = "--range",
+                 example: str = "GAIN=LOW:HIGH (e.g. k_ele_i=0:30)") -> tuple[str,
+                                                                          tuple[float, float]]:
     name, sep, rest = text.partition("=")
     low, sep2, high = rest.partition(":")
     try:
@@ -78,8 +91,7 @@ def _parse_range(text: str) -> tuple[str, tuple[float, float]]:
             raise ValueError
         lo, hi = float(low), float(high)
     except ValueError:
-        raise UsageError(f"--range must look like GAIN=LOW:HIGH (e.g. k_ele_i=0:30), "
-                         f"got {text!r}") from None
+        raise UsageError(f"{option} must look like {example}, got {text!r}") from None
     return name.strip(), (lo, hi)
 
 
@@ -144,6 +156,15 @@ def _search(args: argparse.Namespace) -> int:
     if args.horizon is not None:
         options["horizon"] = args.horizon
     problem = _problem(args.problem, **options)
+    if args.uncertain:
+        uncertain = dict(_parse_range(u, "--uncertain", "PARAM=LOW:HIGH (e.g. Je=0.8:1.2)")
+                         for u in args.uncertain)
+        problem = problem.robust(
+            uncertain, samples=16 if args.samples is None else args.samples,
+            aggregate="worst" if args.aggregate is None else args.aggregate,
+            relative=not args.absolute)
+    elif args.samples is not None or args.aggregate is not None or args.absolute:
+        raise UsageError("--samples, --aggregate and --absolute need --uncertain")
     if args.method is None:  # --n names the one-shot UD's size; otherwise the recommended one
         args.method = "ud" if args.n is not None else "sequd"
     method = method_spec(args.method)
@@ -193,6 +214,11 @@ def _search(args: argparse.Namespace) -> int:
           f"{result.timings['total']:.2f} s")
     rows = [(g, best[g]) for g in problem.space.names]
     rows += [("cost", best["cost"])]
+    if problem.uncertainty is not None:
+        u = problem.uncertainty
+        print(f"robust: {u.samples} plant variants of {', '.join(u.ranges)}, cost = "
+              f"{u.aggregate} over them")
+        rows += [(c, best[c]) for c in ("cost_nominal", "cost_worst")]
     metric_cols = [c for c in result.runs.columns if c.startswith(("itae_", "overshoot_"))]
     rows += [(c, best[c]) for c in metric_cols]
     if args.constraint:

@@ -5,6 +5,8 @@
 * :meth:`Problem.from_rhs`: a user's plant and controller as one vectorised closed-loop
   right-hand side, integrated by the same fixed-step RK4 scheme in numpy.
 * :meth:`Problem.from_function`: any black-box function of the gains.
+* :func:`robust` (or :meth:`Problem.robust`): a built-in problem scored on a uniform
+  design of plant variants (uncertain parameters).
 * :func:`register_problem`: a named problem the CLI and the dashboard offer.
 
 ``evaluate(K)`` returns one row per gain vector, in order, with ``cost``, ``diverged`` and
@@ -28,12 +30,14 @@ from udviz.problems.registry import (
     register_problem,
     unregister_problem,
 )
+from udviz.problems.robust import AGGREGATES, ROBUST_COLUMNS, Uncertainty, robust
 
 register_problem("helicopter", helicopter_pid, label="3-DOF helicopter, PID",
                  description="The paper's Example 1: PID on elevation and pitch (6 gains).")
 register_problem("quadrotor", quadrotor_backstepping, label="Quadrotor, backstepping",
                  description="The paper's Example 2: backstepping on a quadrotor (12 gains).")
 
-__all__ = ["BEST_KNOWN", "HELICOPTER_GAINS", "INDICES", "PROBLEMS", "QUADROTOR_GAINS", "Problem",
-           "ProblemSpec", "Signal", "helicopter_pid", "problem_names", "problem_spec",
-           "quadrotor_backstepping", "register_problem", "unregister_problem"]
+__all__ = ["AGGREGATES", "BEST_KNOWN", "HELICOPTER_GAINS", "INDICES", "PROBLEMS",
+           "QUADROTOR_GAINS", "ROBUST_COLUMNS", "Problem", "ProblemSpec", "Signal",
+           "Uncertainty", "helicopter_pid", "problem_names", "problem_spec",
+           "quadrotor_backstepping", "register_problem", "robust", "unregister_problem"]

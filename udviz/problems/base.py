@@ -77,6 +77,9 @@ class Problem:
         Key of the 3D machine that draws this problem's runs (:mod:`udviz.viz`), or None.
     horizon, dt : float or None
         Simulated time and step, s (None for a black-box function).
+    uncertainty : Uncertainty or None
+        For a robust problem (:meth:`robust`): the uncertain plant parameters, their
+        variants and the aggregate; None for a nominal one.
     """
 
     name: str
@@ -92,6 +95,7 @@ class Problem:
     machine: str | None = None
     horizon: float | None = None
     dt: float | None = None
+    uncertainty: Any = None
 
     @property
     def step_outputs(self) -> list[str]:
@@ -137,10 +141,36 @@ class Problem:
         return self._evaluate(self.check_gains(K))
 
     def simulate(self, K: np.ndarray) -> Trajectories:
-        """Full trajectories (time, outputs, references, inputs) for a few gain vectors."""
+        """Full trajectories (time, outputs, references, inputs) for a few gain vectors.
+
+        For a robust problem, on the nominal plant (:meth:`simulate_variants` gives the
+        others).
+        """
         if self._simulate is None:
             raise ValueError(f"problem {self.name!r} has no trajectories (black-box function)")
         return self._simulate(self.check_gains(K))
+
+    def robust(self, uncertain: Mapping[str, Sequence[float]], *, samples: int = 16,
+               aggregate: str | float = "worst", relative: bool = True) -> Problem:
+        """The problem on plant variants: each gain vector is scored on all of them.
+
+        See :func:`udviz.problems.robust` (this method calls it).
+        """
+        from udviz.problems.robust import robust
+
+        return robust(self, uncertain, samples=samples, aggregate=aggregate,
+                      relative=relative)
+
+    def simulate_variants(self, K: np.ndarray) -> Trajectories:
+        """Trajectories of every gain vector on every plant variant of a robust problem.
+
+        Runs are ordered gain by gain: run ``i * samples + j`` is gain vector ``i`` on
+        variant ``j`` (``uncertainty.variants[j]``).
+        """
+        if self.uncertainty is None:
+            raise ValueError(f"problem {self.name!r} has no plant variants; make one with "
+                             "problem.robust(...)")
+        return self._evaluate.simulate_variants(self.check_gains(K))
 
     # ------------------------------------------------------------------ user problems
 
@@ -307,13 +337,18 @@ class _CostSpec:
     def metrics(self) -> tuple[str, ...]:
         return tuple(c for o in self.outputs for c in metric_names(o.name, step=o.step))
 
-    def frame(self, acc: np.ndarray, diverged: np.ndarray) -> pd.DataFrame:
+    def arrays(self, acc: np.ndarray,
+               diverged: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The cost (``inf`` where diverged) and the metric columns of accumulator rows."""
         names = tuple(o.name for o in self.outputs)
         cols = columns(acc, names, tuple(o.step for o in self.outputs))
         cost = np.zeros(len(diverged))
         for o in names:
             cost = cost + self.weights[o] * cols[f"{self.index}_{o}"]
-        cost = np.where(diverged | ~np.isfinite(cost), np.inf, cost)
+        return np.where(diverged | ~np.isfinite(cost), np.inf, cost), cols
+
+    def frame(self, acc: np.ndarray, diverged: np.ndarray) -> pd.DataFrame:
+        cost, cols = self.arrays(acc, diverged)
         return pd.DataFrame({"cost": cost, "diverged": diverged.astype(bool), **cols})
 
 

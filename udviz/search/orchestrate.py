@@ -143,6 +143,7 @@ def _finish(problem: Problem, frames: list[pd.DataFrame], constraints: list[Cons
     runs = _rank(runs, constraints) if len(runs) else runs.assign(feasible=[], rank=[])
     info = {"problem": problem.name, "problem_options": problem.options,
             "ranges": {f.name: [f.low, f.high] for f in problem.space.factors},
+            **(problem.uncertainty.describe() if problem.uncertainty is not None else {}),
             **info, "constraints": [str(c) for c in constraints],
             "udviz_version": __version__, "cancelled": cancelled, "runs": len(runs)}
     total = time.perf_counter() - t_start

@@ -299,7 +299,7 @@ class SequentialUD(SearchMethod):
             return np.empty((0, self.space.s))
         g, H = _best_fit((U[use] - c) / 0.5, target[:, use], np.ones(use.sum()), self._ridge)
         z, _ = _quadratic.minimize_box(g, H, -np.ones_like(c), np.ones_like(c))
-        return (c + 0.5 * z)[None]
+        return np.clip(c + 0.5 * z, 0.0, 1.0)[None]  # rounding may step out by 1e-17
 
     def _restart(self, region: _Region, U: np.ndarray, order: np.ndarray) -> None:
         """A converged region starts again at the best run away from every converged one."""
@@ -359,7 +359,7 @@ class SequentialUD(SearchMethod):
             for scale in self._scales:
                 lo_k = (np.maximum(c - scale * r, 0.0) - c) / r
                 hi_k = (np.minimum(c + scale * r, 1.0) - c) / r
-                u = c + r * _minimize_within(g, H, lo_k, hi_k, limits)
+                u = np.clip(c + r * _minimize_within(g, H, lo_k, hi_k, limits), 0.0, 1.0)
                 if not any(np.max(np.abs(u - q)) <= 1e-9 for q in points):
                     points.append(u)
         points = points[:m]

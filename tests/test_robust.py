@@ -1,0 +1,195 @@
+"""Robust problems: gains scored on a uniform design of plant variants."""
+
+import multiprocessing
+import pickle
+import re
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from udviz import read_report
+from udviz.design import uniform_design
+from udviz.plants import HelicopterParams, QuadrotorParams
+from udviz.problems import (
+    ROBUST_COLUMNS,
+    Problem,
+    helicopter_pid,
+    quadrotor_backstepping,
+    robust,
+)
+from udviz.search import search
+from udviz.space import Factor, ParameterSpace
+
+UNCERTAIN = {"Je": (0.8, 1.2), "Kf": (0.85, 1.15), "m": (0.9, 1.1)}
+
+
+def _gains(problem, n, seed=0):
+    rng = np.random.default_rng(seed)
+    return problem.space.lows + rng.random((n, problem.space.s)) * (
+        problem.space.highs - problem.space.lows)
+
+
+def _separate(uncertainty, K, **options):
+    """Each variant as its own nominal helicopter problem: frames (variants, runs)."""
+    frames = []
+    for row in uncertainty.variants:
+        params = HelicopterParams(**dict(zip(uncertainty.names, row, strict=True)))
+        frames.append(helicopter_pid(params=params, **options).evaluate(K))
+    return frames
+
+
+@pytest.mark.parametrize("aggregate", ["worst", "mean", 0.75])
+def test_equals_separate_evaluations_of_each_variant(aggregate):
+    problem = helicopter_pid()
+    rp = problem.robust(UNCERTAIN, samples=7, aggregate=aggregate)
+    K = _gains(problem, 100)
+    ours = rp.evaluate(K)
+    frames = _separate(rp.uncertainty, K)
+    costs = np.stack([f["cost"].to_numpy() for f in frames], axis=1)
+    div = np.stack([f["diverged"].to_numpy() for f in frames], axis=1)
+    nominal = problem.evaluate(K)
+    any_div = div.any(axis=1) | nominal["diverged"].to_numpy()
+    assert 0 < any_div.sum() < len(K)  # some random PID gains diverge on some plants
+    def reduce(X):
+        with np.errstate(invalid="ignore"):  # rows with inf: not compared
+            if aggregate in ("worst", "mean"):
+                return X.max(axis=1) if aggregate == "worst" else X.mean(axis=1)
+            return np.quantile(X, aggregate, axis=1)
+    ok = ~any_div
+    np.testing.assert_allclose(ours["cost"].to_numpy()[ok], reduce(costs)[ok], rtol=1e-12)
+    assert np.isinf(ours["cost"].to_numpy()[any_div]).all()
+    np.testing.assert_array_equal(ours["diverged"].to_numpy(), any_div)
+    np.testing.assert_array_equal(ours["diverged_variants"].to_numpy(), div.sum(axis=1))
+    np.testing.assert_allclose(ours["cost_nominal"], nominal["cost"], rtol=1e-12)
+    np.testing.assert_allclose(ours["cost_worst"], costs.max(axis=1), rtol=1e-12)
+    for col in problem.metrics:
+        X = np.stack([f[col].to_numpy() for f in frames], axis=1)
+        np.testing.assert_allclose(ours[col].to_numpy()[ok], reduce(X)[ok], rtol=1e-12,
+                                   err_msg=col)
+        assert np.isnan(ours[col].to_numpy()[any_div]).all()
+    assert list(ours.columns) == ["cost", "diverged", *rp.metrics]
+
+
+def test_variants_are_a_uniform_design_over_the_box():
+    rp = helicopter_pid().robust({"Je": (0.8, 1.2), "Kf": (0.9, 1.1)}, samples=12)
+    nominal = HelicopterParams()
+    u = rp.uncertainty
+    d = uniform_design(12, 2)
+    np.testing.assert_allclose(u.variants_frame()["Je"], nominal.Je * (0.8 + 0.4 * d.points[:, 0]))
+    np.testing.assert_allclose(u.variants_frame()["Kf"], nominal.Kf * (0.9 + 0.2 * d.points[:, 1]))
+    untouched = [n for n in u.names if n not in ("Je", "Kf")]
+    for n in untouched:  # the others keep their nominal values
+        assert (u.variants[:, u.names.index(n)] == getattr(nominal, n)).all()
+    assert u.cd2_squared == pytest.approx(d.cd2_squared)
+    assert u.absolute()["Je"] == pytest.approx((0.8 * nominal.Je, 1.2 * nominal.Je))
+    absolute = helicopter_pid().robust({"Je": (0.9, 1.1)}, samples=5, relative=False)
+    np.testing.assert_allclose(absolute.uncertainty.variants_frame()["Je"],
+                               [0.92, 0.96, 1.0, 1.04, 1.08])
+
+
+def test_quadrotor_controller_keeps_the_nominal_model():
+    """Backstepping cancels its model: on a heavier plant it does not know the mass."""
+    problem = quadrotor_backstepping(horizon=10.0)
+    rp = problem.robust({"m": (1.2, 1.3)}, samples=2, aggregate="mean")
+    K = np.full((1, 12), 10.0)
+    heavier = [quadrotor_backstepping(horizon=10.0, params=QuadrotorParams(m=m))
+               for m in rp.uncertainty.variants_frame()["m"]]
+    knows_mass = np.mean([p.evaluate(K)["cost"][0] for p in heavier])
+    ours = rp.evaluate(K)["cost"][0]
+    assert ours > 1.5 * knows_mass  # z lags behind when the feed-forward m g is too small
+    assert rp.evaluate(K)["cost_nominal"][0] == pytest.approx(problem.evaluate(K)["cost"][0],
+                                                              rel=1e-12)
+
+
+def test_trajectories_of_the_variants():
+    problem = helicopter_pid(horizon=5.0)
+    rp = problem.robust({"Jp": (0.5, 2.0)}, samples=3)
+    K = _gains(problem, 2, seed=3)
+    tr = rp.simulate_variants(K)
+    assert tr.outputs.shape[0] == 2 * 3
+    u = rp.uncertainty
+    for i in range(2):
+        for j in range(3):
+            params = HelicopterParams(**dict(zip(u.names, u.variants[j], strict=True)))
+            ref = helicopter_pid(horizon=5.0, params=params).simulate(K[i:i + 1])
+            np.testing.assert_array_equal(tr.outputs[i * 3 + j], ref.outputs[0])
+    np.testing.assert_array_equal(rp.simulate(K).outputs, problem.simulate(K).outputs)
+    with pytest.raises(ValueError, match="has no plant variants; make one with"):
+        problem.simulate_variants(K)
+
+
+def test_search_constraints_and_report(tmp_path):
+    rp = helicopter_pid(horizon=10.0).robust({"Je": (0.8, 1.2)}, samples=4)
+    result = search(rp, "sequd", 40, seed=1, constraints=["overshoot_pit<=20"])
+    assert len(result.runs) == 40
+    for col in ROBUST_COLUMNS:
+        assert col in result.runs
+    feasible = result.runs[result.runs["feasible"]]
+    assert (feasible["overshoot_pit"] <= 20).all()
+    assert (result.runs["cost_worst"] >= result.runs["cost"] - 1e-12).all()
+    path = result.to_csv(tmp_path / "robust.csv")
+    back = read_report(path)
+    assert back.info["uncertain"] == {"Je": [0.8, 1.2]}
+    assert back.info["samples"] == 4
+    assert back.info["aggregate"] == "worst"
+    assert back.info["relative"] is True
+    assert back.info["problem_options"]["uncertain"] == {"Je": [0.8, 1.2]}
+    pd.testing.assert_frame_equal(back.runs, result.runs, check_dtype=False)
+
+
+def test_robust_problem_runs_on_an_executor():
+    rp = helicopter_pid(horizon=5.0).robust({"Kf": (0.9, 1.1)}, samples=3, aggregate=0.5)
+    back = pickle.loads(pickle.dumps(rp._evaluate))
+    K = _gains(rp, 6, seed=5)
+    pd.testing.assert_frame_equal(back(K), rp.evaluate(K))
+    spawn = multiprocessing.get_context("spawn")  # fork after numba's OpenMP is unsafe
+    with ProcessPoolExecutor(max_workers=1, mp_context=spawn) as pool:
+        on_pool = search(rp, "ud", 13, executor=pool, chunk=5)
+    here = search(rp, "ud", 13)
+    pd.testing.assert_frame_equal(on_pool.runs, here.runs)
+
+
+def test_deterministic():
+    a = helicopter_pid().robust(UNCERTAIN, samples=9)
+    b = helicopter_pid().robust(UNCERTAIN, samples=9)
+    np.testing.assert_array_equal(a.uncertainty.variants, b.uncertainty.variants)
+
+
+@pytest.mark.parametrize(("uncertain", "kwargs", "message"), [
+    ({"Jx": (0.8, 1.2)}, {}, "uncertain names an unknown plant parameter 'Jx'; the "
+                              "parameters are Kf, La, Je, Jp, g, m, Lh"),
+    ({"Je": (1.2, 0.8)}, {}, "uncertain['Je'] must be (low, high) factors of the nominal "
+                             "value with 0 < low < high, got (1.2, 0.8)"),
+    ({"Je": (1.0, 1.0)}, {}, "with 0 < low < high, got (1, 1)"),
+    ({"Je": (0.0, 1.0)}, {}, "with 0 < low < high, got (0, 1)"),
+    ({"Je": (-1.0, 1.0)}, {"relative": False}, "(low, high) values with 0 < low < high"),
+    ({"Je": (0.8,)}, {}, "uncertain['Je'] must be a pair (low, high) of numbers, got (0.8,)"),
+    ({"Je": "ab"}, {}, "uncertain['Je'] must be a pair (low, high) of numbers"),
+    ({"Je": (0.8, float("nan"))}, {}, "must be a pair (low, high) of numbers"),
+    ({}, {}, "uncertain must map one or more plant parameters"),
+    ([("Je", (0.8, 1.2))], {}, "uncertain must map one or more plant parameters"),
+    ({"Je": (0.8, 1.2)}, {"samples": 1}, "samples must be >= 2, got 1"),
+    ({"Je": (0.8, 1.2)}, {"samples": 2.5}, "samples must be an integer"),
+    ({"Je": (0.8, 1.2)}, {"aggregate": "median"},
+     "aggregate must be 'mean', 'worst' or a quantile in (0, 1), got 'median'"),
+    ({"Je": (0.8, 1.2)}, {"aggregate": 1.0}, "a quantile in (0, 1), got 1.0"),
+    ({"Je": (0.8, 1.2)}, {"aggregate": 0}, "a quantile in (0, 1), got 0"),
+    ({"Je": (0.8, 1.2)}, {"aggregate": True}, "a quantile in (0, 1), got True"),
+    ({"Je": (0.8, 1.2)}, {"relative": "yes"}, "relative must be True or False"),
+])
+def test_bad_input(uncertain, kwargs, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        helicopter_pid().robust(uncertain, **kwargs)
+
+
+def test_only_nominal_problems_on_the_compiled_simulator():
+    rp = helicopter_pid().robust({"Je": (0.8, 1.2)})
+    with pytest.raises(ValueError, match="is already robust; make a robust problem from"):
+        rp.robust({"Kf": (0.9, 1.1)})
+    f = Problem.from_function(lambda k: float(k @ k), ParameterSpace([Factor("a", -1, 1)]))
+    with pytest.raises(ValueError, match="'function' has no plant parameters to vary"):
+        f.robust({"a": (0.9, 1.1)})
+    with pytest.raises(ValueError, match="problem must be a udviz Problem, got dict"):
+        robust({}, {"Je": (0.8, 1.2)})

@@ -1,0 +1,267 @@
+"""Robust problems: gains scored on a uniform design of plant variants.
+
+A plant's parameters are known only to some percent. :func:`robust` turns a problem on
+the compiled simulator into one whose every gain vector is simulated on ``samples``
+plant variants, laid by a uniform design (:func:`udviz.uniform_design`) over the box of
+the uncertain parameters, and on the nominal plant; the variants of all the gain vectors
+of a batch are one flat batch of the compiled simulator. The cost is an aggregate of the
+variants' costs: their mean, their worst, or a quantile.
+
+The controller is built from the nominal model whatever the variant: a model-based law
+(the quadrotor's backstepping cancels the mass, the arm and the inertias) keeps the
+nominal values while the plant has the variant's, as on a real rig.
+"""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from udviz._validation import check_bool, check_int, check_real
+from udviz.problems.base import CompiledEvaluator, Problem
+from udviz.sim import Trajectories, simulate_metrics, simulate_trajectories
+
+__all__ = ["AGGREGATES", "ROBUST_COLUMNS", "Uncertainty", "parse_aggregate", "robust"]
+
+#: The named aggregates; a number q in (0, 1) is the q-quantile over the variants.
+AGGREGATES = ("mean", "worst")
+#: Columns a robust evaluation adds after ``cost`` and ``diverged``, before the metrics.
+ROBUST_COLUMNS = ("cost_nominal", "cost_worst", "diverged_variants")
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """The uncertain parameters of a robust problem and its plant variants.
+
+    Attributes
+    ----------
+    ranges : dict name -> (low, high)
+        Each uncertain parameter's range as given (factors of the nominal value when
+        ``relative``, else absolute values).
+    relative : bool
+        Whether ``ranges`` are relative to the nominal values.
+    samples : int
+        Number of plant variants.
+    aggregate : str or float
+        ``"mean"``, ``"worst"`` or a quantile in (0, 1).
+    names : tuple of str
+        Every plant parameter, in the order of ``nominal`` and ``variants``' columns.
+    nominal : numpy.ndarray, shape (params,)
+        The nominal parameters (also the controller's model).
+    variants : numpy.ndarray, shape (samples, params)
+        Each variant's parameters.
+    cd2_squared : float
+        Squared centred L2 discrepancy of the variants' design.
+    """
+
+    ranges: dict[str, tuple[float, float]]
+    relative: bool
+    samples: int
+    aggregate: str | float
+    names: tuple[str, ...]
+    nominal: np.ndarray
+    variants: np.ndarray
+    cd2_squared: float
+
+    def absolute(self) -> dict[str, tuple[float, float]]:
+        """Each uncertain parameter's range in its own unit."""
+        out = {}
+        for name, (lo, hi) in self.ranges.items():
+            v = self.nominal[self.names.index(name)] if self.relative else 1.0
+            out[name] = (lo * v, hi * v)
+        return out
+
+    def variants_frame(self) -> pd.DataFrame:
+        """The variants' values of the uncertain parameters, one row per variant."""
+        cols = {n: self.variants[:, self.names.index(n)] for n in self.ranges}
+        return pd.DataFrame(cols, index=pd.RangeIndex(len(self.variants), name="variant"))
+
+    def describe(self) -> dict[str, Any]:
+        """What a report records: ranges, ``relative``, ``samples`` and ``aggregate``."""
+        return {"uncertain": {k: list(v) for k, v in self.ranges.items()},
+                "relative": self.relative, "samples": self.samples,
+                "aggregate": self.aggregate}
+
+
+def parse_aggregate(aggregate: object) -> str | float:
+    """``"mean"``, ``"worst"``, or a quantile q with 0 < q < 1 (as a float).
+
+    Strings that are numbers (``"0.9"``, from a command line) are read as quantiles.
+    """
+    if isinstance(aggregate, str):
+        if aggregate in AGGREGATES:
+            return aggregate
+        try:
+            aggregate = float(aggregate)
+        except ValueError:
+            raise ValueError(f"aggregate must be 'mean', 'worst' or a quantile in (0, 1), "
+                             f"got {aggregate!r}") from None
+    if isinstance(aggregate, bool) or not isinstance(aggregate, numbers.Real) or not (
+            0.0 < float(aggregate) < 1.0):
+        raise ValueError(f"aggregate must be 'mean', 'worst' or a quantile in (0, 1), got "
+                         f"{aggregate!r}")
+    return float(aggregate)
+
+
+def robust(problem: Problem, uncertain: Mapping[str, Sequence[float]], *,
+           samples: int = 16, aggregate: str | float = "worst",
+           relative: bool = True) -> Problem:
+    """A robust version of a problem: every gain vector scored on plant variants.
+
+    Parameters
+    ----------
+    problem : Problem
+        A problem on the compiled simulator (a built-in one), nominal (not robust).
+    uncertain : mapping name -> (low, high)
+        The uncertain plant parameters, by their own names (those of
+        ``problem.params``, e.g. ``"Je"``, ``"Kf"`` for the helicopter) and their ranges:
+        factors of the nominal value (``relative``, e.g. ``(0.8, 1.2)`` for +-20 %) or
+        absolute values. Every parameter must stay positive.
+    samples : int
+        Number of plant variants, >= 2: a uniform design of ``samples`` runs over the box
+        of the uncertain parameters (the other parameters keep their nominal values).
+    aggregate : {"mean", "worst"} or float
+        How the variants' costs become the cost: their mean, their largest, or their
+        q-quantile for a number ``0 < q < 1`` (linear interpolation,
+        :func:`numpy.quantile`). Each metric column is aggregated the same way, column by
+        column (so a worst cost need not be the weighted sum of the worst metrics).
+    relative : bool
+        Whether the ranges are factors of the nominal values (default) or absolute.
+
+    Returns
+    -------
+    Problem
+        A problem with the same name, gains, outputs and machine, whose ``evaluate``
+        returns ``cost`` (the aggregate), ``diverged`` (any variant, or the nominal
+        plant, diverged), ``cost_nominal`` (on the nominal plant), ``cost_worst`` (the
+        largest over the variants), ``diverged_variants`` (how many diverged) and the
+        aggregated metrics. A diverged gain vector has cost ``inf`` and NaN metrics.
+        ``uncertainty`` describes the variants; ``options`` record them, so reports do.
+
+    Raises
+    ------
+    ValueError
+        For a problem without plant parameters or already robust, an unknown parameter
+        name, a range that is not (low, high) with 0 < low < high, ``samples`` < 2, or an
+        unknown aggregate.
+
+    Examples
+    --------
+    >>> from udviz.problems import helicopter_pid
+    >>> p = helicopter_pid(horizon=2.0).robust({"Je": (0.8, 1.2)}, samples=4)
+    >>> p.uncertainty.variants_frame()["Je"].round(4).tolist()
+    [0.8789, 0.9823, 1.0857, 1.1891]
+    """
+    if not isinstance(problem, Problem):
+        raise ValueError(f"problem must be a udviz Problem, got {type(problem).__name__}")
+    if problem.uncertainty is not None:
+        raise ValueError(f"problem {problem.name!r} is already robust; make a robust "
+                         "problem from the nominal one")
+    base = problem._evaluate
+    if not isinstance(base, CompiledEvaluator) or problem.params is None:
+        raise ValueError(f"problem {problem.name!r} has no plant parameters to vary (only "
+                         "problems on the compiled simulator, such as the built-in ones, "
+                         "can be made robust)")
+    names = tuple(f.name for f in fields(problem.params))
+    relative = check_bool("relative", relative)
+    samples = check_int("samples", samples, minimum=2)
+    aggregate = parse_aggregate(aggregate)
+    ranges = _check_ranges(uncertain, names, relative)
+    nominal = np.array(base.params, dtype=float)
+
+    from udviz.design import uniform_design
+
+    design = uniform_design(samples, len(ranges), method="auto", seed=0)
+    variants = np.tile(nominal, (samples, 1))
+    for j, (name, (lo, hi)) in enumerate(ranges.items()):
+        scale = nominal[names.index(name)] if relative else 1.0
+        variants[:, names.index(name)] = scale * (lo + design.points[:, j] * (hi - lo))
+    unc = Uncertainty(ranges, relative, samples, aggregate, names, nominal, variants,
+                      float(design.cd2_squared))
+    ev = RobustEvaluator(base, variants, aggregate)
+    options = {**problem.options, **unc.describe()}
+    return replace(problem, _evaluate=ev, _simulate=base.simulate, options=options,
+                   metrics=(*ROBUST_COLUMNS, *(problem.metrics or ())), uncertainty=unc)
+
+
+def _check_ranges(uncertain: object, names: tuple[str, ...],
+                  relative: bool) -> dict[str, tuple[float, float]]:
+    if not isinstance(uncertain, Mapping) or not uncertain:
+        raise ValueError(f"uncertain must map one or more plant parameters ({', '.join(names)}) "
+                         f"to (low, high), got {uncertain!r}")
+    out: dict[str, tuple[float, float]] = {}
+    for name, rng in uncertain.items():
+        if name not in names:
+            raise ValueError(f"uncertain names an unknown plant parameter {name!r}; the "
+                             f"parameters are {', '.join(names)}")
+        try:
+            lo, hi = (check_real(f"uncertain[{name!r}]", v) for v in rng)
+        except (TypeError, ValueError):
+            raise ValueError(f"uncertain[{name!r}] must be a pair (low, high) of numbers, "
+                             f"got {rng!r}") from None
+        if not 0 < lo < hi:
+            what = "factors of the nominal value" if relative else "values"
+            raise ValueError(f"uncertain[{name!r}] must be (low, high) {what} with "
+                             f"0 < low < high, got ({lo:g}, {hi:g})")
+        out[name] = (lo, hi)
+    return out
+
+
+@dataclass(frozen=True)
+class RobustEvaluator:
+    """Evaluator of a robust problem: the nominal plant and every variant, one batch.
+
+    Plain data (it pickles, so executors can run it).
+    """
+
+    base: CompiledEvaluator
+    variants: np.ndarray
+    aggregate: str | float
+
+    def __call__(self, K: np.ndarray) -> pd.DataFrame:
+        b = self.base
+        m, v = len(K), len(self.variants)
+        # gain vector i on the nominal plant (row i (v + 1)), then on each variant
+        P = np.tile(np.vstack([b.params[None], self.variants]), (m, 1))
+        acc, div = simulate_metrics(b.kind, np.repeat(K, v + 1, axis=0), P, b.settings, b.x0,
+                                    b.bounds, dt=b.dt, horizon=b.horizon, model=b.params)
+        cost, cols = b.spec.arrays(acc, div)
+        div = div.reshape(m, v + 1)
+        cost = cost.reshape(m, v + 1)
+        any_div = div.any(axis=1)
+        out: dict[str, Any] = {
+            "cost": np.where(any_div, np.inf, self._reduce(cost[:, 1:])),
+            "diverged": any_div,
+            "cost_nominal": cost[:, 0],
+            "cost_worst": cost[:, 1:].max(axis=1),
+            "diverged_variants": div[:, 1:].sum(axis=1),
+        }
+        for name, col in cols.items():
+            out[name] = np.where(any_div, np.nan, self._reduce(col.reshape(m, v + 1)[:, 1:]))
+        return pd.DataFrame(out)
+
+    def _reduce(self, X: np.ndarray) -> np.ndarray:
+        with np.errstate(invalid="ignore"):  # inf - inf in a row that diverged: replaced
+            if self.aggregate == "mean":
+                return X.mean(axis=1)
+            if self.aggregate == "worst":
+                return X.max(axis=1)
+            return np.quantile(X, float(self.aggregate), axis=1)
+
+    def simulate(self, K: np.ndarray) -> Trajectories:
+        return self.base.simulate(K)
+
+    def simulate_variants(self, K: np.ndarray) -> Trajectories:
+        b = self.base
+        v = len(self.variants)
+        outs, ins = b.spec.outputs, b.inputs
+        return simulate_trajectories(
+            b.kind, np.repeat(K, v, axis=0), np.tile(self.variants, (len(K), 1)), b.settings,
+            b.x0, b.bounds, dt=b.dt, horizon=b.horizon, model=b.params,
+            output_names=tuple(o.name for o in outs), input_names=tuple(i.name for i in ins),
+            output_units=tuple(o.unit for o in outs), input_units=tuple(i.unit for i in ins))
