@@ -30,7 +30,7 @@ from udviz.problems.registry import (
     register_problem,
     unregister_problem,
 )
-from udviz.problems.robust import AGGREGATES, ROBUST_COLUMNS, Uncertainty, robust
+from udviz.problems.robust import AGGREGATES, ROBUST_COLUMNS, Uncertainty, holdout, robust
 
 register_problem("helicopter", helicopter_pid, label="3-DOF helicopter, PID",
                  description="The paper's Example 1: PID on elevation and pitch (6 gains).")
@@ -39,5 +39,5 @@ register_problem("quadrotor", quadrotor_backstepping, label="Quadrotor, backstep
 
 __all__ = ["AGGREGATES", "BEST_KNOWN", "HELICOPTER_GAINS", "INDICES", "PROBLEMS",
            "QUADROTOR_GAINS", "ROBUST_COLUMNS", "Problem", "ProblemSpec", "Signal",
-           "Uncertainty", "helicopter_pid", "problem_names", "problem_spec",
+           "Uncertainty", "helicopter_pid", "holdout", "problem_names", "problem_spec",
            "quadrotor_backstepping", "register_problem", "robust", "unregister_problem"]

@@ -26,7 +26,7 @@ from udviz._validation import check_bool, check_int, check_real
 from udviz.problems.base import CompiledEvaluator, Problem
 from udviz.sim import Trajectories, simulate_metrics, simulate_trajectories
 
-__all__ = ["AGGREGATES", "ROBUST_COLUMNS", "Uncertainty", "parse_aggregate", "robust"]
+__all__ = ["AGGREGATES", "ROBUST_COLUMNS", "Uncertainty", "holdout", "parse_aggregate", "robust"]
 
 #: The named aggregates; a number q in (0, 1) is the q-quantile over the variants.
 AGGREGATES = ("mean", "worst")
@@ -265,3 +265,61 @@ class RobustEvaluator:
             b.x0, b.bounds, dt=b.dt, horizon=b.horizon, model=b.params,
             output_names=tuple(o.name for o in outs), input_names=tuple(i.name for i in ins),
             output_units=tuple(o.unit for o in outs), input_units=tuple(i.unit for i in ins))
+
+
+def holdout(problem: Problem, K: np.ndarray, *, plants: int = 500, seed: int = 0,
+            labels: Sequence[str] | None = None) -> pd.DataFrame:
+    """Gain vectors on random plants drawn independently of a robust problem's variants.
+
+    The check a robust tuning must pass: ``plants`` plants drawn uniformly at random in
+    the box of the uncertain parameters (a generator seeded by ``seed``, not the uniform
+    design the search scored), every gain vector simulated on each.
+
+    Parameters
+    ----------
+    problem : Problem
+        A robust problem (:func:`robust`): its box, nominal plant and cost are used.
+    K : array_like, shape (runs, s)
+        The gain vectors to check.
+    plants : int
+        Number of random plants, >= 1.
+    seed : int
+        Seed of the draw.
+    labels : sequence of str, optional
+        A name per gain vector (default ``"0"``, ``"1"``, ...).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per gain vector (index: the labels): ``nominal`` (cost on the nominal
+        plant), ``median``, ``p95`` and ``worst`` of the costs over the random plants
+        (``inf`` where a plant diverged: a share of divergence shows in them) and
+        ``diverged`` (share of the plants on which the run diverged).
+    """
+    if not isinstance(problem, Problem) or problem.uncertainty is None:
+        raise ValueError("problem must be a robust problem (problem.robust(...))")
+    K = problem.check_gains(K)
+    plants = check_int("plants", plants, minimum=1)
+    seed = check_int("seed", seed, minimum=0, maximum=2**63 - 1)
+    labels = [str(i) for i in range(len(K))] if labels is None else [str(x) for x in labels]
+    if len(labels) != len(K):
+        raise ValueError(f"labels must give one name per gain vector ({len(K)}), got "
+                         f"{len(labels)}")
+    u = problem.uncertainty
+    rng = np.random.default_rng(seed)
+    drawn = np.tile(u.nominal, (plants, 1))
+    for name, (lo, hi) in u.absolute().items():
+        drawn[:, u.names.index(name)] = rng.uniform(lo, hi, plants)
+    b = problem._evaluate.base
+    acc, div = simulate_metrics(b.kind, np.repeat(K, plants + 1, axis=0),
+                                np.tile(np.vstack([b.params[None], drawn]), (len(K), 1)),
+                                b.settings, b.x0, b.bounds, dt=b.dt, horizon=b.horizon,
+                                model=b.params)
+    cost = b.spec.arrays(acc, div)[0].reshape(len(K), plants + 1)
+    on = cost[:, 1:]
+    with np.errstate(invalid="ignore"):
+        frame = pd.DataFrame({"nominal": cost[:, 0], "median": np.quantile(on, 0.5, axis=1),
+                              "p95": np.quantile(on, 0.95, axis=1), "worst": on.max(axis=1),
+                              "diverged": (~np.isfinite(on)).mean(axis=1)},
+                             index=pd.Index(labels, name="gains"))
+    return frame
