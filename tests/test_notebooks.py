@@ -14,10 +14,10 @@ from conftest import ROOT
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.py"))
 
 
-def test_the_four_notebooks_are_there():
+def test_the_five_notebooks_are_there():
     assert [p.stem for p in NOTEBOOKS] == ["01_uniform_designs", "02_helicopter_pid",
                                            "03_quadrotor_backstepping",
-                                           "04_your_own_problem"]
+                                           "04_your_own_problem", "05_robust_tuning"]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)

@@ -8,13 +8,25 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import pandas as pd
 import param
 
 from udviz.design.tables import stored_sizes
-from udviz.problems import INDICES, PROBLEMS, Problem, problem_names, problem_spec
+from udviz.problems import (
+    INDICES,
+    PROBLEMS,
+    ROBUST_COLUMNS,
+    Problem,
+    problem_names,
+    problem_spec,
+)
+from udviz.problems.robust import parse_aggregate
+from udviz.sim import Trajectories, simulate_metrics
+from udviz.viz.machines import machine_for_problem
 from udviz.search import (
     METHODS,
     SearchResult,
@@ -28,15 +40,140 @@ from udviz.search import (
 if TYPE_CHECKING:
     from udviz.viz import Replay
 
-__all__ = ["TuneState", "method_labels"]
+__all__ = ["Envelope", "TuneState", "envelope", "method_labels", "plant_parameters",
+           "variant_costs"]
 
 #: Largest n for which the dashboard builds a design that is not stored.
 MAX_DASHBOARD_RUNS = 1001
+#: Most plant variants of a robust search in the dashboard (the designs up to this are
+#: stored; more take seconds to build at every change of the form, and multiply each
+#: run's cost).
+MAX_DASHBOARD_SAMPLES = 100
+#: Default range of an uncertain plant parameter, factors of its nominal value.
+DEFAULT_FACTORS = (0.8, 1.2)
 
 
 def method_labels() -> dict[str, str]:
     """Registered search methods, name -> label, in registration order."""
     return {m: METHODS[m].label for m in method_names()}
+
+
+def plant_parameters(problem: str) -> list[str]:
+    """Names of a registered problem's plant parameters (empty when it has none).
+
+    The parameters of ``problem.params`` (a dataclass), in order: those a robust search
+    can vary.
+    """
+    params = problem_spec(problem).default.params
+    return [f.name for f in fields(params)] if params is not None else []
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """Lowest and highest value, sample by sample, of a few runs over every plant.
+
+    For each gain vector, the minimum and maximum over the plant variants of a robust
+    problem and the nominal plant (the nominal plant is no variant, so its response can
+    leave the variants' band; the envelope includes it). A variant that diverged counts
+    up to the sample where it diverged (its values are NaN after).
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (m,)
+        Sample times, s.
+    outputs_low, outputs_high : numpy.ndarray, shape (runs, m, outputs)
+    inputs_low, inputs_high : numpy.ndarray, shape (runs, m, inputs)
+    diverged_variants : numpy.ndarray of int, shape (runs,)
+        How many variants of each run diverged.
+    samples : int
+        Variants per run.
+    """
+
+    t: np.ndarray
+    outputs_low: np.ndarray
+    outputs_high: np.ndarray
+    inputs_low: np.ndarray
+    inputs_high: np.ndarray
+    diverged_variants: np.ndarray
+    samples: int
+
+
+def envelope(nominal: Trajectories, variants: Trajectories) -> Envelope:
+    """The :class:`Envelope` of runs on the nominal plant and on every variant.
+
+    Parameters
+    ----------
+    nominal : Trajectories
+        ``problem.simulate(K)``: one run per gain vector.
+    variants : Trajectories
+        ``problem.simulate_variants(K)``: run ``i * samples + j`` is gain vector ``i`` on
+        variant ``j``.
+
+    Returns
+    -------
+    Envelope
+    """
+    runs = nominal.runs
+    if runs == 0 or variants.runs % runs:
+        raise ValueError(f"variants must hold a whole number of runs per gain vector "
+                         f"({runs}), got {variants.runs}")
+    samples = variants.runs // runs
+
+    def bounds(nom: np.ndarray, var: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        var = var.reshape(runs, samples, *var.shape[1:])
+        # fmin / fmax skip NaN (a diverged run's samples) unless every value is NaN
+        low = np.fmin(np.fmin.reduce(var, axis=1), nom)
+        high = np.fmax(np.fmax.reduce(var, axis=1), nom)
+        return low, high
+
+    out_lo, out_hi = bounds(nominal.outputs, variants.outputs)
+    in_lo, in_hi = bounds(nominal.inputs, variants.inputs)
+    div = np.asarray(variants.diverged, dtype=bool).reshape(runs, samples).sum(axis=1)
+    return Envelope(nominal.t, out_lo, out_hi, in_lo, in_hi, div, samples)
+
+
+def variant_costs(problem: Problem, K: np.ndarray) -> np.ndarray:
+    """Cost of every gain vector on every plant variant of a robust problem.
+
+    Parameters
+    ----------
+    problem : Problem
+        A robust problem (``problem.robust(...)``).
+    K : numpy.ndarray, shape (runs, gains)
+
+    Returns
+    -------
+    numpy.ndarray, shape (runs, samples)
+        ``inf`` where the variant diverged. Row by row, the largest is the run's
+        ``cost_worst``.
+    """
+    if problem.uncertainty is None:
+        raise ValueError(f"problem {problem.name!r} has no plant variants")
+    K = problem.check_gains(K)
+    # The library has no per-variant costs: the robust evaluator's own batch, without
+    # its nominal plant and aggregate (RobustEvaluator.__call__).
+    ev = problem._evaluate
+    b, v = ev.base, len(ev.variants)
+    acc, div = simulate_metrics(b.kind, np.repeat(K, v, axis=0), np.tile(ev.variants, (len(K), 1)),
+                                b.settings, b.x0, b.bounds, dt=b.dt, horizon=b.horizon,
+                                model=b.params)
+    return b.spec.arrays(acc, div)[0].reshape(len(K), v)
+
+
+def _take(traj: Trajectories, runs: list[int]) -> Trajectories:
+    """Some runs of a :class:`Trajectories`, in the order given."""
+    return Trajectories(traj.t, traj.outputs[runs], traj.references[runs], traj.inputs[runs],
+                        traj.output_names, traj.input_names,
+                        np.asarray(traj.diverged)[runs], traj.output_units, traj.input_units)
+
+
+def _stack(a: Trajectories, b: Trajectories) -> Trajectories:
+    """The runs of ``a``, then those of ``b`` (same times, names and units)."""
+    return Trajectories(a.t, np.concatenate([a.outputs, b.outputs]),
+                        np.concatenate([a.references, b.references]),
+                        np.concatenate([a.inputs, b.inputs]), a.output_names, a.input_names,
+                        np.concatenate([a.diverged, b.diverged]), a.output_units,
+                        a.input_units)
 
 
 class TuneState(param.Parameterized):
@@ -55,6 +192,14 @@ class TuneState(param.Parameterized):
     constraints = param.String(default="", doc="comma-separated, e.g. overshoot_pit<=5")
     ranges = param.Dict(default={}, doc="gain -> [low, high]")
     seed = param.Integer(default=0)
+    uncertain = param.ListSelector(default=[], objects=[],
+                                   doc="uncertain plant parameters; any: a robust search")
+    uncertain_ranges = param.Dict(default={}, doc="plant parameter -> [low, high], factors "
+                                                  "of its nominal value")
+    samples = param.Integer(default=16, doc="plant variants of a robust search")
+    aggregate = param.String(default="worst", doc="mean, worst or a quantile like 0.9")
+    ghost_worst = param.Boolean(default=False, doc="the 3D replay ghosts each run's worst "
+                                                   "plant variant")
 
     status = param.String(default="ready", doc="ready, running, done, cancelled, failed")
     message = param.String(default="")
@@ -73,6 +218,8 @@ class TuneState(param.Parameterized):
         self.param.problem.objects = problem_names()
         self.param.method.objects = list(method_names())
         self.param.compare_methods.objects = list(method_names())
+        problem = params.get("problem", self.param.problem.default)
+        self.param.uncertain.objects = plant_parameters(problem)
         super().__init__(**params)
         self._run: SearchRun | None = None
         self._compare_run: SearchRun | None = None
@@ -80,6 +227,8 @@ class TuneState(param.Parameterized):
         self._seen_chunks = 0
         if not self.ranges:
             self._reset_ranges()
+        if not self.uncertain_ranges:
+            self._reset_uncertainty()
         self.validate()
 
     # ------------------------------------------------------------------ the form
@@ -98,6 +247,23 @@ class TuneState(param.Parameterized):
         self.horizon = spec.horizon
         if self.index not in spec.indices:
             self.index = "itae" if "itae" in spec.indices else spec.indices[0]
+        self._reset_uncertainty()
+
+    def _reset_uncertainty(self) -> None:
+        # The plant parameters of the current problem, none ticked, each at +-20 %.
+        names = plant_parameters(self.problem)
+        self.param.uncertain.objects = names
+        self.param.update(uncertain=[],
+                          uncertain_ranges={n: list(DEFAULT_FACTORS) for n in names})
+
+    def plant_parameters(self) -> list[str]:
+        """The current problem's plant parameters (those that can be uncertain)."""
+        return list(self.param.uncertain.objects)
+
+    @property
+    def robust(self) -> bool:
+        """Whether the form describes a robust search (some plant parameter is ticked)."""
+        return bool(self.uncertain)
 
     def step_outputs(self) -> list[str]:
         """Outputs of the current problem that follow steps (they have an overshoot)."""
@@ -112,7 +278,8 @@ class TuneState(param.Parameterized):
         return self.n if method_spec(self.method).size == "n" else self.budget
 
     @param.depends("problem", "method", "n", "budget", "n_per_stage", "index", "horizon",
-                   "constraints", "ranges", watch=True)
+                   "constraints", "ranges", "uncertain", "uncertain_ranges", "samples",
+                   "aggregate", watch=True)
     def validate(self) -> list[str]:
         """Check the form; the messages (empty when fine) are kept in :attr:`errors`."""
         errors = []
@@ -161,9 +328,37 @@ class TuneState(param.Parameterized):
             if low is None or high is None or (isinstance(low, float) and math.isnan(low)) \
                     or (isinstance(high, float) and math.isnan(high)):
                 raise ValueError(f"range of {name} is incomplete: give both min and max")
-        return problem_spec(self.problem).make(
+        problem = problem_spec(self.problem).make(
             ranges={k: tuple(v) for k, v in self.ranges.items()}, index=self.index,
             horizon=self.horizon)
+        if not self.uncertain:
+            return problem
+        return problem.robust(self.uncertainty_ranges(), samples=self._checked_samples(),
+                              aggregate=parse_aggregate(self.aggregate.strip()))
+
+    def uncertainty_ranges(self) -> dict[str, tuple[float, float]]:
+        """The ticked plant parameters' ranges, factors of their nominal values.
+
+        Raises
+        ------
+        ValueError
+            For a range left incomplete (the library checks the rest: 0 < low < high).
+        """
+        out = {}
+        for name in self.uncertain:
+            low, high = self.uncertain_ranges.get(name, [None, None])
+            if any(v is None or (isinstance(v, float) and math.isnan(v)) for v in (low, high)):
+                raise ValueError(f"uncertainty range of {name} is incomplete: give both "
+                                 "low and high factors")
+            out[name] = (low, high)
+        return out
+
+    def _checked_samples(self) -> int:
+        if self.samples is not None and self.samples > MAX_DASHBOARD_SAMPLES:
+            raise ValueError(f"samples = {self.samples} plant variants is more than the "
+                             f"dashboard builds ({MAX_DASHBOARD_SAMPLES}); use the library "
+                             "for more")
+        return self.samples
 
     # ------------------------------------------------------------------ running
 
@@ -189,6 +384,10 @@ class TuneState(param.Parameterized):
         self.progress = (0, size, math.inf)
         self.status = "running"
         self.message = f"{method_spec(self.method).label} on the {self.problem}, {size} runs"
+        if problem.uncertainty is not None:
+            u = problem.uncertainty
+            self.message += (f", each on {u.samples} plant variants ({', '.join(u.ranges)} "
+                             f"uncertain, cost: {u.aggregate})")
         self._started = time.monotonic()
         self._problem = problem
         self._run = start(problem, self.method, size, seed=self.seed,
@@ -313,7 +512,11 @@ class TuneState(param.Parameterized):
         return pd.DataFrame(rows, columns=["method", "best cost", "runs", "seconds"])
 
     def replay(self, rows: list[int]) -> Replay:
-        """A 3D :class:`~udviz.viz.Replay` of the given 0-based rows of :attr:`runs`."""
+        """A 3D :class:`~udviz.viz.Replay` of the given 0-based rows of :attr:`runs`.
+
+        With :attr:`ghost_worst` and a robust search, each row's run on its worst plant
+        variant (highest cost) follows its nominal runs, and the first row's is ghosted.
+        """
         from udviz.viz import Replay
 
         if self.runs is None or not rows:
@@ -321,7 +524,42 @@ class TuneState(param.Parameterized):
         best = self.result.runs["rank"].idxmin() if self.result is not None else None
         labels = [f"run {int(self.runs.iloc[r]['run'])}" + (" (best)" if r == best else "")
                   for r in rows]
-        return Replay.from_problem(self._problem, self._gains(rows), labels)
+        if not (self.ghost_worst and self._problem.uncertainty is not None):
+            return Replay.from_problem(self._problem, self._gains(rows), labels)
+        traj, worst = self.worst_variants(rows)
+        u = self._problem.uncertainty
+        frame = u.variants_frame()
+        labels += [f"run {int(self.runs.iloc[r]['run'])}, worst plant (variant {j}: "
+                   + ", ".join(f"{n} = {frame.loc[j, n]:.4g}" for n in u.ranges) + ")"
+                   for r, j in zip(rows, worst, strict=True)]
+        replay = Replay(traj, labels, machine=machine_for_problem(self._problem))
+        replay.ghost = len(rows)  # the first row's worst variant
+        return replay
+
+    def worst_variants(self, rows: list[int]) -> tuple[Trajectories, list[int]]:
+        """Nominal runs of the given rows, then their runs on their worst plant variant.
+
+        Parameters
+        ----------
+        rows : list of int
+            0-based rows of :attr:`runs`, of a robust search.
+
+        Returns
+        -------
+        traj : Trajectories
+            ``2 len(rows)`` runs: the rows on the nominal plant, then each on its worst
+            variant.
+        worst : list of int
+            Each row's worst variant (a row of ``uncertainty.variants``).
+        """
+        problem = self._problem
+        if problem.uncertainty is None:
+            raise ValueError("the search was not robust: it has no plant variants")
+        K = self._gains(rows)
+        worst = [int(j) for j in np.argmax(variant_costs(problem, K), axis=1)]
+        v = problem.uncertainty.samples
+        picked = _take(problem.simulate_variants(K), [i * v + j for i, j in enumerate(worst)])
+        return _stack(problem.simulate(K), picked), worst
 
     def table_columns(self, runs: pd.DataFrame) -> list[str]:
         """The columns the run table shows: run, rank, cost, gains and the key metrics.
@@ -331,8 +569,8 @@ class TuneState(param.Parameterized):
         """
         gains = list(self.ranges)
         keep_prefix = (f"{self.index}_", "overshoot_", "max_error_")
-        head = [c for c in ("stage", "run", "rank", "cost", "diverged", "feasible")
-                if c in runs]
+        head = [c for c in ("stage", "run", "rank", "cost", "diverged", "feasible",
+                            *ROBUST_COLUMNS) if c in runs]
         metrics = [c for c in runs.columns if c.startswith(keep_prefix) and c not in head]
         return head + [g for g in gains if g in runs] + metrics
 
@@ -341,6 +579,16 @@ class TuneState(param.Parameterized):
         if self.runs is None or not rows:
             return None
         return self._problem.simulate(self._gains(rows))
+
+    def simulate_envelope(self, rows: list[int]) -> Envelope | None:
+        """The :class:`Envelope` of the given rows over every plant of a robust search.
+
+        None when there are no rows or the search was not robust.
+        """
+        if self.runs is None or not rows or self._problem.uncertainty is None:
+            return None
+        K = self._gains(rows)
+        return envelope(self._problem.simulate(K), self._problem.simulate_variants(K))
 
     def _gains(self, rows: list[int]) -> Any:
         # The gains of the problem that made the runs (the form may have moved on).
