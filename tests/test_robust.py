@@ -193,3 +193,21 @@ def test_only_nominal_problems_on_the_compiled_simulator():
         f.robust({"a": (0.9, 1.1)})
     with pytest.raises(ValueError, match="problem must be a udviz Problem, got dict"):
         robust({}, {"Je": (0.8, 1.2)})
+
+
+@pytest.mark.parametrize("method", ["ud", "sequd", "cmaes", "nelder-mead", "tpe", "ga",
+                                    "random", "lhs", "sobol", "de"])
+def test_every_search_method_takes_a_robust_problem(method):
+    from udviz.search import method_spec
+
+    if method == "tpe":
+        pytest.importorskip("optuna")
+    rp = helicopter_pid(horizon=4.0).robust({"Je": (0.8, 1.2)}, samples=3)
+    size = 31 if method_spec(method).size == "n" else 30
+    options = {"population": 10} if method == "ga" else {}
+    result = search(rp, method, size, seed=2, constraints=["overshoot_pit<=50"], **options)
+    assert len(result.runs) == size
+    best = result.best
+    again = rp.evaluate(np.array([[best[g] for g in rp.space.names]]))
+    assert again["cost"][0] == pytest.approx(best["cost"], rel=1e-12)
+    assert result.info["uncertain"] == {"Je": [0.8, 1.2]}
