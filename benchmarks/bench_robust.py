@@ -132,8 +132,8 @@ def speed(quick: bool) -> None:
         _before(p, K[:2])
         for n in sizes[name]:
             repeat = 1 if n >= 10_000 else 3
-            tb, (acc_b, div_b) = _timed(lambda n=n: _before(p, K[:n]), repeat)
-            tn, out = _timed(lambda n=n: p.evaluate(K[:n]), repeat)
+            tb, (_, div_b) = _timed(lambda n=n, p=p, K=K: _before(p, K[:n]), repeat)
+            tn, out = _timed(lambda n=n, p=p, K=K: p.evaluate(K[:n]), repeat)
             same = np.array_equal(div_b, out["diverged"].to_numpy())
             print(f"| {name} | {n:,} | {1e6 * tb / n:.0f} | {1e6 * tn / n:.0f} | "
                   f"{tb / tn:.2f}x | {tn:.2f} |" + ("" if same else " (diverged differ!)"))
