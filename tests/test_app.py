@@ -44,6 +44,9 @@ def test_dashboard_page_is_served_with_the_helicopter_loaded():
                             if isinstance(t := getattr(m, "text", None), str))
             values = {getattr(m, "title", None): getattr(m, "value", None) for m in models}
         assert "Gain ranges" in text and "ready" in text
+        assert "Uncertainty" in text and "Tick plant parameters" in text
+        assert values.get("Plant variants (samples)") == 16
+        assert values.get("Aggregate over the variants") == "worst"
         assert values.get("Problem") == "helicopter"
         assert values.get("n (UD runs)") == 301
         assert values.get("k_ele_i min") == 0 and values.get("max V/(rad s)") in (30, 6)

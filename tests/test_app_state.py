@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 import holoviews as hv
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -260,3 +261,184 @@ def test_a_new_search_retires_the_3d_replay_of_the_last_one(monkeypatch):
     _ran(app)
     assert app._replay is None and app._export3d.disabled  # the old replay is gone
     assert shown and shown[-1] is app.state.result  # and the open 3D tab shows the new one
+
+
+# ---------------------------------------------------------------------- robust searches
+
+UNCERTAIN = {"Je": [0.8, 1.2], "Kf": [0.85, 1.15]}
+
+
+def _robust_state(**kw):
+    s = TuneState(method="ud", n=31, uncertain=list(UNCERTAIN), samples=8, aggregate="0.9",
+                  **kw)
+    s.uncertain_ranges = {**s.uncertain_ranges, **UNCERTAIN}
+    return s
+
+
+@pytest.fixture(scope="module")
+def robust_run():
+    s = _robust_state()
+    assert s.errors == [] and s.run()
+    s.wait(120)
+    assert s.status == "done"
+    return s
+
+
+def _library_problem():
+    from udviz.problems import problem_spec
+
+    return problem_spec("helicopter").make().robust(
+        {k: tuple(v) for k, v in UNCERTAIN.items()}, samples=8, aggregate=0.9)
+
+
+def test_the_form_offers_the_problems_plant_parameters_none_ticked():
+    s = TuneState()
+    assert s.plant_parameters() == ["Kf", "La", "Je", "Jp", "g", "m", "Lh"]
+    assert s.uncertain == [] and s.samples == 16 and s.aggregate == "worst"
+    assert s.uncertain_ranges["Je"] == [0.8, 1.2]
+    assert s.make_problem().uncertainty is None  # nothing ticked: the nominal problem
+    s.uncertain = ["m"]
+    s.problem = "quadrotor"  # another plant: its parameters, none ticked
+    assert s.plant_parameters() == ["m", "l", "Ix", "Iy", "Iz", "g"] and s.uncertain == []
+    assert list(s.uncertain_ranges) == ["m", "l", "Ix", "Iy", "Iz", "g"]
+
+
+def test_a_robust_search_records_the_uncertainty_and_has_the_robust_columns(robust_run):
+    from udviz.problems import ROBUST_COLUMNS
+    from udviz.search import ud_search
+
+    s = robust_run
+    assert "each on 8 plant variants (Je, Kf uncertain, cost: 0.9)" in s.message
+    info = s.result.info
+    assert info["uncertain"] == UNCERTAIN and info["samples"] == 8
+    assert info["aggregate"] == 0.9 and info["relative"] is True
+    assert set(ROBUST_COLUMNS) <= set(s.runs.columns)
+    assert set(ROBUST_COLUMNS) <= set(s.table_columns(s.runs))
+    direct = ud_search(_library_problem(), 31)  # the library's robust search, the same rows
+    pd.testing.assert_frame_equal(s.result.runs, direct.runs)
+    ok = s.runs[~s.runs["diverged"]]
+    assert len(ok) and (ok["cost"] <= ok["cost_worst"]).all()  # a 0.9-quantile <= the worst
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"uncertain_ranges": {"Je": [1.2, 0.8]}},
+     "uncertain['Je'] must be (low, high) factors of the nominal value with 0 < low < high, "
+     "got (1.2, 0.8)"),
+    ({"uncertain_ranges": {"Je": [1.0, 1.0]}},
+     "uncertain['Je'] must be (low, high) factors of the nominal value with 0 < low < high, "
+     "got (1, 1)"),
+    ({"uncertain_ranges": {"Kf": [None, 1.2]}},
+     "uncertainty range of Kf is incomplete: give both low and high factors"),
+    ({"samples": 1}, "samples must be >= 2, got 1"),
+    ({"samples": 500}, "samples = 500 plant variants is more than the dashboard builds (100); "
+                       "use the library for more"),
+    ({"aggregate": "median"},
+     "aggregate must be 'mean', 'worst' or a quantile in (0, 1), got 'median'"),
+    ({"aggregate": "1.5"}, "aggregate must be 'mean', 'worst' or a quantile in (0, 1), got 1.5"),
+])
+def test_bad_uncertainty_input_gives_its_message_and_starts_nothing(change, message):
+    s = _robust_state()
+    assert s.errors == []
+    if "uncertain_ranges" in change:
+        s.uncertain_ranges = {**s.uncertain_ranges, **change["uncertain_ranges"]}
+    else:
+        s.param.update(**change)
+    assert s.errors == [message]
+    assert s.run() is False
+    assert s.message == "fix the form first: " + message
+    assert s.status == "ready" and s.result is None and s.runs is None and s._run is None
+    s.uncertain = []  # a nominal search does not read the uncertainty: fine again
+    assert s.errors == []
+
+
+def test_the_envelope_bounds_the_nominal_response_at_every_sample(robust_run):
+    s = robust_run
+    rows = [int(r) for r in np.flatnonzero(~s.runs["diverged"].to_numpy())[:2]]
+    env = s.simulate_envelope(rows)
+    problem = _library_problem()
+    K = s.runs.iloc[rows][list(problem.space.names)].to_numpy()
+    nominal, variants = problem.simulate(K), problem.simulate_variants(K)
+    v = problem.uncertainty.samples
+    assert variants.runs == v * len(rows) and env.samples == v
+    for i in range(len(rows)):
+        for kind in ("outputs", "inputs"):
+            nom = getattr(nominal, kind)[i]
+            var = getattr(variants, kind)[i * v:(i + 1) * v]
+            assert np.isfinite(var).all() and np.isfinite(nom).all()  # nothing diverged
+            low = np.minimum(var.min(axis=0), nom)
+            high = np.maximum(var.max(axis=0), nom)
+            np.testing.assert_array_equal(getattr(env, f"{kind}_low")[i], low)
+            np.testing.assert_array_equal(getattr(env, f"{kind}_high")[i], high)
+            assert (low <= nom).all() and (nom <= high).all()
+        # the variants do differ: a band, not a line
+        assert (env.outputs_high[i] - env.outputs_low[i]).max() > 1e-3
+    np.testing.assert_array_equal(env.diverged_variants, [0, 0])
+    # the response view draws a band and a nominal curve per run, on every panel
+    app = TuneApp(state=s)
+    app._show_responses(rows)
+    layout = app._responses.object
+    panels = len(nominal.output_names) + len(nominal.input_names)
+    assert len(layout) == panels
+    assert len(layout.traverse(lambda e: e, [hv.Area])) == panels * len(rows)
+    curves = {c.label for c in layout.traverse(lambda e: e, [hv.Curve])}
+    assert {f"run {int(s.runs.iloc[r]['run'])} nominal" for r in rows} <= curves
+
+
+def test_the_3d_ghost_is_each_runs_worst_plant_variant(robust_run, monkeypatch):
+    from udviz.viz import Replay
+
+    s = robust_run
+    rows = [int(s.result.runs["rank"].idxmin()), 3]
+    problem = _library_problem()
+    K = s.runs.iloc[rows][list(problem.space.names)].to_numpy()
+    traj, worst = s.worst_variants(rows)
+    # the worst variant is the one whose cost is the run's cost_worst: each variant as its
+    # own nominal problem
+    from udviz.plants import HelicopterParams
+    from udviz.problems import helicopter_pid
+
+    u = problem.uncertainty
+    costs = np.stack([helicopter_pid(params=HelicopterParams(
+        **dict(zip(u.names, row, strict=True)))).evaluate(K)["cost"].to_numpy()
+        for row in u.variants], axis=1)
+    np.testing.assert_allclose(costs.max(axis=1), s.runs.iloc[rows]["cost_worst"])
+    assert worst == costs.argmax(axis=1).tolist()
+    variants = problem.simulate_variants(K)
+    v = problem.uncertainty.samples
+    np.testing.assert_array_equal(traj.outputs[:2], problem.simulate(K).outputs)
+    np.testing.assert_array_equal(traj.outputs[2:], variants.outputs[[worst[0], v + worst[1]]])
+    s.ghost_worst = False
+    assert s.replay(rows).ghost is None
+    s.ghost_worst = True
+    replay = s.replay(rows)
+    assert replay.ghost == 2 and len(replay.labels) == 4
+    assert replay.labels[2].startswith(f"run {int(s.runs.iloc[rows[0]]['run'])}, worst plant "
+                                       f"(variant {worst[0]}: Je = ")
+    with pytest.raises(ValueError, match="ghost must be >= 1"):
+        Replay(traj, ghost=0)
+    # ticking the toggle while a replay is on shows it again
+    app = TuneApp(state=s)
+    shown = []
+    monkeypatch.setattr(TuneApp, "show_3d", lambda self: shown.append(self.state.ghost_worst))
+    app._replay = object()
+    s.ghost_worst = False
+    assert shown == [False]
+    s.ghost_worst = True
+    assert shown == [False, True]
+    s.ghost_worst = False
+
+
+def test_uncertainty_widgets_follow_the_ticks_and_the_problem():
+    app = TuneApp()
+    assert app._uncertain_ranges.objects == []
+    app._uncertain.value = ["Je", "Kf"]
+    assert app.state.uncertain == ["Je", "Kf"] and len(app._uncertain_ranges.objects) == 2
+    lo, hi = app._uncertain_ranges.objects[0]
+    assert (lo.name, hi.name, lo.value, hi.value) == ("Je low", "Je high", 0.8, 1.2)
+    hi.value = 1.5
+    assert app.state.uncertain_ranges["Je"] == [0.8, 1.5]
+    lo.value = 1.6  # inverted: shown as the form's error, Run refused
+    assert app._run.disabled and "0 &lt; low &lt; high" in app._errors.object
+    app.state.problem = "quadrotor"
+    assert list(app._uncertain.options) == ["m", "l", "Ix", "Iy", "Iz", "g"]
+    assert app._uncertain_ranges.objects == [] and not app._run.disabled

@@ -259,3 +259,34 @@ def test_exported_3d_replay_plays_from_a_file_with_no_network(page, tmp_path):
     outside = [u for u in requests if not u.startswith(("file:", "blob:", "data:"))]
     assert outside == [], outside
     pg.close()
+
+
+def test_a_robust_search_shows_bands_and_ghosts_the_worst_variant(page):
+    use_ud(page)
+    set_number(page, "n (UD runs)", 31)
+    page.get_by_label("Je", exact=True).check()
+    page.get_by_label("Je high", exact=True).wait_for(timeout=10_000)
+    set_number(page, "Plant variants (samples)", 1)  # bad input: a message, Run refused
+    page.locator(".udviz-errors", has_text="samples must be >= 2, got 1").wait_for(
+        timeout=10_000)
+    assert page.get_by_role("button", name="Run").is_disabled()
+    set_number(page, "Plant variants (samples)", 8)
+    run = page.get_by_role("button", name="Run")
+    deadline = time.monotonic() + 10
+    while run.is_disabled():
+        assert time.monotonic() < deadline, "Run stayed disabled"
+        time.sleep(0.1)
+    run.click()
+    text = wait_status(page, "done")
+    assert "each on 8 plant variants (Je uncertain, cost: worst)" in text
+    page.locator(".bk-tab", has_text="Responses").click()
+    page.locator("canvas").first.wait_for(timeout=30_000)
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(SHOTS / "robust-responses.png"))
+    page.locator(".bk-tab", has_text="3D").click()
+    page.locator(".udviz-3d-note", has_text="3D viewer on port").wait_for(timeout=30_000)
+    page.locator(".udviz-ghost-worst input").check()
+    page.locator(".udviz-3d-note", has_text="worst plant (variant").wait_for(timeout=30_000)
+    viewer = page.frame_locator("iframe[title='udviz 3D viewer']")
+    viewer.locator("canvas").first.wait_for(timeout=30_000)
+    page.screenshot(path=str(SHOTS / "robust-3d.png"))

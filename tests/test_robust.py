@@ -64,6 +64,7 @@ def test_equals_separate_evaluations_of_each_variant(aggregate):
     np.testing.assert_array_equal(ours["diverged_variants"].to_numpy(), div.sum(axis=1))
     np.testing.assert_allclose(ours["cost_nominal"], nominal["cost"], rtol=1e-12)
     np.testing.assert_allclose(ours["cost_worst"], costs.max(axis=1), rtol=1e-12)
+    np.testing.assert_array_equal(ours["worst_variant"].to_numpy()[ok], costs.argmax(axis=1)[ok])
     for col in problem.metrics:
         X = np.stack([f[col].to_numpy() for f in frames], axis=1)
         np.testing.assert_allclose(ours[col].to_numpy()[ok], reduce(X)[ok], rtol=1e-12,

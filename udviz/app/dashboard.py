@@ -50,6 +50,17 @@ class TuneApp(pn.viewable.Viewer):
         self._constraints = pn.widgets.TextInput.from_param(
             s.param.constraints, label="Constraints", placeholder="overshoot_pit<=5")
         self._ranges = pn.Column(sizing_mode="stretch_width")
+        # Uncertainty: ticked plant parameters make the search robust (problem.robust).
+        self._uncertain = pn.widgets.CheckBoxGroup.from_param(
+            s.param.uncertain, name="Uncertain plant parameters", inline=True)
+        self._uncertain_ranges = pn.Column(sizing_mode="stretch_width")
+        self._samples = pn.widgets.IntInput.from_param(s.param.samples,
+                                                       label="Plant variants (samples)")
+        self._aggregate = pn.widgets.TextInput.from_param(
+            s.param.aggregate, label="Aggregate over the variants",
+            placeholder="mean, worst or a quantile like 0.9")
+        self._uncertainty_note = pn.pane.Markdown("", css_classes=["udviz-uncertainty-note"],
+                                                  sizing_mode="stretch_width")
         self._run = pn.widgets.Button(label="Run", color="primary")
         self._cancel = pn.widgets.Button(label="Cancel", color="warning", disabled=True)
         self._run.on_click(lambda _: self.run())
@@ -93,6 +104,10 @@ class TuneApp(pn.viewable.Viewer):
         self._show3d = pn.widgets.Button(label="Show the best and ticked runs in 3D",
                                          color="primary", disabled=True)
         self._show3d.on_click(lambda _: self.show_3d())
+        self._ghost_worst = pn.widgets.Checkbox.from_param(
+            s.param.ghost_worst, name="ghost: worst plant variant (robust searches)",
+            css_classes=["udviz-ghost-worst"])
+        s.param.watch(self._on_ghost_worst, "ghost_worst")
         self._export3d = pn.widgets.FileDownload(callback=self._export_3d,
                                                  filename="udviz-replay.html",
                                                  label="Export 3D (standalone HTML)",
@@ -111,8 +126,10 @@ class TuneApp(pn.viewable.Viewer):
         self._periodic = None
         self._shown, self._shown_at = None, 0.0
         self._build_ranges()
+        self._build_uncertainty()
         self._build_figures()
         s.param.watch(lambda e: (self._build_ranges(), self._build_figures()), "problem")
+        s.param.watch(self._build_uncertainty, ["uncertain", "problem"])
         s.param.watch(self._show_errors, "errors")
         s.param.watch(self._refresh, ["runs", "status", "progress", "message", "elapsed"])
         self._show_errors()
@@ -133,6 +150,34 @@ class TuneApp(pn.viewable.Viewer):
                 w.param.watch(lambda e, n=name, a=lo, b=hi: self._set_range(n, a, b), "value")
             rows.append(pn.Row(lo, hi))
         self._ranges.objects = rows
+
+    def _build_uncertainty(self, *_) -> None:
+        """Low and high factors of each ticked plant parameter."""
+        s = self.state
+        rows = []
+        for name in s.uncertain:
+            low, high = s.uncertain_ranges.get(name, [None, None])
+            lo = pn.widgets.FloatInput(label=f"{name} low", value=low, step=0.05, width=110)
+            hi = pn.widgets.FloatInput(label=f"{name} high", value=high, step=0.05,
+                                       width=110)
+            for w in (lo, hi):
+                w.param.watch(lambda e, n=name, a=lo, b=hi: self._set_factors(n, a, b),
+                              "value")
+            rows.append(pn.Row(lo, hi))
+        self._uncertain_ranges.objects = rows
+        if not s.plant_parameters():
+            note = "This problem has no plant parameters to make uncertain."
+        elif s.uncertain:
+            note = ("Robust search: each gain vector is scored on the plant variants "
+                    "(factors of the nominal values).")
+        else:
+            note = "Tick plant parameters to score each gain vector on plant variants."
+        self._uncertainty_note.object = note
+
+    def _set_factors(self, name: str, lo, hi) -> None:
+        ranges = dict(self.state.uncertain_ranges)
+        ranges[name] = [lo.value, hi.value]
+        self.state.uncertain_ranges = ranges
 
     @property
     def _streams(self) -> list[hv.streams.Selection1D]:
@@ -301,7 +346,8 @@ class TuneApp(pn.viewable.Viewer):
     def _show_responses(self, rows: list[int]) -> None:
         traj = self.state.simulate_runs(rows)
         labels = [int(self.state.runs.iloc[r]["run"]) for r in rows]
-        self._responses.object = views.responses(traj, labels)
+        self._responses.object = views.responses(traj, labels,
+                                                 self.state.simulate_envelope(rows))
 
     # ------------------------------------------------------------------ 3D
 
@@ -329,6 +375,8 @@ class TuneApp(pn.viewable.Viewer):
             return False
         from udviz.viz import viewer_url
 
+        if self._replay is not None and self._replay is not replay:
+            self._replay.close()  # already off the server (show() replaced it); stop it
         self._replay, self._replay_of = replay, self.state.result
         url = viewer_url()
         self._viewer.object = (f'<iframe src="{url}" title="udviz 3D viewer" '
@@ -336,9 +384,17 @@ class TuneApp(pn.viewable.Viewer):
         self._viewer_note.object = (
             f"**3D viewer on port {port}** ([{url}]({url})): {', '.join(replay.labels)}. "
             "Play, scrub, set the speed, pick the run or ghost a second one in the viewer's "
-            "panel. One viewer per server: it shows the last replay any session sent.")
+            "panel. One viewer per server: it shows the last replay any session sent."
+            + (f" Ghost: {replay.labels[replay.ghost]}." if replay.ghost is not None else "")
+            + (" (The search was not robust: there is no plant variant to ghost.)"
+               if self.state.ghost_worst and replay.ghost is None else ""))
         self._export3d.disabled = False
         return True
+
+    def _on_ghost_worst(self, *_) -> None:
+        # The toggle changes what a replay holds: a replay on show is made again.
+        if self._replay is not None:
+            self.show_3d()
 
     def _on_tab(self, event) -> None:
         self._tab = _TAB_NAMES[event.new]
@@ -375,6 +431,8 @@ class TuneApp(pn.viewable.Viewer):
             "## udviz: tune",
             self._problem, self._method, self._n, self._budget, self._stage, self._index,
             self._horizon, self._constraints, "### Gain ranges", self._ranges,
+            "### Uncertainty", self._uncertain, self._uncertain_ranges, self._samples,
+            self._aggregate, self._uncertainty_note,
             pn.Row(self._run, self._cancel), self._bar, self._status, self._errors,
             width=300)
         results = pn.Column(self._costs, self._caption, self._table,
@@ -386,7 +444,8 @@ class TuneApp(pn.viewable.Viewer):
             pn.Column("Every method on the same problem and budget (UD with n = budget):",
                       self._compare_pick, self._compare, self._compare_table,
                       self._compare_plot),
-            pn.Column(pn.Row(self._show3d, self._export3d), self._viewer_note, self._viewer,
+            pn.Column(pn.Row(self._show3d, self._export3d), self._ghost_worst,
+                      self._viewer_note, self._viewer,
                       sizing_mode="stretch_width"),
             pn.Column(self._download),
         ]

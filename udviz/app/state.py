@@ -25,8 +25,6 @@ from udviz.problems import (
     problem_spec,
 )
 from udviz.problems.robust import parse_aggregate
-from udviz.sim import Trajectories, simulate_metrics
-from udviz.viz.machines import machine_for_problem
 from udviz.search import (
     METHODS,
     SearchResult,
@@ -36,12 +34,12 @@ from udviz.search import (
     parse_constraint,
     start,
 )
+from udviz.sim import Trajectories
 
 if TYPE_CHECKING:
     from udviz.viz import Replay
 
-__all__ = ["Envelope", "TuneState", "envelope", "method_labels", "plant_parameters",
-           "variant_costs"]
+__all__ = ["Envelope", "TuneState", "envelope", "method_labels", "plant_parameters"]
 
 #: Largest n for which the dashboard builds a design that is not stored.
 MAX_DASHBOARD_RUNS = 1001
@@ -132,34 +130,6 @@ def envelope(nominal: Trajectories, variants: Trajectories) -> Envelope:
     return Envelope(nominal.t, out_lo, out_hi, in_lo, in_hi, div, samples)
 
 
-def variant_costs(problem: Problem, K: np.ndarray) -> np.ndarray:
-    """Cost of every gain vector on every plant variant of a robust problem.
-
-    Parameters
-    ----------
-    problem : Problem
-        A robust problem (``problem.robust(...)``).
-    K : numpy.ndarray, shape (runs, gains)
-
-    Returns
-    -------
-    numpy.ndarray, shape (runs, samples)
-        ``inf`` where the variant diverged. Row by row, the largest is the run's
-        ``cost_worst``.
-    """
-    if problem.uncertainty is None:
-        raise ValueError(f"problem {problem.name!r} has no plant variants")
-    K = problem.check_gains(K)
-    # The library has no per-variant costs: the robust evaluator's own batch, without
-    # its nominal plant and aggregate (RobustEvaluator.__call__).
-    ev = problem._evaluate
-    b, v = ev.base, len(ev.variants)
-    acc, div = simulate_metrics(b.kind, np.repeat(K, v, axis=0), np.tile(ev.variants, (len(K), 1)),
-                                b.settings, b.x0, b.bounds, dt=b.dt, horizon=b.horizon,
-                                model=b.params)
-    return b.spec.arrays(acc, div)[0].reshape(len(K), v)
-
-
 def _take(traj: Trajectories, runs: list[int]) -> Trajectories:
     """Some runs of a :class:`Trajectories`, in the order given."""
     return Trajectories(traj.t, traj.outputs[runs], traj.references[runs], traj.inputs[runs],
@@ -225,10 +195,11 @@ class TuneState(param.Parameterized):
         self._compare_run: SearchRun | None = None
         self._compare_queue: list[str] = []
         self._seen_chunks = 0
+        self._robust_note = ""  # what the status says of a robust search's variants
         if not self.ranges:
             self._reset_ranges()
         if not self.uncertain_ranges:
-            self._reset_uncertainty()
+            self.uncertain_ranges = {n: list(DEFAULT_FACTORS) for n in self.plant_parameters()}
         self.validate()
 
     # ------------------------------------------------------------------ the form
@@ -247,8 +218,8 @@ class TuneState(param.Parameterized):
         self.horizon = spec.horizon
         if self.index not in spec.indices:
             self.index = "itae" if "itae" in spec.indices else spec.indices[0]
-        self._reset_uncertainty()
 
+    @param.depends("problem", watch=True)
     def _reset_uncertainty(self) -> None:
         # The plant parameters of the current problem, none ticked, each at +-20 %.
         names = plant_parameters(self.problem)
@@ -383,11 +354,12 @@ class TuneState(param.Parameterized):
         self._seen_chunks = 0
         self.progress = (0, size, math.inf)
         self.status = "running"
-        self.message = f"{method_spec(self.method).label} on the {self.problem}, {size} runs"
-        if problem.uncertainty is not None:
-            u = problem.uncertainty
-            self.message += (f", each on {u.samples} plant variants ({', '.join(u.ranges)} "
-                             f"uncertain, cost: {u.aggregate})")
+        u = problem.uncertainty
+        self._robust_note = "" if u is None else (
+            f", each on {u.samples} plant variants ({', '.join(u.ranges)} uncertain, cost: "
+            f"{u.aggregate})")
+        self.message = (f"{method_spec(self.method).label} on the {self.problem}, {size} runs"
+                        + self._robust_note)
         self._started = time.monotonic()
         self._problem = problem
         self._run = start(problem, self.method, size, seed=self.seed,
@@ -428,7 +400,7 @@ class TuneState(param.Parameterized):
                               message=f"{run.status}: {len(result.runs)} runs in "
                                       f"{result.timings['total']:.2f} s"
                                       + (f", best cost {best['cost']:.6g}" if best is not None
-                                         else ""))
+                                         else "") + self._robust_note)
         self.param.update(**update)  # one batch: views see a consistent state
 
     def wait(self, timeout: float | None = None) -> None:
@@ -517,7 +489,7 @@ class TuneState(param.Parameterized):
         With :attr:`ghost_worst` and a robust search, each row's run on its worst plant
         variant (highest cost) follows its nominal runs, and the first row's is ghosted.
         """
-        from udviz.viz import Replay
+        from udviz.viz import Replay, machine_for_problem
 
         if self.runs is None or not rows:
             raise ValueError("no runs to replay: run a search first")
@@ -532,9 +504,9 @@ class TuneState(param.Parameterized):
         labels += [f"run {int(self.runs.iloc[r]['run'])}, worst plant (variant {j}: "
                    + ", ".join(f"{n} = {frame.loc[j, n]:.4g}" for n in u.ranges) + ")"
                    for r, j in zip(rows, worst, strict=True)]
-        replay = Replay(traj, labels, machine=machine_for_problem(self._problem))
-        replay.ghost = len(rows)  # the first row's worst variant
-        return replay
+        # the first row's worst variant is the ghost (the viewer's panel picks others)
+        return Replay(traj, labels, machine=machine_for_problem(self._problem),
+                      ghost=len(rows))
 
     def worst_variants(self, rows: list[int]) -> tuple[Trajectories, list[int]]:
         """Nominal runs of the given rows, then their runs on their worst plant variant.
@@ -556,7 +528,7 @@ class TuneState(param.Parameterized):
         if problem.uncertainty is None:
             raise ValueError("the search was not robust: it has no plant variants")
         K = self._gains(rows)
-        worst = [int(j) for j in np.argmax(variant_costs(problem, K), axis=1)]
+        worst = [int(self.runs["worst_variant"].iloc[r]) for r in rows]
         v = problem.uncertainty.samples
         picked = _take(problem.simulate_variants(K), [i * v + j for i, j in enumerate(worst)])
         return _stack(problem.simulate(K), picked), worst

@@ -6,16 +6,23 @@ Functions of data only (DataFrames, trajectories); the dashboard places them.
 from __future__ import annotations
 
 from itertools import combinations
+from typing import TYPE_CHECKING
 
 import holoviews as hv
 import numpy as np
 import pandas as pd
 
+if TYPE_CHECKING:
+    from udviz.app.state import Envelope
+    from udviz.sim import Trajectories
+
 __all__ = ["best_bar", "best_so_far", "design_pairs", "design_points", "responses",
-           "run_bars"]
+           "robust_responses", "run_bars"]
 
 _BEST = "#d62728"
 _RUN = "#1f77b4"
+#: Colours of the runs of a robust response view (a band and its nominal curve each).
+_CYCLE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2")
 #: Tools of the figures whose points or bars select runs (see :func:`selectable`).
 _SELECT_TOOLS = ["hover", "tap", "box_select", "lasso_select"]
 
@@ -76,15 +83,74 @@ def best_bar(runs: pd.DataFrame | None, *, column: str = "cost",
         color=_BEST, line_alpha=0)
 
 
-def responses(traj, runs: list[int]) -> hv.Layout:
+def responses(traj, runs: list[int], envelope: Envelope | None = None) -> hv.Layout:
     """Outputs against references over time, and the plant inputs, for a few runs.
 
     Drawn by the response object itself (:meth:`udviz.sim.Trajectories.plot`), labelled by
-    run number.
+    run number; with the ``envelope`` of a robust search, by :func:`robust_responses`.
     """
     if traj is None:
         return hv.Layout([hv.Curve([], "t", "output").opts(title="Responses: no run yet")])
+    if envelope is not None:
+        return robust_responses(traj, runs, envelope)
     return traj.plot(labels=[f"run {run}" for run in runs])
+
+
+def robust_responses(traj: Trajectories, runs: list[int], envelope: Envelope, *,
+                     width: int = 460, height: int = 220, cols: int = 2) -> hv.Layout:
+    """Nominal responses of a few runs of a robust search, each in its band over the plants.
+
+    Parameters
+    ----------
+    traj : Trajectories
+        The runs on the nominal plant.
+    runs : list of int
+        Their run numbers (the labels).
+    envelope : Envelope
+        Their lowest and highest values over the plant variants and the nominal plant
+        (:func:`udviz.app.state.envelope`), drawn as filled bands (:class:`holoviews.Area`).
+    width, height : int
+        Size of each panel, pixels.
+    cols : int
+        Panels per row.
+
+    Returns
+    -------
+    holoviews.Layout
+        One panel per output (the reference dashed in black), one per input.
+    """
+    tdim = hv.Dimension("t", label="t", unit="s")
+    div = [f"run {r}: {int(d)} diverged" for r, d in zip(runs, envelope.diverged_variants,
+                                                         strict=True) if d]
+    note = f"band over {envelope.samples} variants" + (f" ({', '.join(div)})" if div else "")
+
+    def panel(name: str, unit: str, nominal: np.ndarray, low: np.ndarray, high: np.ndarray,
+              ref: np.ndarray | None, title: str) -> hv.Overlay:
+        ydim = hv.Dimension(name, label=f"{name} ({unit})" if unit else name)
+        top = hv.Dimension(f"{name}_high", label=ydim.label)
+        parts = [] if ref is None else [hv.Curve((envelope.t, ref), tdim, ydim,
+                                                 label="reference").opts(
+            color="black", line_dash="dashed")]
+        for k, r in enumerate(runs):
+            color = _CYCLE[k % len(_CYCLE)]
+            parts.append(hv.Area((envelope.t, low[k], high[k]), tdim, [ydim, top],
+                                 label=f"run {r} band").opts(
+                color=color, fill_alpha=0.2, line_alpha=0))
+            parts.append(hv.Curve((envelope.t, nominal[k]), tdim, ydim,
+                                  label=f"run {r} nominal").opts(color=color))
+        return hv.Overlay(parts).opts(title=title, width=width, height=height,
+                                      legend_position="right")
+
+    plots = [panel(name, unit, traj.outputs[:, :, j], envelope.outputs_low[:, :, j],
+                   envelope.outputs_high[:, :, j], traj.references[0, :, j],
+                   f"{name}: nominal, {note}")
+             for j, (name, unit) in enumerate(zip(traj.output_names, traj.output_units,
+                                                  strict=True))]
+    plots += [panel(name, unit, traj.inputs[:, :, j], envelope.inputs_low[:, :, j],
+                    envelope.inputs_high[:, :, j], None, f"input {name}")
+              for j, (name, unit) in enumerate(zip(traj.input_names, traj.input_units,
+                                                   strict=True))]
+    return hv.Layout(plots).cols(cols)
 
 
 def best_so_far(results: dict) -> hv.Overlay:

@@ -31,7 +31,7 @@ __all__ = ["AGGREGATES", "ROBUST_COLUMNS", "Uncertainty", "holdout", "parse_aggr
 #: The named aggregates; a number q in (0, 1) is the q-quantile over the variants.
 AGGREGATES = ("mean", "worst")
 #: Columns a robust evaluation adds after ``cost`` and ``diverged``, before the metrics.
-ROBUST_COLUMNS = ("cost_nominal", "cost_worst", "diverged_variants")
+ROBUST_COLUMNS = ("cost_nominal", "cost_worst", "worst_variant", "diverged_variants")
 
 
 @dataclass(frozen=True)
@@ -139,7 +139,8 @@ def robust(problem: Problem, uncertain: Mapping[str, Sequence[float]], *,
         A problem with the same name, gains, outputs and machine, whose ``evaluate``
         returns ``cost`` (the aggregate), ``diverged`` (any variant, or the nominal
         plant, diverged), ``cost_nominal`` (on the nominal plant), ``cost_worst`` (the
-        largest over the variants), ``diverged_variants`` (how many diverged) and the
+        largest over the variants), ``worst_variant`` (its row of
+        ``uncertainty.variants``), ``diverged_variants`` (how many diverged) and the
         aggregated metrics. A diverged gain vector has cost ``inf`` and NaN metrics.
         ``uncertainty`` describes the variants; ``options`` record them, so reports do.
 
@@ -239,6 +240,7 @@ class RobustEvaluator:
             "diverged": any_div,
             "cost_nominal": cost[:, 0],
             "cost_worst": cost[:, 1:].max(axis=1),
+            "worst_variant": np.argmax(cost[:, 1:], axis=1),  # the first of equal ones
             "diverged_variants": div[:, 1:].sum(axis=1),
         }
         for name, col in cols.items():

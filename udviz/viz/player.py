@@ -83,8 +83,9 @@ class Player:
                                            initial_value="1x")
             self._run_pick = gui.add_dropdown("Run", tuple(self.labels),
                                               initial_value=self.labels[self.main])
-            self._ghost_pick = gui.add_dropdown("Ghost", ("none", *self.labels),
-                                                initial_value="none")
+            self._ghost_pick = gui.add_dropdown(
+                "Ghost", ("none", *self.labels),
+                initial_value="none" if self.ghost is None else self.labels[self.ghost])
             self._info = gui.add_markdown(self._caption())
         self._play.on_click(lambda _: self.toggle())
         self._time.on_update(lambda e: self._seek(e.target.value))

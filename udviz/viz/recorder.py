@@ -75,9 +75,9 @@ class Recorder:
         """A standalone HTML replay (viser's client with the recording inside).
 
         It plays, loops and scrubs in a browser opened from a file, with no server and no
-        network. ``runs`` are the runs to draw (default: the first, and a second one as a
-        ghost when there is one); the HTML is returned and, with ``path``, written there
-        (whole or not at all).
+        network. ``runs`` are the runs to draw (default: the main run and the replay's
+        ghost, or without a ghost the first run and a second one when there is one); the
+        HTML is returned and, with ``path``, written there (whole or not at all).
 
         Parameters
         ----------
@@ -95,7 +95,12 @@ class Recorder:
         """
         import viser
 
-        chosen = list(runs) if runs is not None else list(range(min(2, len(self.labels))))
+        if runs is not None:
+            chosen = list(runs)
+        elif getattr(self, "ghost", None) is not None:
+            chosen = [self.main, self.ghost]
+        else:
+            chosen = list(range(min(2, len(self.labels))))
         for r in chosen:
             check_int("runs", r, minimum=0, maximum=len(self.labels) - 1)
         if not 1 <= len(chosen) <= 2 or len(set(chosen)) != len(chosen):

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from udviz._validation import check_real
+from udviz._validation import check_int, check_real
 from udviz.sim import Trajectories
 from udviz.viz import _palette as palette
 from udviz.viz.machines import Machine, machine_for, machine_for_problem
@@ -46,10 +46,14 @@ class Replay(Player, Recorder):
         Frames per second of playback and of the HTML recording, ``0 < fps <= 120``. Every
         k-th sample is a frame, k = round(1 / (fps dt)) (at least 1), so the rate played is
         1 / (k dt): 33.3 for fps = 30 at dt = 0.01 s, and at most one frame per sample.
+    ghost : int, optional
+        A run (0-based, not the first) shown ghosted beside the first from the start (by
+        default none; the viewer's panel picks one).
     """
 
     def __init__(self, traj: Trajectories, labels: Sequence[str] | None = None, *,
-                 machine: Machine | None = None, fps: float = 25.0) -> None:
+                 machine: Machine | None = None, fps: float = 25.0,
+                 ghost: int | None = None) -> None:
         if not isinstance(traj, Trajectories):
             raise TypeError(f"traj must be udviz.sim.Trajectories, got {type(traj).__name__}")
         runs = traj.outputs.shape[0]
@@ -72,7 +76,11 @@ class Replay(Player, Recorder):
         self._handles: dict[str, dict] = {}
         self._roots: dict = {}
         self._init_player()
-        self.main, self.ghost = 0, None
+        if ghost is not None:
+            if runs < 2:
+                raise ValueError(f"ghost needs a second run to show, got {runs} run")
+            ghost = check_int("ghost", ghost, minimum=1, maximum=runs - 1)
+        self.main, self.ghost = 0, ghost
         self.frame = 0
 
     @classmethod
