@@ -1,6 +1,7 @@
 """Edge cases found in review: each used to crash, hang or pass silently."""
 
 import os
+import re
 import stat
 from concurrent.futures import ProcessPoolExecutor
 
@@ -29,8 +30,25 @@ def test_simulator_checks_its_array_sizes():
     with pytest.raises(ValueError, match=r"K must have shape \(runs, 6\)"):
         simulate_metrics("helicopter_pid", np.array([[55.8, 37.8]]), p, pid_settings(),
                          np.zeros(8), np.full(8, 1e9), dt=0.01, horizon=20.0)
-    with pytest.raises(ValueError, match="params and settings must have shapes"):
-        simulate_metrics("helicopter_pid", np.ones((1, 6)), np.zeros(2), pid_settings()[:3],
+    with pytest.raises(ValueError, match=re.escape(
+            "params must have shape (7,) or (runs, 7) = (1, 7) for helicopter_pid, got (2,)")):
+        simulate_metrics("helicopter_pid", np.ones((1, 6)), np.zeros(2), pid_settings(),
+                         np.zeros(8), np.full(8, 1e9), dt=0.01, horizon=20.0)
+    with pytest.raises(ValueError, match=re.escape(
+            "params must have shape (7,) or (runs, 7) = (1, 7) for helicopter_pid, got (3, 7)")):
+        simulate_metrics("helicopter_pid", np.ones((1, 6)), np.ones((3, 7)), pid_settings(),
+                         np.zeros(8), np.full(8, 1e9), dt=0.01, horizon=20.0)
+    with pytest.raises(ValueError, match=re.escape(
+            "model (the controller's parameters) must be given when params differ")):
+        simulate_metrics("helicopter_pid", np.ones((2, 6)), np.ones((2, 7)), pid_settings(),
+                         np.zeros(8), np.full(8, 1e9), dt=0.01, horizon=20.0)
+    with pytest.raises(ValueError, match=re.escape(
+            "model must have shape (7,) for helicopter_pid, got (6,)")):
+        simulate_metrics("helicopter_pid", np.ones((1, 6)), p, pid_settings(), np.zeros(8),
+                         np.full(8, 1e9), dt=0.01, horizon=20.0, model=np.ones(6))
+    with pytest.raises(ValueError, match=re.escape(
+            "settings must have shape (9,) for helicopter_pid, got (3,)")):
+        simulate_metrics("helicopter_pid", np.ones((1, 6)), p, pid_settings()[:3],
                          np.zeros(8), np.full(8, 1e9), dt=0.01, horizon=20.0)
 
 
