@@ -1,3 +1,4 @@
+import re
 import threading
 import time
 
@@ -308,7 +309,8 @@ def test_bad_methods_and_options_name_the_argument():
         search(p, "ud", 10, design="lhs")
     with pytest.raises(ValueError, match=r"shrink must be in \(0, 1\), got 1.5"):
         SequentialUD(shrink=1.5)
-    with pytest.raises(ValueError, match="population must be <= 40, got 50"):
+    with pytest.raises(ValueError, match=re.escape(
+            "the GA's population (50) must be <= its budget (40): give a budget of at least 50")):
         search(p, "ga", 40)
     with pytest.raises(ValueError, match="popsize must be >= 1"):
         search(p, "de", 40, popsize=0)

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 from pathlib import Path
 
@@ -96,13 +95,18 @@ def _parse_range(text: str, option: str = "--range",
 
 
 def _check_writable(path: Path, option: str = "--csv") -> None:
-    folder = path.parent if str(path.parent) else Path(".")
-    if path.is_dir():
-        raise UsageError(f"{option} {path} is a directory")
-    if not folder.is_dir():
-        raise UsageError(f"{option} {path}: folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise UsageError(f"{option} {path}: folder {folder} is not writable")
+    """Refuse, before any work, a path the library's writer would refuse (one line, exit 2).
+
+    The checks are :func:`udviz._files.check_writable`'s, the ones the report and the
+    HTML replay are written with: a folder, a missing or unwritable folder, a socket, a
+    symlink loop and an existing file without write permission (root included).
+    """
+    from udviz._files import check_writable
+
+    try:
+        check_writable(path, what=option)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
 
 
 class _Bar:
@@ -212,6 +216,8 @@ def _search(args: argparse.Namespace) -> int:
     best = result.best
     print(f"{args.problem}, method {args.method}, {len(result.runs)} runs of {total}, "
           f"{result.timings['total']:.2f} s")
+    if result.info.get("stopped"):
+        print(f"note: {result.info['stopped']}")
     rows = [(g, best[g]) for g in problem.space.names]
     rows += [("cost", best["cost"])]
     if problem.uncertainty is not None:

@@ -400,7 +400,9 @@ class TuneState(param.Parameterized):
                               message=f"{run.status}: {len(result.runs)} runs in "
                                       f"{result.timings['total']:.2f} s"
                                       + (f", best cost {best['cost']:.6g}" if best is not None
-                                         else "") + self._robust_note)
+                                         else "") + self._robust_note
+                                      + (f" ({result.info['stopped']})"
+                                         if result.info.get("stopped") else ""))
         self.param.update(**update)  # one batch: views see a consistent state
 
     def wait(self, timeout: float | None = None) -> None:

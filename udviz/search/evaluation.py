@@ -23,7 +23,8 @@ from udviz.problems import Problem
 
 __all__ = ["Cancelled", "Constraint", "Evaluator", "parse_constraint"]
 
-_CONSTRAINT = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(<=|>=|<|>)\s*([-+0-9.eE]+)\s*$")
+_CONSTRAINT = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(<=|>=|<|>)\s*"
+                         r"([-+]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?)\s*$")
 
 
 @dataclass(frozen=True)
@@ -52,7 +53,10 @@ def parse_constraint(text: str | Constraint) -> Constraint:
     """Parse ``"metric<=value"`` (also ``<``, ``>=``, ``>``)."""
     if isinstance(text, Constraint):
         return text
-    m = _CONSTRAINT.match(str(text))
+    if not isinstance(text, str):
+        raise ValueError(f"a constraint must be a string such as 'overshoot_pit<=5' or a "
+                         f"Constraint, got {text!r} ({type(text).__name__})")
+    m = _CONSTRAINT.match(text)
     if not m:
         raise ValueError(f"constraint must look like 'overshoot_pit<=5' (metric, one of "
                          f"<= < >= >, a number), got {text!r}")

@@ -59,7 +59,10 @@ class AdaptiveGA(SearchMethod):
         """Check the budget against the population; see :meth:`SearchMethod.start`."""
         super().start(space, total, seed, constraints)
         budget = check_int("budget", total, minimum=2)
-        check_int("population", self.population, minimum=2, maximum=budget)
+        if self.population > budget:
+            raise ValueError(f"the GA's population ({self.population}) must be <= its budget "
+                             f"({budget}): give a budget of at least {self.population}, or "
+                             "a smaller population")
         self._rng = np.random.default_rng(seed)
         self._weights = 2.0 ** np.arange(self.bits - 1, -1, -1)
         self._shift = 0.0  # lowest cost seen, if negative: fitness needs J - shift >= 0

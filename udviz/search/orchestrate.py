@@ -59,7 +59,9 @@ def search(problem: Problem, method: str | MethodSpec | SearchMethod, size: int,
     SearchResult
         Every run in evaluation order with ``feasible`` and ``rank``; ``info`` holds the
         problem, ``method``, ``n`` or ``budget``, the method's fields, ``seed``,
-        constraints, version, ``cancelled`` and ``runs``.
+        constraints, version, ``cancelled``, ``runs`` and ``stopped`` (None when the
+        budget was used or the search cancelled; else why and after how many runs the
+        method stopped).
 
     Raises
     ------
@@ -69,7 +71,8 @@ def search(problem: Problem, method: str | MethodSpec | SearchMethod, size: int,
     if not isinstance(problem, Problem):
         raise ValueError(f"problem must be a udviz Problem, got {type(problem).__name__}")
     seed = check_int("seed", seed, minimum=0, maximum=2**63 - 1)
-    constraints = [parse_constraint(c) for c in (constraints or [])]
+    constraints = check_constraints(constraints)
+    check_hooks(executor=executor, on_progress=on_progress, on_chunk=on_chunk, cancel=cancel)
     method = _resolve(method, options)
     try:
         size = check_int(method.size, size, minimum=1)
@@ -102,8 +105,50 @@ def search(problem: Problem, method: str | MethodSpec | SearchMethod, size: int,
         method.close()
     info = {"method": method.name, method.size: size, **extra}
     info.update({"method": method.name, method.size: size, "seed": seed})  # these win
+    if "stages" in info:  # the stages evaluated (a cancelled search asked for one more)
+        info["stages"] = max((int(f["stage"].max()) for f in frames if len(f)), default=0)
+    done = len(history)
+    info["stopped"] = None if done >= size or cancelled else (
+        f"{method.name} stopped after {done} of {size} runs: "
+        + (extra.get("ended") or "it proposed no more runs"))
     return _finish(problem, frames, constraints, info, t0, method.design_seconds, ev,
                    cancelled)
+
+
+def check_constraints(constraints: object) -> list[Constraint]:
+    """``constraints`` as a list of :class:`Constraint`: None or a sequence of strings.
+
+    A single string is refused (it would be read character by character): pass a list.
+    """
+    if constraints is None:
+        return []
+    if isinstance(constraints, str | Constraint):
+        raise ValueError(f"constraints must be a list such as ['overshoot_pit<=5'], got "
+                         f"the single {type(constraints).__name__} {str(constraints)!r}")
+    try:
+        items = list(constraints)
+    except TypeError:
+        raise ValueError(f"constraints must be a list of strings such as "
+                         f"['overshoot_pit<=5'], got {constraints!r}") from None
+    return [parse_constraint(c) for c in items]
+
+
+def check_hooks(*, executor: Any = None, on_progress: Any = None, on_chunk: Any = None,
+                cancel: Any = None) -> None:
+    """Refuse a bad executor, callback or cancel event before a search starts.
+
+    An executor needs ``submit()``, callbacks must be callable, and ``cancel`` needs
+    ``is_set()`` (a threading.Event).
+    """
+    if executor is not None and not callable(getattr(executor, "submit", None)):
+        raise ValueError(f"executor must be a concurrent.futures executor or a "
+                         f"dask.distributed Client (something with submit()), got "
+                         f"{executor!r}")
+    for name, hook in (("on_progress", on_progress), ("on_chunk", on_chunk)):
+        if hook is not None and not callable(hook):
+            raise ValueError(f"{name} must be callable or None, got {hook!r}")
+    if cancel is not None and not callable(getattr(cancel, "is_set", None)):
+        raise ValueError(f"cancel must be a threading.Event (or None), got {cancel!r}")
 
 
 def _resolve(method: str | MethodSpec | SearchMethod, options: dict[str, Any]) -> SearchMethod:

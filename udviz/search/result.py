@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -72,28 +71,38 @@ class SearchResult:
     def to_csv(self, path: str | os.PathLike) -> Path:
         """Write the report: ``# key: value`` header lines, then one row per run.
 
-        The file is written to a temporary file beside ``path`` and renamed into place, so
-        a failure leaves no half-written report.
+        The header holds :attr:`info` (``udviz_version`` and ``runs``, the row count,
+        among it), ``gains`` as a JSON list, ``dtypes`` (the numeric columns' dtypes, so
+        that a float column of whole numbers reads back as floats) and the timings as
+        ``time_<part>``; every value is JSON. :func:`read_report` reads it back exactly.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file to write. A regular file is written to a unique temporary file beside
+            it and renamed into place, so a failure leaves no half-written report (and an
+            existing file keeps its mode); a symbolic link's target is written so and the
+            link stays; a device or FIFO is written to directly.
+
+        Returns
+        -------
+        pathlib.Path
+            ``path``.
+
+        Raises
+        ------
+        ValueError
+            If ``path`` is empty, a folder, in a missing or unwritable folder, or an
+            existing file without write permission (``is read-only``), whoever runs udviz.
         """
-        path = Path(path)
-        header = {**self.info, "gains": ",".join(self.gains),
+        from udviz._files import write_text
+
+        numeric = {c: str(t) for c, t in self.runs.dtypes.items() if t.kind in "iuf"}
+        header = {**self.info, "gains": list(self.gains), "dtypes": numeric,
                   **{f"time_{k}": v for k, v in self.timings.items()}}
         text = "".join(f"# {k}: {_encode(v)}\n" for k, v in header.items())
         body = self.runs.to_csv(index=False, float_format="%.17g", lineterminator="\n")
-        directory = path.parent if str(path.parent) else Path(".")
-        fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w", newline="") as fh:
-                fh.write(text)
-                fh.write(body)
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)  # as an ordinary new file would be
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return write_text(path, text + body, what="report")
 
 
 def _encode(value: Any) -> str:
@@ -114,23 +123,208 @@ def _json_default(o: Any) -> Any:
     return str(o)
 
 
+#: The columns every report has besides the gains (those come after ``run``).
+_REQUIRED = ("stage", "run", "cost", "diverged", "feasible", "rank")
+_BOOLEAN = {"True": True, "False": False}
+
+
 def read_report(path: str | os.PathLike) -> SearchResult:
-    """Read a report written by :meth:`SearchResult.to_csv` back into a SearchResult."""
+    """Read a report written by :meth:`SearchResult.to_csv` back into a SearchResult.
+
+    Only a complete report is read: its values come back exactly as they were written.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The report.
+
+    Returns
+    -------
+    SearchResult
+
+    Raises
+    ------
+    ValueError
+        With one message naming the file and what is wrong, if it is not a complete udviz
+        report: no ``# key: value`` header or one without ``gains`` or ``runs``; a
+        malformed header line (its line number given); missing columns (``stage``,
+        ``run``, each gain, ``cost``, ``diverged``, ``feasible``, ``rank``); a row with
+        too few or too many cells, a blank required cell, a non-number where a number
+        belongs, or a ``diverged``/``feasible`` cell other than ``True``/``False``; a last
+        row cut short; or fewer or more rows than the header's ``runs``. Where the report
+        was written by another udviz version, the message says which (or that it is from
+        before reports recorded their version).
+    OSError
+        If the file cannot be read.
+    """
+    import csv
+    import io
     import json
 
-    info: dict[str, Any] = {}
-    lines = Path(path).read_text().splitlines(keepends=True)
-    k = 0
-    while k < len(lines) and lines[k].startswith("# "):
-        key, _, value = lines[k][2:].rstrip("\n").partition(": ")
-        info[key] = json.loads(value, parse_constant=float)
-        k += 1
-    from io import StringIO
+    name = os.fspath(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ValueError(f"report {name}: not a udviz report (not UTF-8 text)") from None
+    header_end = 0
+    while text.startswith("#", header_end):
+        stop = text.find("\n", header_end)
+        header_end = len(text) if stop < 0 else stop + 1
+    note = _version_note(text[:header_end], whole=header_end < len(text))
 
-    runs = pd.read_csv(StringIO("".join(lines[k:])))
+    def fail(where: int | None, problem: str) -> ValueError:
+        at = "" if where is None else f", line {where}"
+        return ValueError(f"report {name}{at}: {problem}{note}")
+
+    info: dict[str, Any] = {}
+    header = text[:header_end].split("\n") if header_end else []
+    if header and header[-1] == "":
+        header.pop()  # after the last line end (a header cut short has none)
+    for number, line in enumerate(header, start=1):
+        key, sep, value = line[2:].partition(": ") if line.startswith("# ") else ("", "", "")
+        if not (key and sep):
+            raise fail(number, f"malformed header line {line[:60]!r} (it must be "
+                               "'# key: value', the value JSON)")
+        if key in info:
+            raise fail(number, f"malformed header: the key {key!r} is repeated")
+        try:
+            info[key] = json.loads(value, parse_constant=float)
+        except json.JSONDecodeError as exc:
+            raise fail(number, f"malformed header line: the value of {key!r} is not JSON "
+                               f"({exc.msg}, column {exc.colno})") from None
+    if not header:
+        raise fail(None, "not a udviz report (no '# key: value' header lines)")
+    for key in ("gains", "runs"):
+        if key not in info:
+            raise fail(None, f"not a udviz report (its header has no {key!r} line)")
+    gains = _header_gains(info.pop("gains"))
+    if gains is None:
+        raise fail(None, "malformed header: 'gains' must be a list of different, non-empty "
+                         "gain names")
+    expected = info["runs"]
+    if isinstance(expected, bool) or not isinstance(expected, int) or expected < 0:
+        raise fail(None, f"malformed header: 'runs' must be a count >= 0, got {expected!r}")
+
+    body = text[header_end:]
+    reader = csv.reader(io.StringIO(body, newline=""))
+    try:
+        columns = next(reader, None)
+        records = [(len(header) + reader.line_num, cells) for cells in reader]
+    except csv.Error as exc:
+        raise fail(len(header) + reader.line_num, f"malformed CSV ({exc})") from None
+    if not columns:
+        raise fail(len(header) + 1, "no column line after the header (the report is cut "
+                                    "short)")
+    repeated = sorted({c for c in columns if columns.count(c) > 1})
+    if repeated:
+        raise fail(len(header) + 1, f"repeated columns {', '.join(map(repr, repeated))}")
+    required = [*_REQUIRED[:2], *gains, *_REQUIRED[2:]]
+    missing = [c for c in required if c not in columns]
+    if missing:
+        raise fail(len(header) + 1, f"missing columns {', '.join(map(repr, missing))} "
+                                    f"(a report has {', '.join(required)})")
+    width = len(columns)
+    place = {c: columns.index(c) for c in required}
+    count = (f"{len(records)} row{'' if len(records) == 1 else 's'} where its header says "
+             f"runs: {expected}" if len(records) != expected else "")
+    for k, (number, cells) in enumerate(records):
+        if not cells:
+            raise fail(number, "blank line (a report has none)")
+        last = k == len(records) - 1
+        if last and (len(cells) < width or not body.endswith("\n")):
+            got = (f"{len(cells)} of {width} cells" if len(cells) < width
+                   else "no line end")
+            raise fail(number, f"the last row is cut short ({got}): the report is "
+                               f"incomplete{'; ' + count if count else ''}")
+        if len(cells) != width:
+            raise fail(number, f"{len(cells)} cells where the column line has {width}")
+        for col, j in place.items():
+            cell = cells[j]
+            if cell == "":
+                raise fail(number, f"blank {col!r} cell")
+            if col in ("diverged", "feasible"):
+                if cell not in _BOOLEAN:
+                    raise fail(number, f"{col!r} must be True or False, got {cell!r}")
+            else:
+                try:
+                    float(cell)
+                except ValueError:
+                    raise fail(number, f"{col!r} must be a number, got {cell!r}") from None
+    if count:
+        raise fail(None, f"{count}: the report is incomplete or was edited")
+    if not records and not body.endswith("\n"):
+        raise fail(len(header) + 1, "the column line is cut short (no line end)")
+    try:
+        runs = pd.read_csv(io.StringIO(body), dtype={"diverged": str, "feasible": str})
+    except (ValueError, pd.errors.ParserError) as exc:  # checked above: not expected
+        raise fail(None, f"malformed CSV ({exc})") from None
     for col in ("diverged", "feasible"):
-        if col in runs:
-            runs[col] = runs[col].astype(bool)
-    gains = info.pop("gains").split(",")
+        runs[col] = runs[col].map(_BOOLEAN).astype(bool)
+    types = info.pop("dtypes", None)
+    if types is None:  # before reports recorded them: the gains and costs are floats
+        types = {c: "float64" for c in [*gains, "cost"]}
+    problem = _cast(runs, types)
+    if problem:
+        raise fail(None, f"malformed header: 'dtypes' {problem}")
     timings = {key[5:]: info.pop(key) for key in list(info) if key.startswith("time_")}
     return SearchResult(runs, gains, timings, info)
+
+
+def _cast(runs: pd.DataFrame, types: Any) -> str:
+    """Give ``runs``' columns the header's dtypes; what is wrong with them, if anything."""
+    if not isinstance(types, dict):
+        return f"must map columns to numeric dtypes, got {types!r}"
+    for col, name in types.items():
+        if col not in runs.columns:
+            return f"names the column {col!r}, which the report does not have"
+        try:
+            dtype = np.dtype(name)
+        except TypeError:
+            dtype = None
+        if dtype is None or dtype.kind not in "iuf":
+            return f"gives column {col!r} the dtype {name!r}; only numeric ones are written"
+        try:
+            cast = runs[col].astype(dtype)
+        except (TypeError, ValueError, OverflowError):
+            cast = None
+        if cast is None or (dtype.kind in "iu" and not (cast == runs[col]).all()):
+            return f"says column {col!r} holds {name} values; it does not"
+        runs[col] = cast
+    return ""
+
+
+def _header_gains(value: Any) -> list[str] | None:
+    """The gain names of a header's ``gains``: a JSON list, or (older) one comma string."""
+    gains = value.split(",") if isinstance(value, str) else value
+    if (not isinstance(gains, list) or not gains
+            or not all(isinstance(g, str) and g for g in gains)
+            or len(set(gains)) != len(gains)):
+        return None
+    return gains
+
+
+def _version_note(header: str, *, whole: bool) -> str:
+    """What a message adds about the udviz version that wrote a report's header.
+
+    A header without ``udviz_version`` is from before reports recorded it, if it is
+    ``whole`` (something follows it): a header cut short may have lost that line.
+    """
+    import json
+
+    from udviz import __version__
+
+    if not header:
+        return ""
+    for line in header.split("\n"):
+        if line.startswith("# udviz_version: "):
+            try:
+                version = json.loads(line[len("# udviz_version: "):])
+            except json.JSONDecodeError:
+                version = line[len("# udviz_version: "):]
+            if version == __version__:
+                return ""
+            return f" (written by udviz {version}; this is udviz {__version__})"
+    if not whole:
+        return ""
+    return (f" (its header has no udviz_version: written by a udviz from before reports "
+            f"recorded their version; this is udviz {__version__})")

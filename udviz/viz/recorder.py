@@ -82,7 +82,12 @@ class Recorder:
         Parameters
         ----------
         path : str or pathlib.Path, optional
-            Where to write it.
+            Where to write it: checked before anything is drawn, then written as
+            :meth:`~udviz.SearchResult.to_csv` writes a report (a regular file through a
+            unique temporary file beside it, renamed into place; a symbolic link's target
+            so, the link kept; a device or FIFO directly). An empty path, a folder, a
+            missing or unwritable folder and an existing file without write permission
+            (``is read-only``, whoever runs udviz) are refused.
         runs : sequence of int, optional
             One or two different 0-based runs: the main one and a ghost.
         dark_mode : bool
@@ -95,6 +100,10 @@ class Recorder:
         """
         import viser
 
+        from udviz._files import check_writable, write_text
+
+        if path is not None:
+            check_writable(path, what="HTML replay")
         if runs is not None:
             chosen = list(runs)
         elif getattr(self, "ghost", None) is not None:
@@ -120,15 +129,6 @@ class Recorder:
             with quiet():
                 server.stop()
         if path is not None:
-            _write_whole(Path(path), html)
+            write_text(path, html, what="HTML replay")
         return html
 
-
-def _write_whole(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a ``.part`` file: whole or not at all."""
-    tmp = path.with_name(path.name + ".part")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)  # nothing half-written is left behind

@@ -1,0 +1,107 @@
+"""Bad input at the search's door, and what a search says when it ends early."""
+
+import re
+import threading
+
+import numpy as np
+import pytest
+
+from udviz import Factor, ParameterSpace, Problem, helicopter_pid
+from udviz.search import SearchMethod, parse_constraint, search
+from udviz.search.protocol import Batch
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"executor": "foo"}, "executor must be a concurrent.futures executor or a "
+                          "dask.distributed Client (something with submit()), got 'foo'"),
+    ({"cancel": 5}, "cancel must be a threading.Event (or None), got 5"),
+    ({"on_progress": 5}, "on_progress must be callable or None, got 5"),
+    ({"on_chunk": "x"}, "on_chunk must be callable or None, got 'x'"),
+    ({"constraints": "overshoot_pit<=5"},
+     "constraints must be a list such as ['overshoot_pit<=5'], got the single str "
+     "'overshoot_pit<=5'"),
+    ({"constraints": 5}, "constraints must be a list of strings such as "
+                         "['overshoot_pit<=5'], got 5"),
+    ({"constraints": [5]}, "a constraint must be a string such as 'overshoot_pit<=5' or a "
+                           "Constraint, got 5 (int)"),
+    ({"constraints": ["overshoot_pit<=--5"]}, "constraint must look like 'overshoot_pit<=5' "
+                                              "(metric, one of <= < >= >, a number), got "
+                                              "'overshoot_pit<=--5'"),
+    ({"constraints": ["overshoot_pit<=1e"]}, "got 'overshoot_pit<=1e'"),
+    ({"constraints": ["overshoot_pit<=."]}, "got 'overshoot_pit<=.'"),
+])
+def test_search_arguments_are_checked_before_anything_runs(kwargs, message):
+    calls = []
+    p = Problem.from_function(lambda k: calls.append(1) or float(k @ k),
+                              ParameterSpace([Factor("a", -1, 1), Factor("b", -1, 1)]))
+    with pytest.raises(ValueError, match=re.escape(message)):
+        search(p, "sequd", 20, **kwargs)
+    assert calls == []  # refused at the door: nothing evaluated
+
+
+def test_constraint_numbers_parse_as_numbers():
+    assert parse_constraint("overshoot_pit<=-5").bound == -5.0
+    assert parse_constraint("x>=.5").bound == 0.5
+    assert parse_constraint("x<2.").bound == 2.0
+    assert parse_constraint("x > +1.5e-3").bound == 1.5e-3
+
+
+def test_ga_population_larger_than_the_budget_says_what_to_change():
+    with pytest.raises(ValueError, match=re.escape(
+            "the GA's population (50) must be <= its budget (30): give a budget of at least "
+            "50, or a smaller population")):
+        search(helicopter_pid(horizon=1.0), "ga", 30)
+
+
+class _Short(SearchMethod):
+    """Proposes 12 runs, then stops (a method that ends before its budget)."""
+
+    name = "short"
+    label = "Stops short"
+    size = "budget"
+
+    def ask(self, history):
+        if len(history) >= 12:
+            return None
+        rng = np.random.default_rng(len(history))
+        return Batch(self.space.lows + rng.random((4, self.space.s)), len(history) // 4 + 1)
+
+
+def test_a_search_that_stops_short_says_why_and_after_how_many_runs():
+    p = Problem.from_function(lambda k: float(k @ k),
+                              ParameterSpace([Factor("a", 0, 1), Factor("b", 0, 1)]))
+    r = search(p, _Short(), 40)
+    assert len(r.runs) == 12 and not r.info["cancelled"]
+    assert r.info["stopped"] == "short stopped after 12 of 40 runs: it proposed no more runs"
+    full = search(p, "sequd", 40)
+    assert len(full.runs) == 40 and full.info["stopped"] is None
+
+
+def test_cancelled_search_reports_the_stages_it_evaluated():
+    """Cancelled right after stage 2 (the probe): stage 3 was asked for, never evaluated."""
+    cancel = threading.Event()
+
+    def on_chunk(rows):
+        if (rows["stage"] == 2).any():
+            cancel.set()
+
+    result = search(helicopter_pid(horizon=2.0), "sequd", 601, chunk=8, on_chunk=on_chunk,
+                    cancel=cancel)
+    assert result.info["cancelled"] and result.info["stopped"] is None
+    assert sorted(result.runs["stage"].unique()) == [1, 2]
+    assert result.info["stages"] == 2
+
+
+def test_the_command_line_says_when_a_method_stopped_short(capsys):
+    from udviz.cli import main
+    from udviz.search import register_method, unregister_method
+
+    register_method(_Short)
+    try:
+        assert main(["search", "helicopter", "--method", "short", "--budget", "40",
+                     "--quiet"]) == 0
+    finally:
+        unregister_method("short")
+    out = capsys.readouterr().out
+    assert "helicopter, method short, 12 runs of 40" in out
+    assert "note: short stopped after 12 of 40 runs: it proposed no more runs" in out
