@@ -246,11 +246,12 @@ def test_cli_csv_to_a_read_only_file_is_refused_up_front(tmp_path, capsys):
     assert path.read_text() == "keep me\n" and _mode(path) == 0o444
 
 
-@pytest.mark.parametrize("name", ["", "."])
-def test_cli_csv_to_a_folder_is_refused(tmp_path, capsys, monkeypatch, name):
+@pytest.mark.parametrize(("name", "message"), [
+    ("", "argument --csv: must name a file, got ''"), (".", "--csv . is a directory")])
+def test_cli_csv_to_a_folder_is_refused(tmp_path, capsys, monkeypatch, name, message):
     monkeypatch.chdir(tmp_path)
     assert main([*SEARCH, "--csv", name]) == 2
-    _one_line_error(capsys, "--csv . is a directory")
+    _one_line_error(capsys, message)
     assert list(tmp_path.iterdir()) == []
 
 

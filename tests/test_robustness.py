@@ -81,7 +81,7 @@ def test_function_problem_contracts():
     out = Problem.from_function(lambda k: {"err": 1.0, "cost": 2.0}, space).evaluate([[0.5]])
     assert list(out.columns) == ["cost", "diverged", "err"]
     for func, match in [(lambda k: {"diverged": 1, "cost": 1.0}, "udviz's own column"),
-                        (lambda k: "bad", "non-numeric costs"),
+                        (lambda k: "bad", "non-numeric cost 'bad'"),
                         (lambda k: {"value": 1.0}, "with a 'cost' entry")]:
         with pytest.raises(ValueError, match=match):
             Problem.from_function(func, space).evaluate([[0.5]])

@@ -238,5 +238,5 @@ def test_metrics_named_like_gains_are_refused():
     space = ParameterSpace([Factor("a", 0, 1), Factor("b", 0, 1)])
     p = Problem.from_function(lambda K: {"cost": K.sum(1), "a": K[:, 0] * 0 + 42.0}, space,
                               vectorized=True)
-    with pytest.raises(ValueError, match=r"result columns \['a'\] have the names of gains"):
+    with pytest.raises(ValueError, match=r"metric names of func \['a'\] are gain names"):
         search(p, "ud", 11)

@@ -1,15 +1,24 @@
 """Argument checks shared by the public API.
 
-Every check raises :class:`ValueError` whose message names the argument, the value it got
-and what is allowed; nothing is clamped.
+Every check raises :class:`ValueError` (for a wrong type as well as a wrong value, so that
+callers catch one exception) whose message names the argument, the value it got and what
+is allowed; nothing is clamped or coerced.
 """
 
 from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Mapping
 
 import numpy as np
+import pandas as pd
+
+#: Most time steps one simulated run may take (:func:`check_steps`). A helicopter run of
+#: 2e6 steps takes about 0.3 s, so a batch at the limit takes seconds to minutes, while a
+#: mistyped horizon or step (``--horizon 1e6``, ``dt=1e-8``) that would run for hours is
+#: refused at once.
+MAX_STEPS = 10_000_000
 
 
 def check_int(name: str, value: object, *, minimum: int | None = None,
@@ -69,28 +78,117 @@ def check_points(name: str, points: object) -> np.ndarray:
     return np.ascontiguousarray(arr)
 
 
+def check_limit(name: str, value: object) -> float:
+    """``value`` as a float limit: a real number > 0, ``inf`` allowed (no limit), NaN not."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a real number > 0 (inf for none), got {value!r} "
+                         f"({type(value).__name__})")
+    value = float(value)
+    if not value > 0:
+        raise ValueError(f"{name} must be > 0 (inf for none), got {value}")
+    return value
+
+
+def check_interval(name: str, value: object) -> tuple[float, float]:
+    """``value`` as a pair ``(low, high)`` of real numbers, ``low < high``; ends may be inf."""
+    try:
+        lo, hi = value  # type: ignore[misc]
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a pair (low, high) of numbers, got {value!r}") from None
+    for v in (lo, hi):
+        if isinstance(v, bool) or not isinstance(v, numbers.Real):
+            raise ValueError(f"{name} must be a pair (low, high) of numbers, got {value!r}")
+    lo, hi = float(lo), float(hi)
+    if math.isnan(lo) or math.isnan(hi):
+        raise ValueError(f"{name} must be a pair (low, high) of numbers, not NaN, got "
+                         f"{(lo, hi)}")
+    if not lo < hi:
+        raise ValueError(f"{name} must be (low, high) with low < high, got {(lo, hi)}")
+    return lo, hi
+
+
 def check_steps(horizon: object, dt: object) -> tuple[float, float, int]:
     """``(horizon, dt, steps)`` after checking the horizon is a whole number of steps.
 
     The one owner of this rule: problems, the compiled simulator and the numpy integrator
-    all call it.
+    all call it. At most :data:`MAX_STEPS` steps are allowed per run.
+
+    Raises
+    ------
+    ValueError
+        If ``horizon`` or ``dt`` is not a finite number > 0, the horizon is not a whole
+        number of steps, or it takes more than :data:`MAX_STEPS` steps (also when
+        ``horizon / dt`` overflows).
     """
     horizon = check_real("horizon", horizon, positive=True)
     dt = check_real("dt", dt, positive=True)
-    n = round(horizon / dt)
+    q = horizon / dt
+    if not math.isfinite(q) or q > MAX_STEPS + 0.5:
+        raise ValueError(f"horizon / dt = {horizon:g} / {dt:g} = {q:g} time steps per run; "
+                         f"at most {MAX_STEPS} (udviz._validation.MAX_STEPS) are allowed: "
+                         "shorten the horizon or lengthen dt")
+    n = round(q)
     if n < 1 or not math.isclose(n * dt, horizon, rel_tol=1e-9):
         raise ValueError(f"horizon ({horizon} s) must be a whole number of time steps "
                          f"dt ({dt} s)")
     return horizon, dt, n
 
 
+def _by_name(K: object, names: list[str] | None) -> object:
+    """A DataFrame, Series or mapping of columns as a 2-D array in ``names`` order."""
+    if isinstance(K, pd.DataFrame):
+        given, kind = list(K.columns), "columns"
+    elif isinstance(K, pd.Series):
+        given, kind = list(K.index), "index labels"
+    else:
+        given, kind = list(K), "keys"  # type: ignore[call-overload]
+    if names is None:
+        raise ValueError(f"K is a {type(K).__name__}, read by its {kind}, but no gain names "
+                         "are known here; pass an array (runs, s)")
+    dupes = sorted({str(c) for c in given if given.count(c) > 1})
+    missing = [n for n in names if n not in given]
+    unknown = [c for c in given if c not in names]
+    if dupes or missing or unknown:
+        raise ValueError(f"K's {kind} must be the gain names {names} (any order), got "
+                         f"{given}: missing {missing}, unknown {unknown}"
+                         + (f", duplicated {dupes}" if dupes else ""))
+    if isinstance(K, pd.DataFrame):
+        return K[names].to_numpy()
+    if isinstance(K, pd.Series):
+        return K[names].to_numpy()[None, :]
+    cols = [np.asarray(K[n]) for n in names]  # type: ignore[index]
+    if any(c.ndim > 1 for c in cols) or len({c.shape for c in cols}) > 1:
+        raise ValueError(f"K's values must be numbers or 1-D columns of one length, got "
+                         f"shapes {dict(zip(names, [c.shape for c in cols], strict=True))}")
+    return np.stack(cols, axis=-1)
+
+
 def check_gain_matrix(K: object, s: int, names: list[str] | None = None) -> np.ndarray:
     """``K`` as a float64 array (runs, s) of finite values; a single vector becomes one row.
 
-    The one owner of K's shape and finiteness (problems and the simulator call it).
+    The one owner of K's shape and finiteness (problems and the simulator call it). An
+    array is read by position, columns in ``names`` order. A :class:`pandas.DataFrame` (or
+    a Series, or a mapping name -> column) is read by name: its columns are put in
+    ``names`` order, and missing, unknown or duplicated names are refused. Complex, boolean
+    and non-numeric entries are refused, not converted.
+
+    Raises
+    ------
+    ValueError
+        For any K that is not as above.
     """
+    if isinstance(K, pd.DataFrame | pd.Series | Mapping):
+        K = _by_name(K, names)
     try:
-        K = np.array(K, dtype=np.float64)
+        raw = np.asarray(K)
+    except (TypeError, ValueError):
+        raise ValueError(f"K must be a numeric array of shape (runs, {s})") from None
+    if raw.dtype.kind not in "iuf":
+        what = {"c": "complex", "b": "boolean"}.get(raw.dtype.kind, "non-numeric")
+        raise ValueError(f"K must be a numeric array of shape (runs, {s}) holding real "
+                         f"numbers, got {what} entries (dtype {raw.dtype})")
+    try:
+        K = np.array(raw, dtype=np.float64)
     except (TypeError, ValueError):
         raise ValueError(f"K must be a numeric array of shape (runs, {s})") from None
     if K.ndim == 1 and K.size == s:

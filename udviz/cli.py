@@ -61,11 +61,11 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--absolute", action="store_true",
                    help="--uncertain ranges are values, not factors of the nominal value")
     s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--csv", type=Path, help="write the report to this file")
+    s.add_argument("--csv", type=_file_path, help="write the report to this file")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     v = sub.add_parser("scene", help="write a standalone 3D replay (HTML) of a run")
     v.add_argument("problem", help=f"one of {problems} (those with a 3D model)")
-    v.add_argument("--html", type=Path, required=True, help="the HTML file to write")
+    v.add_argument("--html", type=_file_path, required=True, help="the HTML file to write")
     v.add_argument("--gains", help="comma-separated gains in the problem's order, e.g. "
                                    "--gains=-1,2,... when the first is negative (default: "
                                    "the best of a UD search with --n runs)")
@@ -78,6 +78,13 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--method", default="auto", choices=("auto", "glp", "glp-loo", "optimized"))
     d.add_argument("--seed", type=int, default=0)
     return parser
+
+
+def _file_path(text: str) -> Path:
+    """A path argument; an empty one is refused (``Path("")`` would be the folder ".")."""
+    if not text:
+        raise argparse.ArgumentTypeError("must name a file, got ''")
+    return Path(text)
 
 
 def _parse_range(text: str, option: str = "--range",

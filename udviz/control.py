@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-from udviz._validation import check_real
+from udviz._validation import check_bool, check_interval, check_limit, check_real
 from udviz.plants import helicopter_plant, quadrotor_plant
 
 __all__ = ["backstepping_settings", "pid_settings"]
@@ -57,23 +57,27 @@ def pid_settings(*, r_ele: float = 0.4, r_pit: float = 0.02, derivative_filter: 
     -------
     numpy.ndarray
         ``[r_ele, r_pit, N, u1_min, u1_max, u2_min, u2_max, motor_limit, anti_windup]``.
+
+    Raises
+    ------
+    ValueError
+        If a reference or the filter bandwidth is not a finite real number (the
+        bandwidth >= 0), a pair of limits is not real numbers with low < high (ends may be
+        infinite), ``motor_limit`` is not a real number > 0 (inf for none) or
+        ``anti_windup`` is not a bool. Wrong types raise ValueError too.
     """
-    check_real("r_ele", r_ele)
-    check_real("r_pit", r_pit)
-    if derivative_filter != 0:
-        check_real("derivative_filter", derivative_filter, positive=True)
-    for name, lim in (("u1_limits", u1_limits), ("u2_limits", u2_limits)):
-        try:
-            lo, hi = (float(v) for v in lim)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name} must be a pair (low, high) of numbers, got "
-                             f"{lim!r}") from None
-        if not lo < hi:
-            raise ValueError(f"{name} must be (low, high) with low < high, got {(lo, hi)}")
-    if not motor_limit > 0:
-        raise ValueError(f"motor_limit must be > 0, got {motor_limit}")
-    return np.array([r_ele, r_pit, derivative_filter, *u1_limits, *u2_limits, motor_limit,
-                     float(bool(anti_windup))], dtype=np.float64)
+    r_ele = check_real("r_ele", r_ele)
+    r_pit = check_real("r_pit", r_pit)
+    derivative_filter = check_real("derivative_filter", derivative_filter)
+    if derivative_filter < 0:
+        raise ValueError(f"derivative_filter must be >= 0 (0 for none), got "
+                         f"{derivative_filter}")
+    u1 = check_interval("u1_limits", u1_limits)
+    u2 = check_interval("u2_limits", u2_limits)
+    motor_limit = check_limit("motor_limit", motor_limit)
+    anti_windup = check_bool("anti_windup", anti_windup)
+    return np.array([r_ele, r_pit, derivative_filter, *u1, *u2, motor_limit,
+                     float(anti_windup)], dtype=np.float64)
 
 
 @njit(cache=True, error_model="numpy")
@@ -169,15 +173,20 @@ def backstepping_settings(*, radius: float = 0.5, period: float = 50.0, climb: f
     -------
     numpy.ndarray
         ``[radius, period, climb, wf, zeta, thrust_limit, torque_limit]``.
+
+    Raises
+    ------
+    ValueError
+        If a value is not a finite real number (period, bandwidth and damping > 0) or a
+        limit is not a real number > 0 (inf for none). Wrong types raise ValueError too.
     """
-    check_real("radius", radius)
-    check_real("period", period, positive=True)
-    check_real("climb", climb)
-    check_real("filter_bandwidth", filter_bandwidth, positive=True)
-    check_real("filter_damping", filter_damping, positive=True)
-    for name, v in (("thrust_limit", thrust_limit), ("torque_limit", torque_limit)):
-        if not v > 0:
-            raise ValueError(f"{name} must be > 0, got {v}")
+    radius = check_real("radius", radius)
+    period = check_real("period", period, positive=True)
+    climb = check_real("climb", climb)
+    filter_bandwidth = check_real("filter_bandwidth", filter_bandwidth, positive=True)
+    filter_damping = check_real("filter_damping", filter_damping, positive=True)
+    thrust_limit = check_limit("thrust_limit", thrust_limit)
+    torque_limit = check_limit("torque_limit", torque_limit)
     return np.array([radius, period, climb, filter_bandwidth, filter_damping, thrust_limit,
                      torque_limit], dtype=np.float64)
 

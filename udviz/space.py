@@ -5,6 +5,16 @@ For a gain with range ``[low, high]`` and ``n`` levels, the step is
 The paper states it the other way round: pick the steps ``lambda_i``, then
 ``n = (high_i - low_i) / lambda_i + 1``, which must give the same ``n`` for every gain;
 :meth:`ParameterSpace.n_from_steps` does that and refuses steps that disagree.
+
+Names. A gain's name becomes a column of every result and report, so it must be a
+non-empty string with no comma (reports join gain names with ``,``) and no line break,
+must not be one of :data:`RESERVED_NAMES` (udviz's own result columns) nor start with
+:data:`RESERVED_PREFIX`, and must be distinct from the other gains. The same rule
+(:func:`check_name`) applies to every name that becomes a column: the metrics of
+:meth:`~udviz.problems.Problem.from_function` and the outputs and inputs of
+:meth:`~udviz.problems.Problem.from_rhs`.
+
+All checks raise :class:`ValueError`, for a wrong type as for a wrong value.
 """
 
 from __future__ import annotations
@@ -18,7 +28,78 @@ import pandas as pd
 
 from udviz._validation import check_int, check_real
 
-__all__ = ["Factor", "ParameterSpace"]
+__all__ = ["MAX_LEVELS", "RESERVED_NAMES", "RESERVED_PREFIX", "Factor", "ParameterSpace",
+           "check_name", "check_names"]
+
+#: Column names udviz's results and reports use for themselves: a search's ``stage``,
+#: ``run``, ``rank`` and ``feasible``, every evaluation's ``cost`` and ``diverged``, and a
+#: robust problem's columns (:data:`udviz.problems.ROBUST_COLUMNS`). No gain, metric,
+#: output or input may take one of them.
+RESERVED_NAMES: tuple[str, ...] = ("stage", "run", "rank", "feasible", "cost", "diverged",
+                                   "cost_nominal", "cost_worst", "worst_variant",
+                                   "diverged_variants")
+#: Prefix of the design-level columns of a search (``level_<gain>``): reserved too.
+RESERVED_PREFIX = "level_"
+#: Most levels per gain (:meth:`Factor.levels`, :meth:`ParameterSpace.levels`): a million
+#: levels of one gain are 8 MB; far more is a mistake, not a design.
+MAX_LEVELS = 1_000_000
+
+
+def check_name(what: str, name: object) -> str:
+    """``name`` after checking it can be a result column.
+
+    Parameters
+    ----------
+    what : str
+        How the name is called in messages, e.g. ``"factor name"``.
+    name : object
+        The name.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not a non-empty string, holds a comma or a line break, is one of
+        :data:`RESERVED_NAMES` or starts with :data:`RESERVED_PREFIX`.
+    """
+    if not isinstance(name, str) or not name.strip():
+        raise ValueError(f"{what} must be a non-empty string, got {name!r}")
+    if any(c in name for c in ",\n\r"):
+        raise ValueError(f"{what} {name!r} must not contain a comma or a line break "
+                         "(reports join names with ',')")
+    if name in RESERVED_NAMES or name.startswith(RESERVED_PREFIX):
+        raise ValueError(f"{what} {name!r} clashes with udviz's own column names; reserved "
+                         f"are {list(RESERVED_NAMES)} and any name starting with "
+                         f"{RESERVED_PREFIX!r}")
+    return name
+
+
+def check_names(what: str, names: Iterable[object], taken: Iterable[str] = (),
+                taken_what: str = "names already used") -> list[str]:
+    """Check every name with :func:`check_name`, and that none repeats or is ``taken``.
+
+    ``taken_what`` says in messages what the ``taken`` names are.
+    """
+    names = [check_name(what, n) for n in names]
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise ValueError(f"{what}s must be distinct, duplicated: {dupes}")
+    taken = list(taken)
+    clash = [n for n in names if n in taken]
+    if clash:
+        raise ValueError(f"{what}s {clash} clash with {taken_what} {taken}")
+    return names
+
+
+def _check_levels(n: object) -> int:
+    """``n`` levels per gain: an integer in ``[2, MAX_LEVELS]``."""
+    n = check_int("n", n, minimum=2)
+    if n > MAX_LEVELS:
+        raise ValueError(f"n must be <= {MAX_LEVELS} levels per gain (MAX_LEVELS), got {n}")
+    return n
 
 
 @dataclass(frozen=True)
@@ -28,7 +109,8 @@ class Factor:
     Parameters
     ----------
     name : str
-        Identifier of the gain (non-empty), e.g. ``"k_ele_p"``.
+        Identifier of the gain, e.g. ``"k_ele_p"``: non-empty, no comma or line break,
+        not reserved (see :func:`check_name`).
     low, high : float
         Range ends, finite, ``low < high``.
     unit : str, optional
@@ -41,8 +123,7 @@ class Factor:
     unit: str = ""
 
     def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not self.name.strip():
-            raise ValueError(f"name must be a non-empty string, got {self.name!r}")
+        check_name("factor name", self.name)
         low = check_real(f"low of factor {self.name!r}", self.low)
         high = check_real(f"high of factor {self.name!r}", self.high)
         if not low < high:
@@ -63,13 +144,16 @@ class Factor:
         return self.high - self.low
 
     def step(self, n: int) -> float:
-        """Level step ``lambda = (high - low) / (n - 1)`` for ``n >= 2`` levels."""
-        n = check_int("n", n, minimum=2)
+        """Level step ``lambda = (high - low) / (n - 1)`` for ``2 <= n <= MAX_LEVELS``."""
+        n = _check_levels(n)
         return self.width / (n - 1)
 
     def levels(self, n: int) -> np.ndarray:
-        """The ``n`` levels ``low + lambda (j - 1)``, ``j = 1..n`` (ends exact)."""
-        n = check_int("n", n, minimum=2)
+        """The ``n`` levels ``low + lambda (j - 1)``, ``j = 1..n`` (ends exact).
+
+        ``n`` must be an integer in ``[2, MAX_LEVELS]``.
+        """
+        n = _check_levels(n)
         j = np.arange(n)
         out = self.low + self.step(n) * j
         out[-1] = self.high
@@ -84,6 +168,12 @@ class ParameterSpace:
     factors : iterable of Factor
         At least one factor; names must be distinct.
 
+    Raises
+    ------
+    ValueError
+        If ``factors`` is not an iterable of Factor objects (a string or a mapping is
+        refused), is empty, or repeats a name.
+
     Examples
     --------
     >>> space = ParameterSpace([Factor("kp", 0, 60), Factor("ki", 0, 30)])
@@ -94,6 +184,10 @@ class ParameterSpace:
     """
 
     def __init__(self, factors: Iterable[Factor]) -> None:
+        if isinstance(factors, str | bytes | Mapping | Factor) or not isinstance(factors,
+                                                                                 Iterable):
+            raise ValueError(f"factors must be an iterable of Factor objects, got "
+                             f"{factors!r} ({type(factors).__name__})")
         factors = tuple(factors)
         if not factors:
             raise ValueError("factors must hold at least one Factor, got none")
@@ -113,17 +207,17 @@ class ParameterSpace:
         if not isinstance(ranges, Mapping):
             raise ValueError(f"ranges must be a mapping name -> (low, high), got "
                              f"{type(ranges).__name__}")
-        units = dict(units or {})
-        unknown = sorted(set(units) - set(ranges))
+        if units is None:
+            units = {}
+        if not isinstance(units, Mapping):
+            raise ValueError(f"units must be a mapping name -> str, got "
+                             f"{type(units).__name__}")
+        unknown = sorted(set(units) - set(ranges), key=str)
         if unknown:
             raise ValueError(f"units names factors that are not in ranges: {unknown}")
         factors = []
         for name, rng in ranges.items():
-            try:
-                low, high = rng
-            except (TypeError, ValueError):
-                raise ValueError(f"range of {name!r} must be a pair (low, high), "
-                                 f"got {rng!r}") from None
+            low, high = _pair(name, rng)
             factors.append(Factor(name, low, high, units.get(name, "")))
         return cls(factors)
 
@@ -172,10 +266,17 @@ class ParameterSpace:
         return f"ParameterSpace({inner})"
 
     def with_range(self, name: str, low: float, high: float) -> ParameterSpace:
-        """A copy with the range of ``name`` replaced (unit kept)."""
-        old = self[name]
-        return ParameterSpace(Factor(f.name, low, high, f.unit) if f is old else f
-                              for f in self._factors)
+        """A copy with the range of ``name`` replaced (unit kept).
+
+        Raises
+        ------
+        ValueError
+            If ``name`` is not a gain of this space, or the range is not valid.
+        """
+        if name not in self.names:
+            raise ValueError(f"name must be a gain of this space, got {name!r}; gains are "
+                             f"{self.names}")
+        return self.with_ranges({name: (low, high)})
 
     def with_ranges(self, ranges: Mapping[str, Sequence[float]] | None) -> ParameterSpace:
         """A copy with several ranges replaced, ``{name: (low, high)}`` (units kept).
@@ -183,10 +284,15 @@ class ParameterSpace:
         Raises
         ------
         ValueError
-            If ``ranges`` names a gain the space does not have, or a range is not a pair.
+            If ``ranges`` is not a mapping (or None), names a gain the space does not
+            have, or a range is not a pair of numbers with low < high.
         """
-        ranges = dict(ranges or {})
-        unknown = sorted(set(ranges) - set(self.names))
+        if ranges is None:
+            ranges = {}
+        if not isinstance(ranges, Mapping):
+            raise ValueError(f"ranges must be a mapping gain -> (low, high), got "
+                             f"{ranges!r} ({type(ranges).__name__})")
+        unknown = sorted(set(ranges) - set(self.names), key=str)
         if unknown:
             raise ValueError(f"ranges name unknown gains {unknown}; gains are {self.names}")
         factors = []
@@ -194,21 +300,21 @@ class ParameterSpace:
             if f.name not in ranges:
                 factors.append(f)
                 continue
-            try:
-                low, high = ranges[f.name]
-            except (TypeError, ValueError):
-                raise ValueError(f"range of {f.name!r} must be a pair (low, high), got "
-                                 f"{ranges[f.name]!r}") from None
+            low, high = _pair(f.name, ranges[f.name])
             factors.append(Factor(f.name, low, high, f.unit))
         return ParameterSpace(factors)
 
     def steps(self, n: int) -> np.ndarray:
-        """Level steps ``lambda_i`` for ``n`` levels, shape (s,)."""
-        n = check_int("n", n, minimum=2)
+        """Level steps ``lambda_i`` for ``n`` levels (``2 <= n <= MAX_LEVELS``), shape (s,)."""
+        n = _check_levels(n)
         return (self.highs - self.lows) / (n - 1)
 
     def levels(self, n: int) -> list[np.ndarray]:
-        """The levels of every factor for ``n`` levels (one array of length n each)."""
+        """The levels of every factor for ``n`` levels (one array of length n each).
+
+        ``n`` must be an integer in ``[2, MAX_LEVELS]``.
+        """
+        n = _check_levels(n)
         return [f.levels(n) for f in self._factors]
 
     def n_from_steps(self, steps: Sequence[float] | Mapping[str, float], *,
@@ -231,7 +337,8 @@ class ParameterSpace:
         ------
         ValueError
             If a step is not positive and finite, does not divide its range into a whole
-            number of intervals, or two factors give different ``n``.
+            number of intervals, two factors give different ``n``, or ``n`` exceeds
+            :data:`MAX_LEVELS`.
         """
         if isinstance(steps, Mapping):
             missing = [n for n in self.names if n not in steps]
@@ -240,6 +347,9 @@ class ParameterSpace:
                 raise ValueError(f"steps must name every factor exactly: missing {missing}, "
                                  f"unknown {extra}")
             steps = [steps[n] for n in self.names]
+        if isinstance(steps, str | bytes) or not isinstance(steps, Iterable):
+            raise ValueError(f"steps must be a sequence of numbers or a mapping name -> "
+                             f"number, got {steps!r}")
         steps = list(steps)
         if len(steps) != self.s:
             raise ValueError(f"steps must have one entry per factor ({self.s}), "
@@ -248,6 +358,10 @@ class ParameterSpace:
         for f, lam in zip(self._factors, steps, strict=True):
             lam = check_real(f"step of {f.name!r}", lam, positive=True)
             q = f.width / lam
+            if not math.isfinite(q) or q >= MAX_LEVELS:
+                raise ValueError(f"step {lam:g} of {f.name!r} gives {q:g} intervals on "
+                                 f"[{f.low:g}, {f.high:g}]; at most {MAX_LEVELS - 1} "
+                                 f"(MAX_LEVELS = {MAX_LEVELS} levels)")
             k = round(q)
             if k < 1 or not math.isclose(q, k, rel_tol=rtol, abs_tol=0.0):
                 raise ValueError(f"step {lam:g} of {f.name!r} does not divide its range "
@@ -304,3 +418,15 @@ class ParameterSpace:
         if K.ndim != 2 or K.shape[1] != self.s:
             raise ValueError(f"K must have shape (m, {self.s}), got {K.shape}")
         return np.all((K >= self.lows) & (K <= self.highs), axis=1)
+
+
+def _pair(name: object, rng: object) -> tuple[object, object]:
+    """``rng`` unpacked as ``(low, high)`` (their values are checked by Factor)."""
+    msg = f"range of {name!r} must be a pair (low, high), got {rng!r}"
+    if isinstance(rng, str | bytes | Mapping):  # these unpack, but are no range
+        raise ValueError(msg)
+    try:
+        low, high = rng  # type: ignore[misc]
+    except (TypeError, ValueError):
+        raise ValueError(msg) from None
+    return low, high

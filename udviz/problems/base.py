@@ -9,6 +9,11 @@ Three kinds of evaluator stand behind a Problem: the compiled simulator of the b
 closed loops (:mod:`udviz.problems.builtin`), the numpy integrator of a user's right-hand
 side (:meth:`Problem.from_rhs`) and any black-box function (:meth:`Problem.from_function`).
 The first two accumulate the same metrics with the same code (:mod:`udviz.metrics`).
+
+Every argument is checked when the problem is made (and a black-box function's return
+when it is first evaluated); a bad one raises :class:`ValueError`, for a wrong type as
+for a wrong value. Names that become result columns (gains, metrics, outputs, inputs)
+follow :func:`udviz.space.check_name`.
 """
 
 from __future__ import annotations
@@ -21,10 +26,16 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from udviz._validation import check_choice, check_gain_matrix, check_real, check_steps
+from udviz._validation import (
+    check_bool,
+    check_choice,
+    check_gain_matrix,
+    check_real,
+    check_steps,
+)
 from udviz.metrics import INDICES, INTEGRAL_INDICES, columns, metric_names
 from udviz.sim import Trajectories, simulate_metrics, simulate_rhs, simulate_trajectories
-from udviz.space import ParameterSpace
+from udviz.space import ParameterSpace, check_names
 
 __all__ = ["INDICES", "Problem", "Signal"]
 
@@ -97,6 +108,20 @@ class Problem:
     dt: float | None = None
     uncertainty: Any = None
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise ValueError(f"name must be a non-empty string, got {self.name!r}")
+        if not isinstance(self.space, ParameterSpace):
+            raise ValueError(f"space must be a ParameterSpace, got {self.space!r} "
+                             f"({type(self.space).__name__})")
+        self.strict = check_bool("strict", self.strict)
+        if self.metrics is not None:
+            clash = [m for m in self.metrics if m in self.space.names]
+            if clash:
+                raise ValueError(f"metrics {clash} of problem {self.name!r} have the names "
+                                 f"of its gains {self.space.names}; rename the gains or "
+                                 "the outputs")
+
     @property
     def step_outputs(self) -> list[str]:
         """Names of the outputs that follow a step (they have an overshoot)."""
@@ -111,7 +136,12 @@ class Problem:
         return INDICES if steps else INTEGRAL_INDICES
 
     def check_gains(self, K: np.ndarray) -> np.ndarray:
-        """``K`` as a float array (runs, s) after checking shape, finiteness and ranges."""
+        """``K`` as a float array (runs, s) after checking shape, finiteness and ranges.
+
+        An array is read by position (columns in ``space.names`` order); a DataFrame, a
+        Series or a mapping of columns by name (see
+        :func:`udviz._validation.check_gain_matrix`).
+        """
         K = check_gain_matrix(K, self.space.s, self.space.names)
         if self.strict:
             span = self.space.highs - self.space.lows
@@ -130,8 +160,10 @@ class Problem:
 
         Parameters
         ----------
-        K : array_like, shape (runs, s)
-            One gain vector per row, columns in ``space.names`` order.
+        K : array_like, shape (runs, s), or DataFrame or mapping of columns
+            One gain vector per row: an array's columns in ``space.names`` order; a
+            DataFrame's (or a mapping's) columns by name, in any order, exactly the
+            gains.
 
         Returns
         -------
@@ -184,8 +216,12 @@ class Problem:
         func : callable
             ``func(k) -> float`` (cost of one gain vector, a 1-D array) or, with
             ``vectorized``, ``func(K) -> array (runs,)``. It may also return a mapping of
-            metrics with a ``"cost"`` entry (per run). A non-finite cost marks the run
-            diverged (cost ``inf``).
+            metrics with a ``"cost"`` entry (per run; with ``vectorized``, a mapping of
+            arrays (runs,) or a DataFrame). Every value must be a real number: ``None``,
+            booleans, complex numbers and strings are refused when it is evaluated. A
+            non-finite cost marks the run diverged (cost ``inf``). Metric names follow
+            :func:`udviz.space.check_name` and must differ from the gain names; they are
+            checked at each evaluation.
         space : ParameterSpace
             The gains.
         name : str
@@ -198,9 +234,18 @@ class Problem:
         Returns
         -------
         Problem
+
+        Raises
+        ------
+        ValueError
+            If ``func`` is not callable or another argument is of the wrong kind.
         """
-        return cls(name, space, _FunctionEvaluator(func, vectorized), None, strict,
-                   {"kind": "function"})
+        if not callable(func):
+            raise ValueError(f"func must be callable, got {func!r} ({type(func).__name__})")
+        _check_space(space)
+        vectorized = check_bool("vectorized", vectorized)
+        return cls(name, space, _FunctionEvaluator(func, vectorized, tuple(space.names)),
+                   None, strict, {"kind": "function"})
 
     @classmethod
     def from_rhs(cls, rhs: Callable, x0: Sequence[float], space: ParameterSpace, *,
@@ -217,19 +262,24 @@ class Problem:
         Parameters
         ----------
         rhs : callable
-            ``rhs(t, X, K) -> dX`` with ``X`` of shape (runs, states) and ``K`` (runs, s).
+            ``rhs(t, X, K) -> dX`` with ``X`` of shape (runs, states) and ``K`` (runs, s);
+            ``dX`` must be real numbers of shape exactly (runs, states).
         x0 : sequence of float
             Initial state (the same for every run).
         space : ParameterSpace
             The gains.
         outputs : mapping name -> callable
-            ``y(t, X) -> (runs,)`` for each output.
+            ``y(t, X) -> (runs,)`` for each output (shape exactly (runs,), real). Names
+            follow :func:`udviz.space.check_name`; their metric columns
+            (``itae_<name>``, ...) must differ from the gain names.
         references : mapping name -> callable or float
             For each output (same names as ``outputs``): a number, for a step reference
             (constant from t = 0; the output then also gets overshoot, rise and settling
-            times), or ``r(t) -> float`` for a reference that varies in time.
+            times), or ``r(t) -> float`` for a reference that varies in time (a real
+            number, shape ()).
         inputs : mapping name -> callable, optional
-            ``u(t, X, K) -> (runs,)`` to record plant inputs in trajectories.
+            ``u(t, X, K) -> (runs,)`` to record plant inputs in trajectories. Names as
+            for outputs, and distinct from them.
         name : str
             Problem name.
         horizon, dt : float
@@ -249,18 +299,45 @@ class Problem:
         Returns
         -------
         Problem
+
+        Raises
+        ------
+        ValueError
+            If an argument is not as above (each message names it).
         """
+        if not callable(rhs):
+            raise ValueError(f"rhs must be callable, got {rhs!r} ({type(rhs).__name__})")
+        _check_space(space)
+        raw = x0
         try:
-            x0 = np.asarray(x0, dtype=float)
+            x0 = np.asarray(x0)
         except (TypeError, ValueError):
-            raise ValueError(f"x0 must be a 1-D sequence of numbers, got {x0!r}") from None
-        if x0.ndim != 1 or x0.size < 1 or not np.all(np.isfinite(x0)):
-            raise ValueError(f"x0 must be a non-empty 1-D array of finite numbers, got {x0!r}")
-        names = list(outputs)
+            raise ValueError(f"x0 must be a 1-D sequence of numbers, got {raw!r}") from None
+        if (x0.dtype.kind not in "iuf" or x0.ndim != 1 or x0.size < 1
+                or not np.all(np.isfinite(x0))):
+            raise ValueError(f"x0 must be a non-empty 1-D sequence of finite real numbers, "
+                             f"got {raw!r}")
+        x0 = x0.astype(float)
+        for arg, value in (("outputs", outputs), ("references", references)):
+            if not isinstance(value, Mapping):
+                raise ValueError(f"{arg} must be a mapping name -> ..., got {value!r} "
+                                 f"({type(value).__name__})")
+        if inputs is None:
+            inputs = {}
+        if not isinstance(inputs, Mapping):
+            raise ValueError(f"inputs must be a mapping name -> callable, got {inputs!r} "
+                             f"({type(inputs).__name__})")
+        names = check_names("output name", outputs)
         if not names:
             raise ValueError("outputs must name at least one output")
+        check_names("input name", inputs, taken=names, taken_what="the output names")
+        for arg, mapping in (("outputs", outputs), ("inputs", inputs)):
+            for k, f in mapping.items():
+                if not callable(f):
+                    raise ValueError(f"{arg}[{k!r}] must be callable, got {f!r}")
         if set(references) != set(names):
-            raise ValueError(f"references must name the same outputs as outputs: {names}")
+            raise ValueError(f"references must name the same outputs as outputs: {names}, "
+                             f"got {list(references)}")
         refs, steps = [], []
         for o in names:
             ref = references[o]
@@ -273,9 +350,16 @@ class Problem:
             else:
                 raise ValueError(f"references[{o!r}] must be a number (a step) or a "
                                  f"callable r(t), got {ref!r}")
-        inputs = dict(inputs or {})
-        units = dict(units or {})
-        unknown = sorted(set(units) - set(names) - set(inputs))
+        inputs = dict(inputs)
+        if units is None:
+            units = {}
+        if not isinstance(units, Mapping):
+            raise ValueError(f"units must be a mapping name -> str, got {units!r} "
+                             f"({type(units).__name__})")
+        for k, v in units.items():
+            if not isinstance(v, str):
+                raise ValueError(f"units[{k!r}] must be a string, got {v!r}")
+        unknown = sorted(set(units) - set(names) - set(inputs), key=str)
         if unknown:
             raise ValueError(f"units name unknown outputs or inputs {unknown}; outputs are "
                              f"{names}, inputs {list(inputs)}")
@@ -284,6 +368,7 @@ class Problem:
         spec = _CostSpec.make(out_sigs, index, weights)
         horizon, dt, _ = check_steps(horizon, dt)
         bound = check_real("bound", bound, positive=True)
+        strict = check_bool("strict", strict)
         ev = _RhsEvaluator(rhs, x0, tuple(outputs[o] for o in names), tuple(refs),
                            tuple(inputs.values()), tuple(inputs), spec, dt, horizon, bound,
                            tuple(units.get(i, "") for i in inputs))
@@ -323,7 +408,10 @@ class _CostSpec:
                              f"time-varying references, choose one of {INTEGRAL_INDICES}")
         w = dict(default_weights or dict.fromkeys(names, 1.0))
         if weights is not None:
-            unknown = sorted(set(weights) - set(names))
+            if not isinstance(weights, Mapping):
+                raise ValueError(f"weights must be a mapping output -> float (outputs "
+                                 f"{names}), got {weights!r} ({type(weights).__name__})")
+            unknown = sorted(set(weights) - set(names), key=str)
             if unknown:
                 raise ValueError(f"weights name unknown outputs {unknown}; outputs are "
                                  f"{names}")
@@ -370,7 +458,9 @@ class _RhsEvaluator:
 
     def _run(self, K: np.ndarray, store: bool):
         return simulate_rhs(self.rhs, self.x0, K, self.outputs, self.references, self.inputs,
-                            dt=self.dt, horizon=self.horizon, bound=self.bound, store=store)
+                            dt=self.dt, horizon=self.horizon, bound=self.bound, store=store,
+                            output_names=tuple(o.name for o in self.spec.outputs),
+                            input_names=self.input_names)
 
     def __call__(self, K: np.ndarray) -> pd.DataFrame:
         acc, diverged, _ = self._run(K, False)
@@ -384,42 +474,89 @@ class _RhsEvaluator:
                             input_units=self.input_units or None)
 
 
+_ALLOWED = ("func must return a cost (a real number, or with vectorized=True an array of "
+            "one per run) or a mapping of such with a 'cost' entry")
+
+
+def _check_space(space: object) -> None:
+    if not isinstance(space, ParameterSpace):
+        raise ValueError(f"space must be a ParameterSpace, got {space!r} "
+                         f"({type(space).__name__})")
+
+
+def _kind(value: object) -> str:
+    """What a refused value is, for messages."""
+    kind = np.asarray(value).dtype.kind if not isinstance(value, str) else "U"
+    return {"c": "complex", "b": "boolean"}.get(kind, "non-numeric")
+
+
+def _entry(key: str) -> str:
+    return "cost" if key == "cost" else f"metric {key!r}"
+
+
 @dataclass(frozen=True)
 class _FunctionEvaluator:
     """Evaluator of a black-box function (a class, so that it pickles with ``func``)."""
 
     func: Callable
     vectorized: bool
+    gains: tuple[str, ...] = ()
+
+    def _keys(self, keys: list[object]) -> list[str]:
+        """The metric names after checking them (``cost`` aside)."""
+        metrics = [k for k in keys if k != "cost"]
+        check_names("metric name of func", metrics)
+        clash = [m for m in metrics if m in self.gains]
+        if clash:
+            raise ValueError(f"metric names of func {clash} are gain names "
+                             f"{list(self.gains)}; rename the metrics")
+        if "cost" not in keys:
+            raise ValueError(f"{_ALLOWED}; got entries {keys} with no 'cost'")
+        return metrics
+
+    def _batch(self, K: np.ndarray) -> dict[str, np.ndarray]:
+        runs = len(K)
+        out = self.func(K)
+        if isinstance(out, pd.DataFrame):
+            data = {c: out[c].to_numpy() for c in out.columns}
+        elif isinstance(out, Mapping):
+            data = dict(out)
+        else:
+            data = {"cost": out}
+        self._keys(list(data))
+        cols = {}
+        for key, value in data.items():
+            arr = np.asarray(value)
+            if arr.dtype.kind not in "iuf":
+                raise ValueError(f"{_ALLOWED}; got {_kind(value)} {_entry(key)} {value!r}")
+            if arr.shape != (runs,):
+                raise ValueError(f"{_ALLOWED}; the {_entry(key)} must have shape "
+                                 f"({runs},), one per gain vector, got shape {arr.shape}")
+            cols[key] = arr
+        return cols
+
+    def _rows(self, K: np.ndarray) -> dict[str, np.ndarray]:
+        rows = []
+        for i, k in enumerate(K):
+            out = self.func(k)
+            row = dict(out) if isinstance(out, Mapping) else {"cost": out}
+            self._keys(list(row))
+            for key, value in row.items():
+                if isinstance(value, np.ndarray) and value.ndim == 0:
+                    value = row[key] = value[()]
+                if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+                    raise ValueError(f"{_ALLOWED}; got {_kind(value)} {_entry(key)} "
+                                     f"{value!r} ({type(value).__name__}) for row {i} of K")
+            rows.append(row)
+        keys = list(dict.fromkeys(k for row in rows for k in row))
+        return {k: np.array([row.get(k, np.nan) for row in rows], dtype=float) for k in keys}
 
     def __call__(self, K: np.ndarray) -> pd.DataFrame:
-        func = self.func
-        allowed = ("func must return a cost (a number, or with vectorized=True an array of "
-                   "one per run) or a mapping of such with a 'cost' entry")
-        try:
-            if self.vectorized:
-                out = func(K)
-                data = ({k: np.broadcast_to(np.asarray(v), (len(K),)) for k, v in out.items()}
-                        if isinstance(out, Mapping) else {"cost": np.asarray(out)})
-                frame = pd.DataFrame(data)
-            else:
-                frame = pd.DataFrame([dict(r) if isinstance(r, Mapping) else {"cost": r}
-                                      for r in (func(k) for k in K)])
-        except ValueError as exc:
-            raise ValueError(f"{allowed}: {exc}") from None
-        if "cost" not in frame or len(frame) != len(K):
-            raise ValueError(f"{allowed}; one per gain vector ({len(K)}), got {len(frame)} "
-                             f"rows with columns {list(frame.columns)}")
-        if "diverged" in frame:
-            raise ValueError(f"{allowed}; 'diverged' is udviz's own column (a non-finite "
-                             "cost marks a diverged run)")
-        try:
-            cost = frame.pop("cost").to_numpy(dtype=float)
-        except (TypeError, ValueError):
-            raise ValueError(f"{allowed}; got non-numeric costs") from None
+        cols = self._batch(K) if self.vectorized else self._rows(K)
+        cost = cols.pop("cost").astype(float)
         diverged = ~np.isfinite(cost)
-        frame.insert(0, "diverged", diverged)
-        frame.insert(0, "cost", np.where(diverged, np.inf, cost))
-        return frame.reset_index(drop=True)
+        return pd.DataFrame({"cost": np.where(diverged, np.inf, cost), "diverged": diverged,
+                             **cols})
 
 
 @dataclass(frozen=True)

@@ -47,6 +47,16 @@ def _check_rate(name: str, rate: float, dt: float, limit: float) -> None:
                          f"{name} * dt <= {limit:g}); lower it or the step")
 
 
+def _check_params(params: object, cls: type) -> object:
+    """``params``, or the default ``cls()`` for None, after checking its type."""
+    if params is None:
+        return cls()
+    if type(params) is not cls:
+        raise ValueError(f"params must be {cls.__name__} (or None for the defaults), got "
+                         f"{params!r} ({type(params).__name__})")
+    return params
+
+
 #: The helicopter's gains with their default ranges and units, in ``K``'s column order.
 HELICOPTER_GAINS = ParameterSpace([
     Factor("k_ele_p", 0.0, 60.0, "V/rad"), Factor("k_ele_d", 0.0, 60.0, "V s/rad"),
@@ -101,13 +111,22 @@ def helicopter_pid(*, ranges: Mapping[str, Sequence[float]] | None = None,
     Returns
     -------
     Problem
+
+    Raises
+    ------
+    ValueError
+        For any argument of the wrong type or value (each message names it): e.g. a
+        non-bool ``anti_windup`` or ``strict``, ``params`` that are not
+        HelicopterParams, ranges that are not a mapping of pairs, or a horizon of more
+        than :data:`udviz._validation.MAX_STEPS` steps.
     """
     horizon, dt, _ = check_steps(horizon, dt)
-    _check_rate("derivative_filter", derivative_filter, dt, 2.0)
-    space = HELICOPTER_GAINS.with_ranges(ranges)
     settings = pid_settings(r_ele=r_ele, r_pit=r_pit, derivative_filter=derivative_filter,
                             u1_limits=u1_limits, u2_limits=u2_limits,
                             motor_limit=motor_limit, anti_windup=anti_windup)
+    _check_rate("derivative_filter", derivative_filter, dt, 2.0)
+    params = _check_params(params, HelicopterParams)
+    space = HELICOPTER_GAINS.with_ranges(ranges)
     if index == "overshoot" and 0.0 in (float(r_ele), float(r_pit)):
         raise ValueError(f"index 'overshoot' needs non-zero steps, got r_ele={r_ele}, "
                          f"r_pit={r_pit}")
@@ -116,7 +135,6 @@ def helicopter_pid(*, ranges: Mapping[str, Sequence[float]] | None = None,
                        "pit": 1.0 / abs(r_pit) if r_pit else 1.0})
     outputs = (Signal("ele", "rad", step=True), Signal("pit", "rad", step=True))
     spec = _CostSpec.make(outputs, index, weights, default_w)
-    params = params or HelicopterParams()
     x0 = np.zeros(8)
     bounds = np.array([10.0, 100.0, 10.0, 100.0, 1e4, 1e4, 10.0, 10.0])
     options = {"problem": "helicopter", "horizon": horizon, "dt": dt, "index": index,
@@ -176,16 +194,22 @@ def quadrotor_backstepping(*, ranges: Mapping[str, Sequence[float]] | None = Non
     Returns
     -------
     Problem
+
+    Raises
+    ------
+    ValueError
+        For any argument of the wrong type or value (each message names it), as for
+        :func:`helicopter_pid`; ``params`` must be QuadrotorParams.
     """
     horizon, dt, _ = check_steps(horizon, dt)
-    _check_rate("filter_bandwidth", filter_bandwidth, dt, 1.0)
-    space = QUADROTOR_GAINS.with_ranges(ranges)
     settings = backstepping_settings(radius=radius, period=period, climb=climb,
                                      filter_bandwidth=filter_bandwidth,
                                      filter_damping=filter_damping,
                                      thrust_limit=thrust_limit, torque_limit=torque_limit)
+    _check_rate("filter_bandwidth", filter_bandwidth, dt, 1.0)
+    params = _check_params(params, QuadrotorParams)
+    space = QUADROTOR_GAINS.with_ranges(ranges)
     spec = _CostSpec.make(_QUAD_OUTPUTS, index, weights)
-    params = params or QuadrotorParams()
     x0 = np.zeros(16)
     x0[8] = radius
     bounds = np.array([math.pi / 2, 100.0, math.pi / 2, 100.0, math.pi, 100.0,

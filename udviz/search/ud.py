@@ -188,8 +188,11 @@ class SequentialUD(SearchMethod):
         if first is None:
             first = min(budget, max(2 * s + 2, min(10 * s, budget // 4, 100)))
         self._first = check_int("n_first", check_size("n_first", first, s), maximum=budget)
-        per = max(4, s // 2 + 2) if self.n_per_stage is None else self.n_per_stage
-        self._per_stage = check_int("n_per_stage", per, minimum=3, maximum=budget)
+        if self.n_per_stage is None:  # the default, cut to a small budget
+            self._per_stage = max(3, min(max(4, s // 2 + 2), budget))
+        else:
+            self._per_stage = check_int("n_per_stage", self.n_per_stage, minimum=3,
+                                        maximum=budget)
         self._lows, self._highs = space.lows, space.highs
         self._stage, self._cd2_first, self._ended = 0, None, None
         self._seen: set[tuple[float, ...]] = set()
