@@ -88,3 +88,30 @@ def test_a_report_reads_back_exactly(tmp_path_factory, gains, lows, widths, n):
     pd.testing.assert_frame_equal(back.runs, result.runs, check_exact=True)
     assert back.gains == result.gains
     assert math.isclose(back.best["cost"], result.best["cost"])
+
+
+SHORT = None
+
+
+def _short():
+    global SHORT
+    if SHORT is None:
+        from udviz.problems import helicopter_pid
+
+        SHORT = helicopter_pid(horizon=0.5)
+    return SHORT
+
+
+@FAST
+@given(u=st.lists(st.floats(0, 1), min_size=6, max_size=6),
+       col=st.integers(0, 5), excess=st.floats(1e-6, 1e6))
+def test_a_problem_scores_gains_inside_its_ranges_and_names_one_outside(u, col, excess):
+    p = _short()
+    k = p.space.lows + np.array(u) * (p.space.highs - p.space.lows)
+    out = p.evaluate(k[None])
+    assert len(out) == 1 and list(out.columns[:2]) == ["cost", "diverged"]
+    assert bool(out["diverged"][0]) == (not np.isfinite(out["cost"][0]))
+    k[col] = p.space.highs[col] + excess * (p.space.highs[col] - p.space.lows[col])
+    name = p.space.names[col]
+    with pytest.raises(ValueError, match=f"gain {name} = .* is outside its range"):
+        p.evaluate(k[None])
