@@ -105,3 +105,52 @@ def test_the_command_line_says_when_a_method_stopped_short(capsys):
     out = capsys.readouterr().out
     assert "helicopter, method short, 12 runs of 40" in out
     assert "note: short stopped after 12 of 40 runs: it proposed no more runs" in out
+
+
+def test_an_impossible_constraint_on_the_overshoot_index_ranks_every_run_infeasible():
+    """The constraint's value is the same everywhere (overshoot 0 against -1): no metamodel."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow on the way
+        r = search(helicopter_pid(index="overshoot", horizon=5.0), "sequd", 120,
+                   constraints=["overshoot_ele<=-1"])
+    assert len(r.runs) == 120 and not r.runs["feasible"].any()
+    assert r.best["cost"] == r.runs["cost"].min()
+
+
+@pytest.mark.parametrize(("call", "message"), [
+    (lambda: search(FUNC2, "sequd", 30, regions=10**9), "regions must be <= 100, got"),
+    (lambda: search(FUNC2, "de", 30, popsize=10**9), "popsize must be <= 1000, got"),
+    (lambda: search(FUNC2, "sequd", 10**24), "budget must be <= 1000000, got"),
+    (lambda: search(FUNC2, "random", 2_000_000), "budget must be <= 1000000, got 2000000"),
+    (lambda: parse_constraint("a<=5\n"), "constraint must look like"),
+    (lambda: parse_constraint("a\n<=5"), "constraint must look like"),
+])
+def test_limits_and_exact_forms(call, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        call()
+
+
+FUNC2 = Problem.from_function(lambda k: float(k @ k),
+                              ParameterSpace([Factor("a", -1, 1), Factor("b", -1, 1)]))
+
+
+def test_background_runs_check_their_arguments_at_once():
+    from udviz.search import start
+
+    with pytest.raises(ValueError, match=re.escape("on_progress must be callable or None, "
+                                                   "got 5")):
+        start(FUNC2, "ud", 11, on_progress=5)
+    with pytest.raises(ValueError, match=re.escape("on_done must be callable or None, got 5")):
+        start(FUNC2, "ud", 11, on_done=5)
+    with pytest.raises(ValueError, match=re.escape("start(problem, method, size, ...) needs "
+                                                   "a method and a size")):
+        start(FUNC2)
+    run = start(FUNC2, "ud", 11)
+    for bad in ("x", -1, float("nan"), 1e300):
+        with pytest.raises(ValueError, match="timeout must"):
+            run.result(timeout=bad)
+        with pytest.raises(ValueError, match="timeout must"):
+            run.wait(bad)
+    assert len(run.result(timeout=30).runs) == 11

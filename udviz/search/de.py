@@ -37,7 +37,7 @@ class DifferentialEvolution(SearchMethod):
     Parameters
     ----------
     popsize : int
-        scipy's population multiplier (``popsize * gains`` individuals), >= 1.
+        scipy's population multiplier (``popsize * gains`` individuals), 1 to 1000.
     """
 
     name = "de"
@@ -45,7 +45,7 @@ class DifferentialEvolution(SearchMethod):
     size = "budget"
 
     def __init__(self, *, popsize: int = 15) -> None:
-        self.popsize = check_int("popsize", popsize, minimum=1)
+        self.popsize = check_int("popsize", popsize, minimum=1, maximum=1000)
         self._loop: InvertedLoop | None = None
 
     def start(self, space: ParameterSpace, total: int, seed: int,

@@ -23,8 +23,8 @@ from udviz.problems import Problem
 
 __all__ = ["Cancelled", "Constraint", "Evaluator", "parse_constraint"]
 
-_CONSTRAINT = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(<=|>=|<|>)\s*"
-                         r"([-+]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?)\s*$")
+_CONSTRAINT = re.compile(r"[ \t]*([A-Za-z_][A-Za-z0-9_]*)[ \t]*(<=|>=|<|>)[ \t]*"
+                         r"([-+]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?)[ \t]*")
 
 
 @dataclass(frozen=True)
@@ -56,7 +56,7 @@ def parse_constraint(text: str | Constraint) -> Constraint:
     if not isinstance(text, str):
         raise ValueError(f"a constraint must be a string such as 'overshoot_pit<=5' or a "
                          f"Constraint, got {text!r} ({type(text).__name__})")
-    m = _CONSTRAINT.match(text)
+    m = _CONSTRAINT.fullmatch(text)
     if not m:
         raise ValueError(f"constraint must look like 'overshoot_pit<=5' (metric, one of "
                          f"<= < >= >, a number), got {text!r}")

@@ -13,7 +13,7 @@ import pandas as pd
 from udviz._validation import check_int
 from udviz.problems import Problem
 from udviz.search.evaluation import Constraint, Evaluator, _feasible, _rank, parse_constraint
-from udviz.search.protocol import Batch, History, SearchMethod
+from udviz.search.protocol import MAX_BUDGET, Batch, History, SearchMethod
 from udviz.search.registry import MethodSpec, method_spec
 from udviz.search.result import SearchResult
 
@@ -75,7 +75,7 @@ def search(problem: Problem, method: str | MethodSpec | SearchMethod, size: int,
     check_hooks(executor=executor, on_progress=on_progress, on_chunk=on_chunk, cancel=cancel)
     method = _resolve(method, options)
     try:
-        size = check_int(method.size, size, minimum=1)
+        size = check_int(method.size, size, minimum=1, maximum=MAX_BUDGET)
         method.start(problem.space, size, seed, constraints)
         t0 = time.perf_counter()
         ev = Evaluator(problem, size, executor=executor, chunk=chunk, on_progress=on_progress,

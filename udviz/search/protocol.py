@@ -229,14 +229,18 @@ class SearchMethod(abc.ABC):
         """Release resources (threads, files); called by the orchestrator in all cases."""
 
 
+#: Most runs one search may evaluate (a million helicopter runs take about 2.5 min here).
+MAX_BUDGET = 1_000_000
+
+
 def check_size(name: str, size: object, s: int) -> int:
-    """``size`` (a UD's ``n`` or a budget) as an int, at least gains + 1.
+    """``size`` (a UD's ``n`` or a budget) as an int in [gains + 1, MAX_BUDGET].
 
     The one owner of this rule: the UD methods check it when they start, and
     :meth:`~udviz.search.MethodSpec.check` (what the CLI and the dashboard call before
-    a run) for every method.
+    a run) for every method; the orchestrator checks the upper limit for every search.
     """
-    size = check_int(name, size, minimum=1)
+    size = check_int(name, size, minimum=1, maximum=MAX_BUDGET)
     if size < s + 1:  # a space has one gain at least: s + 1 >= 2
         raise ValueError(f"{name} must be >= {s + 1} (gains + 1) for {s} gains, got {size}")
     return size

@@ -9,7 +9,9 @@ from typing import Any
 
 import pandas as pd
 
+from udviz._validation import check_real
 from udviz.problems import Problem
+from udviz.search.orchestrate import check_hooks
 from udviz.search.orchestrate import search as _orchestrate
 from udviz.search.result import SearchResult
 
@@ -99,8 +101,8 @@ class SearchRun:
         return self._finished.is_set()
 
     def wait(self, timeout: float | None = None) -> bool:
-        """Wait up to ``timeout`` seconds for the end; returns :meth:`done`."""
-        return self._finished.wait(timeout)
+        """Wait up to ``timeout`` seconds (None: until the end); returns :meth:`done`."""
+        return self._finished.wait(_timeout(timeout))
 
     def cancel(self) -> None:
         """Ask the search to stop after the chunk in flight."""
@@ -116,12 +118,23 @@ class SearchRun:
         Exception
             The search's own error, if it failed.
         """
-        if not self._finished.wait(timeout):
+        if not self._finished.wait(_timeout(timeout)):
             raise TimeoutError(f"search still running after {timeout} s")
         if self.error is not None:
             raise self.error
         assert self._result is not None
         return self._result
+
+
+def _timeout(timeout: object) -> float | None:
+    """``timeout`` as seconds >= 0 (at most threading.TIMEOUT_MAX), or None for no limit."""
+    if timeout is None:
+        return None
+    t = check_real("timeout", timeout)
+    if not 0 <= t <= threading.TIMEOUT_MAX:
+        raise ValueError(f"timeout must be None or seconds in [0, {threading.TIMEOUT_MAX:g}], "
+                         f"got {timeout!r}")
+    return t
 
 
 def start(search: Callable[..., SearchResult] | Problem, *args: Any,
@@ -167,11 +180,17 @@ def start(search: Callable[..., SearchResult] | Problem, *args: Any,
     for name in ("cancel",):
         if name in kwargs:
             raise ValueError(f"{name} is supplied by start(); use SearchRun.cancel()")
+    check_hooks(executor=kwargs.get("executor"), on_progress=on_progress, on_chunk=on_chunk)
+    if on_done is not None and not callable(on_done):
+        raise ValueError(f"on_done must be callable or None, got {on_done!r}")
     if isinstance(search, Problem):
         search, args = _orchestrate, (search, *args)
     elif not callable(search):
         raise ValueError(f"start() takes a Problem (then a method and a size) or a search "
                          f"function, got {type(search).__name__}")
+    if search is _orchestrate and len(args) < 3:
+        raise ValueError("start(problem, method, size, ...) needs a method and a size, e.g. "
+                         "start(problem, 'sequd', 601)")
     run = SearchRun(search, args, kwargs, on_progress, on_chunk, on_done)
     run._thread.start()
     return run

@@ -65,6 +65,10 @@ class UniformDesignSearch(SearchMethod):
                 "cd2_squared": None if d is None else d.cd2_squared}
 
 
+#: Most trust regions a sequential UD may run side by side.
+MAX_REGIONS = 100
+
+
 class SequentialUD(SearchMethod):
     """Sequential uniform design: a UD over the ranges, then UD trust regions with a metamodel.
 
@@ -169,7 +173,7 @@ class SequentialUD(SearchMethod):
         self.shrink = check_real("shrink", shrink, positive=True)
         if self.shrink >= 1:
             raise ValueError(f"shrink must be in (0, 1), got {self.shrink}")
-        self.regions = check_int("regions", regions, minimum=1)
+        self.regions = check_int("regions", regions, minimum=1, maximum=MAX_REGIONS)
         self.probe = check_bool("probe", probe)
         self.design = check_choice("design", design, DESIGN_METHODS)
         self._stage = 0
@@ -422,8 +426,18 @@ def _fit_target(cost: np.ndarray, feasible: np.ndarray, s: int) -> np.ndarray:
 
 def _best_fit(Z: np.ndarray, targets: np.ndarray, w: np.ndarray,
               ridge: float) -> tuple[np.ndarray, np.ndarray]:
-    """The quadratic of whichever target (cost or log cost) it fits better (weighted R^2)."""
-    fits = [_quadratic.fit(Z, t, w, ridge=ridge) for t in targets]
+    """The quadratic of whichever target (cost or log cost) it fits better (weighted R^2).
+
+    A fit that is not finite (costs so large the algebra overflowed) is never taken; with
+    none left the model is flat (zero gradient and curvature: its minimiser is the centre,
+    already run, so the region's UD points take over).
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        fits = [_quadratic.fit(Z, t, w, ridge=ridge) for t in targets]
+    fits = [f for f in fits if np.all(np.isfinite(f[0])) and np.all(np.isfinite(f[1]))]
+    if not fits:
+        s = Z.shape[1]
+        return np.zeros(s), np.zeros((s, s))
     g, H, _ = max(fits, key=lambda f: f[2])
     return g, H
 
@@ -438,10 +452,12 @@ def _linear_limits(Z: np.ndarray, V: np.ndarray,
             continue  # too few runs, or never broken here: nothing to keep to
         A = np.hstack([np.ones((use.sum(), 1)), Z[use]])
         Aw = A * w[use, None]
+        spread = float(np.sqrt(w[use] @ (v[use] - v[use].mean()) ** 2 / w[use].sum()))
+        if not spread > 1e-9 * max(1.0, float(np.abs(v[use]).max())):
+            continue  # the same value everywhere: no side to keep to
         theta = np.linalg.solve(Aw.T @ A + 1e-10 * np.eye(A.shape[1]), Aw.T @ v[use])
-        spread = max(float(np.sqrt(w[use] @ (v[use] - v[use].mean()) ** 2 / w[use].sum())),
-                     1e-300)
-        limits.append((theta[0] / spread, theta[1:] / spread))
+        if np.all(np.isfinite(theta)):
+            limits.append((theta[0] / spread, theta[1:] / spread))
     return limits
 
 
