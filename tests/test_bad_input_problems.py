@@ -476,3 +476,172 @@ def test_valid_spaces_round_trip_through_levels_and_scale(bounds, n, data):
     frame = pd.DataFrame(K, columns=space.names)
     p = Problem.from_function(lambda k: 0.0, space)
     np.testing.assert_array_equal(p.check_gains(frame[space.names[::-1]]), K)
+
+
+# ---------------------------------------------------------------- one checked conversion
+
+REAL_POINTS = "points must be an array of real numbers, got "
+MASKED = ("must be a plain array, got a numpy masked array (1 masked values); fill or drop "
+          "the masked entries first (e.g. value.filled(...) or value.compressed())")
+
+
+@pytest.mark.parametrize(("points", "message"), [
+    ([[0.5 + 0.5j, 0.5]], REAL_POINTS + "complex entries (dtype complex128)"),
+    ([[True, False]], REAL_POINTS + "boolean entries (dtype bool)"),
+    ("ab", REAL_POINTS + "a string 'ab'"),
+    ([[0.5, "x"]], REAL_POINTS + "non-numeric entries (dtype <U32)"),
+    ([[0.5], [0.5, 0.5]], "points must be an array of real numbers of a regular shape (not "
+                          "ragged), got [[0.5], [0.5, 0.5]]"),
+    (np.ma.masked_array([[0.5, 0.5]], mask=[[True, False]]), "points " + MASKED),
+    ([[0.5, np.nan]], "points must be finite (found NaN or inf)"),
+    ([[0.5, 0.5, 0.5]], "points must have shape (m, 2), got (1, 3)"),
+])
+def test_scale_refuses_what_it_would_coerce(points, message):
+    # 0.5+0.5j used to scale to [[0, 0]]-like garbage (imaginary part dropped)
+    with raises(message):
+        two_state_space().scale(points)
+
+
+def test_scale_of_real_points_is_unchanged():
+    assert two_state_space().scale([[0.5, 1], [0, 0.25]]).tolist() == [[2.5, 1.0],
+                                                                        [0.0, 0.25]]
+
+
+@pytest.mark.parametrize(("K", "message"), [
+    ("x", "K must be an array of real numbers, got a string 'x'"),
+    ([[1.0 + 1j, 0.5]], "K must be an array of real numbers, got complex entries "
+                        "(dtype complex128)"),
+    ([[True, False]], "K must be an array of real numbers, got boolean entries (dtype bool)"),
+    ([[1.0], [1.0, 2.0]], "K must be an array of real numbers of a regular shape (not ragged)"),
+    (np.ma.masked_array([[0.5, 0.5]], mask=[[True, False]]), "K " + MASKED),
+    ([[1.0, 2.0, 3.0]], "K must have shape (m, 2), got (1, 3)"),
+])
+def test_contains_refuses_what_it_would_coerce(K, message):
+    with raises(message):
+        two_state_space().contains(K)
+
+
+def test_contains_of_real_gains():
+    space = ParameterSpace.from_ranges({"a": (0, 1), "b": (0, 2)})
+    assert space.contains([[0.5, 1.5], [0.5, 2.5], [np.nan, 1.0]]).tolist() == [
+        True, False, False]
+
+
+@pytest.mark.parametrize("rng", [{0, 1}, frozenset({0, 1}), {0: 1, 1: 2}, "01", None, 5,
+                                 np.array([[0, 1]])])
+def test_a_range_must_be_an_ordered_pair(rng):
+    space = ParameterSpace.from_ranges({"a": (0, 1), "b": (0, 2)})
+    message = (f"range of 'a' must be a pair (low, high), got {rng!r} ({type(rng).__name__}); "
+               "a tuple, list or 1-D array of two numbers is allowed")
+    with raises(message):
+        space.with_ranges({"a": rng})
+    with raises(message):
+        ParameterSpace.from_ranges({"a": rng})
+
+
+@pytest.mark.parametrize("rng", [(0, 3), [0, 3], np.array([0.0, 3.0])])
+def test_ordered_pairs_are_ranges(rng):
+    space = ParameterSpace.from_ranges({"a": (0, 1), "b": (0, 2)}).with_ranges({"a": rng})
+    assert (space["a"].low, space["a"].high) == (0.0, 3.0)
+
+
+@pytest.mark.parametrize(("rtol", "message"), [
+    ("x", "rtol must be a real number, got 'x' (str)"),
+    (None, "rtol must be a real number, got None (NoneType)"),
+    (-1, "rtol must be a real number with 0 <= rtol < 1, got -1.0"),
+    (1, "rtol must be a real number with 0 <= rtol < 1, got 1.0"),
+    (float("nan"), "rtol must be finite, got nan"),
+])
+def test_n_from_steps_rtol(rtol, message):
+    space = ParameterSpace.from_ranges({"a": (0, 1), "b": (0, 2)})
+    with raises(message):
+        space.n_from_steps([0.5, 1.0], rtol=rtol)
+    assert space.n_from_steps([0.5, 1.0], rtol=0) == 3
+
+
+# ---------------------------------------------------------------- masked arrays
+
+
+def test_masked_gains_are_refused(h):
+    K = np.ma.masked_array(np.tile(h.space.lows, (1, 1)), mask=[[True] + [False] * 5])
+    with raises("K " + MASKED):
+        h.evaluate(K)
+    f = Problem.from_function(lambda k: float(k.sum()), two_state_space())
+    with raises("K " + MASKED):
+        f.evaluate(np.ma.masked_array([[1.0, 1.0]], mask=[[False, True]]))
+    with raises("K['k'] " + MASKED):
+        f.evaluate({"k": np.ma.masked_array([1.0], mask=[True]), "c": [1.0]})
+
+
+def test_masked_array_without_masked_values_is_refused_too(h):
+    with raises("K must be a plain array, got a numpy masked array (0 masked values)"):
+        h.evaluate(np.ma.masked_array([h.space.lows]))
+
+
+def _decay_problem(rhs):
+    return Problem.from_rhs(rhs, [1.0], two_state_space(), outputs={"y": lambda t, X: X[:, 0]},
+                            references={"y": 0.0}, horizon=0.1, dt=0.01)
+
+
+def test_masked_rhs_return_is_refused():
+    def rhs(t, X, K):
+        return np.ma.masked_array(-X, mask=X > 0.99)
+
+    with raises("rhs(t, X, K) must return a plain array, got a numpy masked array (1 masked "
+                "values) of shape (1, 1); fill the masked entries (or return NaN to mark a "
+                "run diverged)"):
+        _decay_problem(rhs).evaluate([[1.0, 1.0]])
+
+
+def test_masked_output_return_is_refused():
+    p = Problem.from_rhs(lambda t, X, K: -X, [1.0], two_state_space(),
+                         outputs={"y": lambda t, X: np.ma.masked_array(X[:, 0])},
+                         references={"y": 0.0}, horizon=0.1, dt=0.01)
+    with raises("outputs['y'](t, X) must return a plain array, got a numpy masked array"):
+        p.evaluate([[1.0, 1.0]])
+
+
+def test_masked_vectorized_cost_is_refused():
+    f = Problem.from_function(lambda K: np.ma.masked_array(K[:, 0], mask=[True]),
+                              two_state_space(), vectorized=True)
+    with raises(f"{ALLOWED}; got a numpy masked array as the cost (1 masked values): its "
+                "mask would be ignored; return NaN for a failed run"):
+        f.evaluate([[1.0, 1.0]])
+
+
+# ---------------------------------------------------------------- from_function rows
+
+
+def test_rows_must_return_the_same_metrics():
+    def func(k):
+        return {"cost": 1.0, "m": 2.0} if k[0] < 0.5 else {"cost": 1.0}
+
+    f = Problem.from_function(func, two_state_space())
+    with raises("func must return the same entries for every gain vector: row 1 of K gave "
+                "['cost'], row 0 gave ['cost', 'm'] (missing ['m'], extra [])"):
+        f.evaluate([[0.1, 0.1], [0.9, 0.1]])
+    with raises("func must return the same entries for every gain vector: row 1 of K gave "
+                "['cost', 'm'], row 0 gave ['cost'] (missing [], extra ['m'])"):
+        f.evaluate([[0.9, 0.1], [0.1, 0.1]])
+
+
+def test_rows_with_the_same_metrics_in_another_order():
+    def func(k):
+        return {"cost": 1.0, "m": k[0]} if k[0] < 0.5 else {"m": k[0], "cost": 2.0}
+
+    out = Problem.from_function(func, two_state_space()).evaluate([[0.1, 0.1], [0.9, 0.1]])
+    assert out["cost"].tolist() == [1.0, 2.0]
+    assert out["m"].tolist() == [0.1, 0.9]
+
+
+def test_an_int_too_large_for_a_float_is_refused():
+    f = Problem.from_function(lambda k: 10**400 if k[0] > 0.5 else 1.0, two_state_space())
+    with raises(f"{ALLOWED}; got cost 10000000000000000000...0000000000 (int) for row 1 of "
+                "K, too large for a float (at most about 1.8e308)"):
+        f.evaluate([[0.1, 0.1], [0.9, 0.1]])
+    g = Problem.from_function(lambda k: {"cost": 1.0, "m": -(10**400)}, two_state_space())
+    with raises(f"{ALLOWED}; got metric 'm' -1000000000000000000...0000000000 (int) for "
+                "row 0 of K"):
+        g.evaluate([[0.1, 0.1]])
+    assert Problem.from_function(lambda k: 10**300, two_state_space()).evaluate(
+        [[0.1, 0.1]])["cost"].tolist() == [1e300]

@@ -111,23 +111,28 @@ def test_unwritable_report_path(tmp_path, capsys):
 
 
 def test_ctrl_c_stops_and_keeps_the_partial_report(tmp_path):
+    import re
     import signal
     import time
 
     path = tmp_path / "partial.csv"
-    proc = subprocess.Popen([sys.executable, "-m", "udviz.cli", "search", "quadrotor", "--n",
-                             "1001", "--csv", str(path)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    total = 20000  # about 10 s of quadrotor runs: Ctrl-C lands mid-search
+    proc = subprocess.Popen([sys.executable, "-m", "udviz.cli", "search", "quadrotor",
+                             "--budget", str(total), "--csv", str(path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    buf = ""
-    while "256/1001" not in buf and time.monotonic() < deadline:
+    buf, done = "", 0
+    while done < 256 and time.monotonic() < deadline and proc.poll() is None:
         buf += proc.stderr.read(1)
+        counts = re.findall(rf"(\d+)/{total} runs", buf)
+        done = int(counts[-1]) if counts else 0
+    assert done >= 256, buf[-200:]
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     report = read_report(path)
     assert report.info["cancelled"] is True
-    assert 256 <= len(report.runs) < 1001
+    assert 256 <= len(report.runs) < total
 
 
 def _embedded_runs(html):
@@ -178,3 +183,107 @@ def test_scene_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, args, 
 def test_scene_refuses_a_missing_folder(tmp_path, capsys):
     assert main(["scene", "helicopter", "--html", str(tmp_path / "no" / "x.html")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- bad input, one line, exit 2
+
+
+def _one_line(capsys) -> str:
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    return err.strip()
+
+
+@pytest.mark.parametrize("fps", ["5e-324", "1e-320", "1e-300", "4"])
+def test_scene_fps_too_small_for_the_horizon_is_one_line(tmp_path, capsys, fps):
+    path = tmp_path / "out.html"
+    assert main(["scene", "helicopter", "--html", str(path), "--gains", "1,1,1,1,1,1",
+                 "--horizon", "0.2", "--fps", fps]) == 2
+    assert _one_line(capsys) == (
+        f"udviz: error: fps must be in [1 / 0.2 s = 5, 120] for runs of 0.2 s (one frame "
+        f"interval, 1 / fps, at most the run's length), got {float(fps)!r}")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(("option", "command"), [
+    ("--csv", ["search", "helicopter", "--n", "13", "--quiet"]),
+    ("--html", ["scene", "helicopter", "--gains", "1,1,1,1,1,1", "--horizon", "0.2"])])
+@pytest.mark.parametrize("name", ["nodir/", "sub/", "./"])
+def test_a_path_ending_in_a_separator_names_a_folder(tmp_path, capsys, monkeypatch, option,
+                                                     command, name):
+    monkeypatch.chdir(tmp_path)
+    if name == "sub/":
+        (tmp_path / "sub").mkdir()
+    assert main([*command, option, name]) == 2
+    assert _one_line(capsys) == (f"udviz: error: {option} {name} ends with '/': it names a "
+                                 "folder; name a file")
+    assert sorted(p.name for p in tmp_path.iterdir()) == (["sub"] if name == "sub/" else [])
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--range", "k_ele_i=0:30", "--range", "k_ele_i=0:10"],
+     "--range names k_ele_i twice; give each gain once"),
+    (["--range", "k_ele_i=0:30", "--range", " k_ele_i=0:10"],
+     "--range names k_ele_i twice; give each gain once"),
+    (["--uncertain", "Je=0.8:1.2", "--uncertain", "Je=0.9:1.1"],
+     "--uncertain names Je twice; give each parameter once"),
+])
+def test_a_gain_or_parameter_given_twice_is_refused(tmp_path, capsys, args, message):
+    path = tmp_path / "r.csv"
+    assert main(["search", "helicopter", "--n", "13", "--quiet", "--csv", str(path),
+                 *args]) == 2
+    assert _one_line(capsys) == f"udviz: error: {message}"
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("text", ["k_ele_i=0:3_0", "k_ele_i=1_0:30", "k_ele_i= 0:30",
+                                  "k_ele_i=0:30 "])
+def test_range_numbers_with_underscores_or_spaces_are_refused(capsys, text):
+    assert main(["search", "helicopter", "--n", "13", "--quiet", "--range", text]) == 2
+    assert _one_line(capsys) == (f"udviz: error: --range must look like GAIN=LOW:HIGH (e.g. "
+                                 f"k_ele_i=0:30), got {text!r}")
+
+
+def test_uncertain_numbers_with_underscores_are_refused(capsys):
+    assert main(["search", "helicopter", "--n", "13", "--quiet", "--uncertain",
+                 "Je=0.8:1_2"]) == 2
+    assert _one_line(capsys) == ("udviz: error: --uncertain must look like PARAM=LOW:HIGH "
+                                 "(e.g. Je=0.8:1.2), got 'Je=0.8:1_2'")
+
+
+@pytest.mark.parametrize("gains", ["1_0,1,1,1,1,1", "1,1,1,1,1, 1", "1,1,1,1,1,1_0.5"])
+def test_gains_with_underscores_or_spaces_are_refused(tmp_path, capsys, gains):
+    path = tmp_path / "x.html"
+    assert main(["scene", "helicopter", "--html", str(path), "--horizon", "0.2",
+                 "--gains", gains]) == 2
+    assert _one_line(capsys) == (
+        "udviz: error: --gains must be 6 comma-separated numbers (k_ele_p, k_ele_d, "
+        f"k_ele_i, k_pit_p, k_pit_d, k_pit_i), got {gains!r}")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["search", "helicopter", "--n", "1_3"],
+     "argument --n: invalid int value: '1_3' (an integer must look like 12 or -3: no '_', "
+     "no spaces)"),
+    (["search", "helicopter", "--seed", " 1"],
+     "argument --seed: invalid int value: ' 1' (an integer must look like 12 or -3: no "
+     "'_', no spaces)"),
+    (["design", "1_3", "4"],
+     "argument n: invalid int value: '1_3' (an integer must look like 12 or -3: no '_', no "
+     "spaces)"),
+    (["search", "helicopter", "--horizon", "1_0"],
+     "argument --horizon: invalid float value: '1_0' (a number must look like 2.5 or "
+     "1e-3: no '_', no spaces)"),
+    (["scene", "helicopter", "--html", "x.html", "--fps", "2_5"],
+     "argument --fps: invalid float value: '2_5' (a number must look like 2.5 or 1e-3: no "
+     "'_', no spaces)"),
+    (["search", "helicopter", "--horizon", "x"], "argument --horizon: invalid float value: "
+     "'x' (a number must look like 2.5 or 1e-3: no '_', no spaces)"),
+])
+def test_numeric_options_with_underscores_are_refused(tmp_path, capsys, monkeypatch, args,
+                                                      message):
+    monkeypatch.chdir(tmp_path)
+    assert main(args) == 2
+    assert _one_line(capsys) == f"udviz: error: {message}"
+    assert list(tmp_path.iterdir()) == []

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import re
+import select
 import stat
 import threading
 from pathlib import Path
@@ -23,12 +24,28 @@ def _mode(path: Path) -> int:
 
 
 def _read_fifo(path: Path) -> tuple[threading.Thread, list[bytes]]:
-    """Start a thread that reads ``path`` (a FIFO) to its end; its bytes land in the list."""
+    """Start a thread that reads ``path`` (a FIFO) to its end; its bytes land in the list.
+
+    The read end is opened before this returns (non-blocking, so without a writer), so a
+    writer that refuses a FIFO with no reader finds one; the thread then waits for data
+    and reads until the writer closes it.
+    """
     got: list[bytes] = []
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
 
     def read() -> None:
-        with open(path, "rb") as fh:
-            got.append(fh.read())
+        chunks = []
+        poller = select.poll()
+        poller.register(fd, select.POLLIN)
+        try:
+            while poller.poll(20_000):  # no hang-up is reported before a first writer
+                chunk = os.read(fd, 1 << 16)
+                if not chunk:
+                    break
+                chunks.append(chunk)
+        finally:
+            os.close(fd)
+        got.append(b"".join(chunks))
 
     thread = threading.Thread(target=read, daemon=True)
     thread.start()
@@ -104,6 +121,71 @@ def test_a_fifo_is_written_in_place_and_stays_a_fifo(tmp_path):
     assert got == [b"through the pipe\n"]
     assert stat.S_ISFIFO(os.lstat(fifo).st_mode) and _mode(fifo) == 0o600
     assert [p.name for p in tmp_path.iterdir()] == ["pipe"]
+
+
+def test_a_fifo_with_no_reader_is_refused_at_once(tmp_path):
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo, 0o600)
+    with pytest.raises(ValueError, match=re.escape(
+            f"report {fifo} is a FIFO with no reader; start a reader or name a file")):
+        write_text(fifo, "nobody listens\n", what="report")
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
+    assert [p.name for p in tmp_path.iterdir()] == ["pipe"]
+
+
+def test_a_search_result_to_a_fifo_with_no_reader_is_refused(tmp_path):
+    from udviz import helicopter_pid
+    from udviz.search import ud_search
+
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    result = ud_search(helicopter_pid(horizon=0.2), 7)
+    with pytest.raises(ValueError, match=re.escape(f"{fifo} is a FIFO with no reader")):
+        result.to_csv(fifo)
+
+
+def test_a_path_with_a_nul_byte_is_refused_naming_it(tmp_path):
+    path = str(tmp_path / "r\x00.csv")
+    message = f"report path {path!r} contains a NUL byte; name a file"
+    for call in (lambda: write_text(path, "x\n", what="report"),
+                 lambda: check_writable(path, what="report")):
+        with pytest.raises(ValueError, match=re.escape(message)):
+            call()
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("mode", [0o555, 0o500, 0o111])
+def test_a_file_in_a_folder_without_a_write_bit_is_refused_even_for_root(tmp_path, mode):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    old = folder / "r.csv"
+    old.write_text("keep me\n")
+    folder.chmod(mode)
+    try:
+        message = (f"report {{}}: folder {folder} is read-only (mode {mode:04o}); make it "
+                   "writable or choose another folder")
+        for path in (old, folder / "new.csv"):
+            for call in (lambda p=path: write_text(p, "new\n", what="report"),
+                         lambda p=path: check_writable(p, what="report")):
+                with pytest.raises(ValueError, match=re.escape(message.format(path))):
+                    call()
+    finally:
+        folder.chmod(0o755)
+    assert old.read_text() == "keep me\n"
+    assert [p.name for p in folder.iterdir()] == ["r.csv"]
+
+
+def test_cli_csv_in_a_read_only_folder_is_refused_up_front(tmp_path, capsys):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    folder.chmod(0o555)
+    try:
+        assert main([*SEARCH, "--csv", str(folder / "r.csv")]) == 2
+        _one_line_error(capsys, f"udviz: error: --csv {folder / 'r.csv'}: folder {folder} "
+                        "is read-only (mode 0555)")
+        assert list(folder.iterdir()) == []
+    finally:
+        folder.chmod(0o755)
 
 
 def test_a_device_node_is_written_in_place(tmp_path):

@@ -1,4 +1,5 @@
 import math
+import re
 
 import numpy as np
 import pytest
@@ -81,3 +82,115 @@ def test_bad_shapes():
         metrics.itae(np.arange(5.0), np.zeros((2, 4)))
     with pytest.raises(ValueError, match="strictly increasing"):
         metrics.itae(np.array([0.0, 1.0, 1.0]), np.zeros(3))
+
+
+# ---------------------------------------------------------------- bad input
+
+T = np.linspace(0.0, 1.0, 11)
+REAL_E = "e must be an array of real numbers, got "
+REAL_Y = "y must be an array of real numbers, got "
+ERROR_FUNCS = [metrics.ise, metrics.iae, metrics.itae, metrics.itse]
+STEP_FUNCS = [metrics.overshoot, metrics.rise_time, metrics.settling_time, metrics.peak,
+              metrics.steady_state_error, metrics.step_info]
+
+
+def raises(message):
+    return pytest.raises(ValueError, match=re.escape(message))
+
+
+@pytest.mark.parametrize("func", ERROR_FUNCS)
+@pytest.mark.parametrize(("e", "message"), [
+    (T * (1 + 1j), REAL_E + "complex entries (dtype complex128)"),
+    (T > 0.5, REAL_E + "boolean entries (dtype bool)"),
+    (["a"] * 11, REAL_E + "non-numeric entries (dtype <U1)"),
+    ("abc", REAL_E + "a string 'abc'"),
+    ([[1.0, 2.0], [1.0]], "e must be an array of real numbers of a regular shape (not ragged)"),
+    (np.ma.masked_array(T, mask=T > 0.5),
+     "e must be a plain array, got a numpy masked array (5 masked values)"),
+    (np.zeros(10), "e must have shape (runs, 11) or (11,) to match t of shape (11,), got "
+                   "shape (10,)"),
+    (np.zeros((2, 3, 11)), "e must have shape (runs, 11) or (11,) to match t of shape "
+                           "(11,), got shape (2, 3, 11)"),
+])
+def test_error_functions_refuse_what_they_would_coerce(func, e, message):
+    with raises(message):
+        func(T, e)
+
+
+def test_itae_of_complex_error_is_refused_not_zero():
+    # it used to drop the imaginary part: itae(t, 1j * t) was 0.0
+    with raises(REAL_E + "complex entries"):
+        metrics.itae(T, 1j * T)
+
+
+@pytest.mark.parametrize("func", ERROR_FUNCS)
+def test_bad_t(func):
+    with raises("t must be an array of real numbers, got complex entries"):
+        func(T + 0j, T)
+    with raises("t must be an array of real numbers, got boolean entries"):
+        func(T > 0, T)
+    with raises("t must be a 1-D array of at least 2 samples, got shape (11, 1)"):
+        func(T[:, None], T)
+
+
+@pytest.mark.parametrize("func", STEP_FUNCS)
+@pytest.mark.parametrize(("y", "r", "message"), [
+    (T + 0.5j * T, 1.0, REAL_Y + "complex entries (dtype complex128)"),
+    (T > 0.5, 1.0, REAL_Y + "boolean entries (dtype bool)"),
+    ([str(x) for x in T], 1.0, REAL_Y + "non-numeric entries"),
+    (np.zeros(10), 1.0, "y must have shape (runs, 11) or (11,) to match t of shape (11,), "
+                        "got shape (10,)"),
+    (T, None, "r must be a real number, got None (NoneType)"),
+    (T, True, "r must be a real number, got True (bool)"),
+    (T, "1", "r must be a real number, got '1' (str)"),
+    (T, 1 + 0j, "r must be a real number, got (1+0j) (complex)"),
+    (T, float("nan"), "r must be finite, got nan"),
+    (T, np.array([True]), "r must be an array of real numbers, got boolean entries"),
+    (T, np.array([1.0, 2.0]), "r must be a real number or an array of one per run (shape "
+                              "(1,)), got shape (2,)"),
+])
+def test_step_functions_refuse_what_they_would_coerce(func, y, r, message):
+    with raises(message):
+        func(T, y, r)
+
+
+def test_reference_as_numpy_scalar_or_per_run_array():
+    assert metrics.overshoot(T, T, np.float64(1.0)) == 0.0
+    assert metrics.overshoot(T, T, np.array(1.0)) == 0.0
+    ys = np.vstack([T, 2 * T])
+    assert metrics.steady_state_error(T, ys, [1.0, 3.0]).tolist() == [0.0, 1.0]
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"low": "a"}, "low must be a real number, got 'a' (str)"),
+    ({"low": None}, "low must be a real number, got None (NoneType)"),
+    ({"high": [0.9]}, "high must be a real number, got [0.9] (list)"),
+    ({"low": 0.9, "high": 0.1}, "low and high must satisfy 0 <= low < high <= 1 (fractions "
+                                "of the step), got low=0.9, high=0.1"),
+])
+def test_rise_time_levels(kwargs, message):
+    with raises(message):
+        metrics.rise_time(T, T, 1.0, **kwargs)
+
+
+@pytest.mark.parametrize(("band", "message"), [
+    ("0.02", "band must be a real number, got '0.02' (str)"),
+    (None, "band must be a real number, got None (NoneType)"),
+    ([0.02], "band must be a real number, got [0.02] (list)"),
+    (True, "band must be a real number, got True (bool)"),
+    (1.5, "band must be in (0, 1) (a fraction of the step), got 1.5"),
+])
+def test_settling_band(band, message):
+    with raises(message):
+        metrics.settling_time(T, T, 1.0, band=band)
+
+
+def test_metric_names_need_a_valid_output_name():
+    assert metrics.metric_names("pit", step=False) == [
+        "ise_pit", "iae_pit", "itae_pit", "itse_pit", "max_error_pit", "final_error_pit"]
+    with raises("output must be a non-empty string, got None"):
+        metrics.metric_names(None, step=True)
+    with raises("output must be a non-empty string, got ''"):
+        metrics.metric_names("", step=True)
+    with raises("step must be True or False, got 1"):
+        metrics.metric_names("y", step=1)

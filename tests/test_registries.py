@@ -1,6 +1,8 @@
 """A new problem and a new search method are each one registration: the CLI, the dashboard
 state and the comparison offer them with no other edit."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -118,3 +120,91 @@ def test_a_registered_method_runs_through_the_orchestrator(registered):
     run = start(p, "diagonal", 8)
     assert run.result(60).runs[["kp", "ki"]].to_numpy().tolist() == K.tolist()
     assert method_spec("diagonal").label == "Diagonal sweep"
+
+
+# ---------------------------------------------------------------- bad registrations
+
+
+def raises(message):
+    return pytest.raises(ValueError, match=re.escape(message))
+
+
+def test_a_problem_factory_must_make_a_problem(request):
+    spec = register_problem("xbad", lambda **kw: 5)
+    request.addfinalizer(lambda: unregister_problem("xbad"))
+    message = ("the factory 'test_a_problem_factory_must_make_a_problem.<locals>.<lambda>' "
+               "of problem 'xbad' must return a udviz Problem, got 5 (int)")
+    with raises(message):
+        spec.make()
+    with raises(message):
+        spec.default  # noqa: B018 - the property builds it
+    with raises(message):
+        spec.space  # noqa: B018
+
+
+def test_a_good_problem_factory_still_makes_its_problem(registered):
+    from udviz.problems import problem_spec
+
+    spec = problem_spec("motor")
+    assert isinstance(spec.make(horizon=2.0), Problem) and spec.horizon == 4.0
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"label": 5}, "label must be a non-empty string (or None for the name), got 5"),
+    ({"label": " "}, "label must be a non-empty string (or None for the name), got ' '"),
+    ({"description": None}, "description must be a string, got None (NoneType)"),
+    ({"description": 3}, "description must be a string, got 3 (int)"),
+    ({"replace": "yes"}, "replace must be True or False, got 'yes'"),
+    ({"replace": 1}, "replace must be True or False, got 1"),
+])
+def test_register_problem_checks_its_options(kwargs, message):
+    with raises(message):
+        register_problem("motor2", motor, **kwargs)
+    from udviz.problems import problem_names
+
+    assert "motor2" not in problem_names()
+
+
+@pytest.mark.parametrize("factory", [dict, range, max])
+def test_register_problem_with_no_readable_signature(factory):
+    with raises(f"factory must be a function factory(**options) -> Problem whose signature "
+                f"can be read, got {factory.__qualname__!r} (no signature found)"):
+        register_problem("motor2", factory)
+
+
+class NotAMethod:
+    name, label, size = "notamethod", "Not a method", "n"
+
+
+@pytest.mark.parametrize(("factory", "kwargs", "message"), [
+    (Diagonal, {"name": "ud", "replace": 1}, "replace must be True or False, got 1"),
+    (Diagonal, {"replace": "yes"}, "replace must be True or False, got 'yes'"),
+    (NotAMethod, {}, "factory must be a SearchMethod subclass or a callable, got the class "
+                     "'NotAMethod', which does not subclass SearchMethod"),
+    (dict, {"name": "dd", "label": "D", "size": "n"},
+     "factory must be a SearchMethod subclass or a callable, got the class 'dict', which "
+     "does not subclass SearchMethod"),
+    (max, {"name": "mm", "label": "M", "size": "n"},
+     "factory must be a SearchMethod subclass or a callable factory(**options) -> "
+     "SearchMethod whose signature can be read, got 'max' (no signature found)"),
+    (5, {}, "factory must be a SearchMethod subclass or a callable, got int"),
+])
+def test_register_method_checks_what_it_can(factory, kwargs, message):
+    from udviz.search import method_names
+
+    before = method_names()
+    with raises(message):
+        register_method(factory, **kwargs)
+    assert method_names() == before
+    assert method_spec("ud").factory.__name__ == "UniformDesignSearch"
+
+
+def test_a_method_factory_must_make_a_search_method(request):
+    register_method(lambda: 5, name="five", label="Five", size="n")
+    request.addfinalizer(lambda: unregister_method("five"))
+    message = ("the factory 'test_a_method_factory_must_make_a_search_method.<locals>."
+               "<lambda>' of method 'five' must make a SearchMethod, got 5 (int)")
+    with raises(message):
+        method_spec("five").create()
+    with raises(message):
+        search(motor(), "five", 11)

@@ -152,7 +152,14 @@ def test_a_repeated_header_key(report_text, tmp_path):
 ])
 def test_bad_gains_in_the_header(report_text, tmp_path, value, what):
     text = re.sub(r"^# gains: .*$", f"# gains: {value}", report_text, flags=re.M)
-    _refused(tmp_path, text, f"report {{path}}: malformed header: {what}")
+    line = _line_of(text, "# gains: ")
+    _refused(tmp_path, text, f"report {{path}}, line {line}: malformed header: {what}")
+
+
+def _line_of(text: str, start: str) -> int:
+    """The 1-based number of the first line of ``text`` starting with ``start``."""
+    return next(k for k, line in enumerate(text.split("\n"), start=1)
+                if line.startswith(start))
 
 
 @pytest.mark.parametrize("value", ['"301"', "-1", "true", "3.0"])
@@ -326,7 +333,8 @@ def test_a_report_without_dtypes_still_reads_gains_and_costs_as_floats(tmp_path)
 
 @pytest.mark.parametrize(("value", "what"), [
     ('{"nope": "float64"}', "names the column 'nope', which the report does not have"),
-    ('{"cost": "str"}', "gives column 'cost' the dtype 'str'; only numeric ones are written"),
+    ('{"cost": "str"}', "gives column 'cost' the dtype 'str'; only float64 and int64 are "
+                        "written"),
     ('{"cost": "int64"}', "says column 'cost' holds int64 values; it does not"),
     ('{"rank": "int64", "itae_ele": "int64"}',
      "says column 'itae_ele' holds int64 values; it does not"),
@@ -334,4 +342,106 @@ def test_a_report_without_dtypes_still_reads_gains_and_costs_as_floats(tmp_path)
 ])
 def test_bad_dtypes_in_the_header(report_text, tmp_path, value, what):
     text = re.sub(r"^# dtypes: .*$", f"# dtypes: {value}", report_text, flags=re.M)
-    _refused(tmp_path, text, f"report {{path}}: malformed header: 'dtypes' {what}")
+    line = _line_of(text, "# dtypes: ")
+    _refused(tmp_path, text, f"report {{path}}, line {line}: malformed header: 'dtypes' "
+                             f"{what}")
+
+
+# ---------------------------------------------------------------- bad paths and edited reports
+
+
+@pytest.mark.parametrize(("path", "got"), [(5, "5 (int)"), (None, "None (NoneType)"),
+                                           (3.5, "3.5 (float)")])
+def test_read_report_refuses_a_path_that_is_not_a_path(path, got):
+    with pytest.raises(ValueError, match=re.escape(
+            f"report path must be a str or os.PathLike, got {got}")):
+        read_report(path)
+
+
+def test_read_report_refuses_a_bytes_path():
+    with pytest.raises(ValueError, match=re.escape(
+            "report path must be a str or os.PathLike of str, got b'r.csv' (bytes)")):
+        read_report(b"r.csv")
+
+
+def test_read_report_refuses_an_empty_path_and_a_nul_byte():
+    with pytest.raises(ValueError, match=re.escape("report path is empty; name a file")):
+        read_report("")
+    with pytest.raises(ValueError, match=re.escape(
+            "report path 'r\\x00.csv' contains a NUL byte; name a file")):
+        read_report("r\x00.csv")
+
+
+def test_read_report_refuses_a_fifo_without_reading_it(tmp_path):
+    import os
+
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    with pytest.raises(ValueError, match=re.escape(
+            f"report {fifo} is a FIFO; a report is a regular file")):
+        read_report(fifo)  # reading it would wait for a writer forever
+
+
+def test_read_report_refuses_a_device_and_a_link_to_one(tmp_path):
+    link = tmp_path / "zero.csv"
+    link.symlink_to("/dev/zero")
+    for path in ("/dev/zero", link):
+        with pytest.raises(ValueError, match=re.escape(
+                f"report {path} is a character device; a report is a regular file")):
+            read_report(path)  # reading it would never end
+
+
+def test_read_report_refuses_a_folder(tmp_path):
+    with pytest.raises(ValueError, match=re.escape(
+            f"report {tmp_path} is a directory; a report is a regular file")):
+        read_report(tmp_path)
+
+
+def test_read_report_of_a_missing_file_is_an_oserror(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        read_report(tmp_path / "nope.csv")
+
+
+@pytest.mark.parametrize("dtype", ["float16", "float32", "int8", "uint64", "bool", "object"])
+def test_a_dtype_the_writer_never_writes_is_refused(report_text, tmp_path, dtype):
+    text = re.sub(r'"cost": "float64"', f'"cost": "{dtype}"', report_text)
+    line = _line_of(text, "# dtypes: ")
+    _refused(tmp_path, text, f"report {{path}}, line {line}: malformed header: 'dtypes' gives "
+                             f"column 'cost' the dtype '{dtype}'; only float64 and int64 are "
+                             "written")
+
+
+@pytest.mark.parametrize("name", ["cost", "run", "stage", "level_x", "cost_worst"])
+def test_a_reserved_gain_name_in_the_header_is_refused(report_text, tmp_path, name):
+    text = report_text.replace('"k_ele_p", "k_ele_d"', f'"{name}", "k_ele_d"', 1)
+    assert text != report_text
+    line = _line_of(text, "# gains: ")
+    _refused(tmp_path, text, f"report {{path}}, line {line}: malformed header: 'gains' names "
+                             f"{name!r}, one of udviz's own column names; reserved are "
+                             f"{list(udviz.space.RESERVED_NAMES)} and any name starting with "
+                             "'level_'")
+
+
+@pytest.mark.parametrize(("row", "value"), [(2, "1"), (3, "2"), (1, "0"), (5, "5.0"),
+                                            (4, "04")])
+def test_run_numbers_must_be_one_to_n_in_order(report_text, tmp_path, row, value):
+    text, line = _replace_cell(report_text, row, "run", value)
+    _refused(tmp_path, text, f"report {{path}}, line {line}: 'run' must be {row} here (runs "
+                             f"are numbered 1 to 301 in order), got {value!r}")
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "0.5"])
+def test_a_stage_below_one_is_refused(report_text, tmp_path, value):
+    text, line = _replace_cell(report_text, 3, "stage", value)
+    _refused(tmp_path, text, f"report {{path}}, line {line}: 'stage' must be >= 1, got "
+                             f"{value!r}")
+
+
+@pytest.mark.parametrize("value", ["1_000", " 1", "1 ", "1_0.5", " 0.25 "])
+@pytest.mark.parametrize("column", ["cost", "k_pit_p", "rank", "stage", "itae_ele"])
+def test_numbers_with_underscores_or_spaces_are_refused(report_text, tmp_path, column,
+                                                        value):
+    text, line = _replace_cell(report_text, 2, column, value)
+    _refused(tmp_path, text, f"report {{path}}, line {line}: {column!r} must be a number as "
+                             f"reports write them (no '_', no spaces around it), got "
+                             f"{value!r}")

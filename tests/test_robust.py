@@ -10,15 +10,17 @@ import pandas as pd
 import pytest
 
 from udviz import read_report
-from udviz.design import uniform_design
+from udviz.design import MAX_RUNS, uniform_design
 from udviz.plants import HelicopterParams, QuadrotorParams
 from udviz.problems import (
     ROBUST_COLUMNS,
     Problem,
     helicopter_pid,
+    holdout,
     quadrotor_backstepping,
     robust,
 )
+from udviz.problems.robust import MAX_HOLDOUT_RUNS
 from udviz.search import search
 from udviz.space import Factor, ParameterSpace
 
@@ -212,3 +214,63 @@ def test_every_search_method_takes_a_robust_problem(method):
     again = rp.evaluate(np.array([[best[g] for g in rp.space.names]]))
     assert again["cost"][0] == pytest.approx(best["cost"], rel=1e-12)
     assert result.info["uncertain"] == {"Je": [0.8, 1.2]}
+
+
+# ---------------------------------------------------------------- limits and labels
+
+
+
+def raises(message):
+    return pytest.raises(ValueError, match=re.escape(message))
+
+
+def test_samples_beyond_the_design_limit_name_samples():
+    with raises(f"samples must be <= {MAX_RUNS} (udviz.design.MAX_RUNS, the largest uniform "
+                "design of plant variants), got 1000000"):
+        helicopter_pid().robust({"Je": (0.8, 1.2)}, samples=10**6)
+
+
+@pytest.mark.parametrize("rng", [{0.8, 1.2}, {0.8: 1.2}])
+def test_uncertain_range_must_be_an_ordered_pair(rng):
+    with raises(f"uncertain['Je'] must be a pair (low, high) of numbers (a tuple, list or "
+                f"array of two), got {rng!r} ({type(rng).__name__})"):
+        helicopter_pid().robust({"Je": rng})
+
+
+@pytest.fixture(scope="module")
+def small():
+    rp = helicopter_pid(horizon=1.0).robust({"Je": (0.8, 1.2)}, samples=3)
+    K = rp.space.scale([[0.5] * rp.space.s, [0.4] * rp.space.s])
+    return rp, K
+
+
+def test_holdout_caps_the_runs(small):
+    rp, K = small
+    with raises(f"plants must be <= {MAX_HOLDOUT_RUNS // 2 - 1} for 2 gain vectors: holdout "
+                "simulates len(K) * (plants + 1) runs (the nominal plant too), at most "
+                f"MAX_HOLDOUT_RUNS = {MAX_HOLDOUT_RUNS}; got plants=1000000000"):
+        holdout(rp, K, plants=10**9)
+    with raises("plants must be <= 499999 for 2 gain vectors"):
+        holdout(rp, K, plants=500_000)
+
+
+@pytest.mark.parametrize(("labels", "message"), [
+    ("ab", "labels must be a sequence of strings, one per gain vector (a list or tuple), got "
+           "'ab' (str)"),
+    ({"a", "b"}, "labels must be a sequence of strings, one per gain vector"),
+    (["x", "x"], "labels must be distinct, duplicated: ['x']"),
+    ([1, 2], "labels must be strings, got 1 (int) in [1, 2]"),
+    (["a", None], "labels must be strings, got None (NoneType) in ['a', None]"),
+    (["a"], "labels must give one name per gain vector (2), got 1"),
+])
+def test_holdout_labels(small, labels, message):
+    rp, K = small
+    with raises(message):
+        holdout(rp, K, plants=2, labels=labels)
+
+
+def test_holdout_with_good_labels(small):
+    rp, K = small
+    frame = holdout(rp, K, plants=2, labels=("best", "second"))
+    assert frame.index.tolist() == ["best", "second"]
+    assert holdout(rp, K, plants=2).index.tolist() == ["0", "1"]

@@ -1,5 +1,6 @@
 """The 3D replays: poses against the simulated states, the viewer's server, the HTML export."""
 
+import re
 import socket
 import types
 from dataclasses import dataclass
@@ -325,3 +326,90 @@ def test_a_registered_machine_is_found_by_its_key(registry):
         register_machine("thing", dict)
     with pytest.raises(ValueError, match="non-empty"):
         register_machine("", Crane)
+
+
+# ---------------------------------------------------------------- bad arguments, by name
+
+
+@pytest.fixture
+def short():
+    """Two helicopter runs of 0.2 s (t = 0, 0.01, ..., 0.2)."""
+    return helicopter_pid(horizon=0.2).simulate(np.array(HELI_GAINS))
+
+
+@pytest.mark.parametrize(("fps", "shown"), [(5e-324, "5e-324"), (1e-320, "1e-320"),
+                                            (1e-300, "1e-300"), (4.9, "4.9")])
+def test_an_fps_too_small_for_the_runs_is_refused(short, fps, shown):
+    message = (f"fps must be in [1 / 0.2 s = 5, 120] for runs of 0.2 s (one frame "
+               f"interval, 1 / fps, at most the run's length), got {shown}")
+    with pytest.raises(ValueError, match=re.escape(message)):
+        Replay(short, fps=fps)
+    with pytest.raises(ValueError, match=re.escape(message)):
+        Replay.from_problem(helicopter_pid(horizon=0.2), np.array(HELI_GAINS), fps=fps)
+
+
+def test_the_smallest_fps_gives_a_first_and_a_last_frame(short):
+    replay = Replay(short, fps=5.0)
+    assert replay.frames.tolist() == [0, 20]
+    np.testing.assert_allclose(replay.times, [0.0, 0.2])
+
+
+@pytest.mark.parametrize("machine", ["x", "helicopter", Helicopter, 3])
+def test_a_machine_that_is_not_a_machine_is_refused_listing_them(short, machine):
+    message = (f"machine must be a udviz.viz.Machine such as Helicopter() ('helicopter'), "
+               f"Quadrotor() ('quadrotor'), or None to choose one from the outputs, got "
+               f"{machine!r} ({type(machine).__name__})")
+    with pytest.raises(ValueError, match=re.escape(message)):
+        Replay(short, machine=machine)
+
+
+@pytest.mark.parametrize(("labels", "message"), [
+    (5, "labels must be a sequence of 2 distinct strings, one per run, got 5 (int)"),
+    ("ab", "labels must be a sequence of 2 distinct strings, one per run, got 'ab' (str)"),
+    (b"ab", "labels must be a sequence of 2 distinct strings, one per run, got b'ab' "
+            "(bytes)"),
+    ({"a": 1, "b": 2}, "labels must be a sequence of 2 distinct strings, one per run, got "
+                       "{'a': 1, 'b': 2} (dict)"),
+    ([1, 2], "labels must be a sequence of 2 distinct strings, one per run, got [1, 2]: 1 "
+             "is a int"),
+    (["a", None], "labels must be a sequence of 2 distinct strings, one per run, got "
+                  "['a', None]: None is a NoneType"),
+    (["a"], "labels must be 2 distinct names, one per run, got ['a']"),
+    (["a", "a"], "labels must be 2 distinct names, one per run, got ['a', 'a']"),
+])
+def test_labels_must_be_one_string_per_run(short, labels, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        Replay(short, labels)
+
+
+def test_labels_as_a_tuple_or_an_array_of_strings_are_kept(short):
+    assert Replay(short, ("a", "b")).labels == ["a", "b"]
+    assert Replay(short, np.array(["a", "b"])).labels == ["a", "b"]
+
+
+@pytest.mark.parametrize(("runs", "message"), [
+    (5, "runs must be a sequence of one or two different run indices in 0..1, got 5 (int)"),
+    ({0: 1}, "runs must be a sequence of one or two different run indices in 0..1, got "
+             "{0: 1} (dict)"),
+    ("01", "runs must be a sequence of one or two different run indices in 0..1, got '01' "
+           "(str)"),
+    ({0, 1}, "runs must be a sequence of one or two different run indices in 0..1, got "
+             "{0, 1} (set)"),
+    ([2], "runs must be <= 1, got 2"),
+    ([0.0], "runs must be an integer, got 0.0 (float)"),
+])
+def test_to_html_runs_must_be_a_sequence_of_run_indices(short, runs, message):
+    replay = Replay(short)
+    with pytest.raises(ValueError, match=re.escape(message)):
+        replay.to_html(runs=runs)
+    with pytest.raises(ValueError, match=re.escape(message)):
+        replay.embed(runs=runs)
+
+
+@pytest.mark.parametrize("value", ["no", 1, 0, None, "False"])
+def test_to_html_dark_mode_must_be_a_bool(short, tmp_path, value):
+    path = tmp_path / "r.html"
+    with pytest.raises(ValueError, match=re.escape(
+            f"dark_mode must be True or False, got {value!r}")):
+        Replay(short).to_html(path, dark_mode=value)
+    assert list(tmp_path.iterdir()) == []

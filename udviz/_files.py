@@ -8,12 +8,18 @@
   one keeps its mode (and, where allowed, its owner and group);
 * a symbolic link stays a link: its target is written that way (the temporary file lies
   beside the target);
-* a device or a FIFO is written to directly (opened and written, never replaced);
-* an existing file with no write permission bit at all (``mode & 0o222 == 0``) is refused,
-  whoever runs udviz, root included: root may write anything, but a read-only report is
-  read-only on purpose;
-* an empty path, a folder, a socket, a missing or unwritable folder and a symlink loop
-  are refused.
+* a device or a FIFO is written to directly (opened and written, never replaced); a FIFO
+  that no process is reading is refused (``is a FIFO with no reader``) rather than
+  waited on forever;
+* an existing file, or the folder a regular file is written in, with no write permission
+  bit at all (``mode & 0o222 == 0``) is refused, whoever runs udviz, root included: root
+  may write anything, but a read-only report or folder is read-only on purpose;
+* an empty path, a path holding a NUL byte, a folder, a socket, a missing or unwritable
+  folder and a symlink loop are refused.
+
+The rename replaces the directory entry: an existing regular file with other hard links
+is not written through them; the other names keep the old content (a symbolic link, by
+contrast, is followed).
 
 :func:`check_writable` makes the same checks without writing, for a caller (the command
 line) that wants to refuse a bad path before a long computation.
@@ -49,9 +55,10 @@ def check_writable(path: str | os.PathLike, *, what: str = "file") -> Path:
     Raises
     ------
     ValueError
-        If ``path`` is empty, ends with a separator, is a folder, a socket, a symlink loop
-        or an existing file without any write permission (or one the caller may not
-        write), or if its folder is missing or is not writable.
+        If ``path`` is empty, holds a NUL byte, ends with a separator, is a folder, a
+        socket, a symlink loop or an existing file without any write permission (or one
+        the caller may not write), or if its folder is missing, has no write permission
+        bit (``is read-only``, root included) or is not writable by the caller.
     """
     raw, _, _ = _resolve(path, what)
     return Path(raw)
@@ -62,7 +69,9 @@ def write_text(path: str | os.PathLike, text: str, *, what: str = "file",
     """Write ``text`` to ``path`` whole, or leave it as it was.
 
     See the module's description for what happens to links, devices, FIFOs and existing
-    files; the checks are :func:`check_writable`'s.
+    files; the checks are :func:`check_writable`'s. A regular file is replaced by renaming
+    a temporary file over it, so a file with several hard links is detached: the path
+    given gets the new text and the file's other hard links keep the old one.
 
     Parameters
     ----------
@@ -83,7 +92,7 @@ def write_text(path: str | os.PathLike, text: str, *, what: str = "file",
     Raises
     ------
     ValueError
-        As for :func:`check_writable`.
+        As for :func:`check_writable`, and for a FIFO that no process reads.
     OSError
         If the file could not be written after all (disk full, ...); a regular file is
         then as it was.
@@ -93,7 +102,7 @@ def write_text(path: str | os.PathLike, text: str, *, what: str = "file",
     raw, target, st = _resolve(path, what)
     data = text.encode(encoding)  # an unencodable text fails before any file is touched
     if st is not None and not stat.S_ISREG(st.st_mode):  # a device or a FIFO
-        with open(target, "wb") as fh:
+        with os.fdopen(_open_in_place(raw, target, st, what), "wb") as fh:
             fh.write(data)
         return Path(raw)
     folder, name = os.path.split(target)
@@ -118,6 +127,26 @@ def write_text(path: str | os.PathLike, text: str, *, what: str = "file",
     return Path(raw)
 
 
+def _open_in_place(raw: str, target: str, st: os.stat_result, what: str) -> int:
+    """A write-only descriptor on a device or FIFO; a FIFO with no reader is refused.
+
+    A FIFO is opened non-blocking first, so that one nobody reads fails at once (ENXIO)
+    instead of blocking forever; the descriptor is then made blocking for the write.
+    """
+    if not stat.S_ISFIFO(st.st_mode):
+        return os.open(target, os.O_WRONLY)
+    try:
+        fd = os.open(target, os.O_WRONLY | os.O_NONBLOCK)
+    except OSError as exc:
+        if exc.errno == errno.ENXIO:
+            label = raw if target == raw else f"{raw} (a link to {target})"
+            raise ValueError(f"{what} {label} is a FIFO with no reader; start a reader or "
+                             "name a file") from None
+        raise
+    os.set_blocking(fd, True)
+    return fd
+
+
 def _resolve(path: str | os.PathLike, what: str) -> tuple[str, str, os.stat_result | None]:
     """The path as given, the file really written (a link's target) and its stat."""
     try:
@@ -129,6 +158,8 @@ def _resolve(path: str | os.PathLike, what: str) -> tuple[str, str, os.stat_resu
         raise ValueError(f"{what} path must be a str or os.PathLike of str, got {raw!r}")
     if raw == "":
         raise ValueError(f"{what} path is empty; name a file")
+    if "\x00" in raw:
+        raise ValueError(f"{what} path {raw!r} contains a NUL byte; name a file")
     if raw.endswith(os.sep) or (os.altsep and raw.endswith(os.altsep)):
         raise ValueError(f"{what} {raw} ends with {os.sep!r}: it names a folder; name a file")
     target = os.path.realpath(raw) if os.path.islink(raw) else raw
@@ -165,6 +196,15 @@ def _resolve(path: str | os.PathLike, what: str) -> tuple[str, str, os.stat_resu
         if os.path.exists(folder):
             raise ValueError(f"{what} {label}: {folder} is not a folder")
         raise ValueError(f"{what} {label}: folder {folder} does not exist")
+    try:
+        folder_mode = os.stat(folder).st_mode
+    except OSError as exc:
+        raise ValueError(f"{what} {label}: folder {folder} cannot be checked: "
+                         f"{exc.strerror}") from None
+    if folder_mode & 0o222 == 0:  # refused for root too, as a read-only file is
+        raise ValueError(f"{what} {label}: folder {folder} is read-only (mode "
+                         f"{stat.S_IMODE(folder_mode):04o}); make it writable or choose "
+                         "another folder")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise ValueError(f"{what} {label}: folder {folder} is not writable")
     return raw, target, st

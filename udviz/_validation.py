@@ -61,6 +61,59 @@ def check_choice(name: str, value: object, allowed: tuple[str, ...]) -> str:
     return value
 
 
+def _refuse_masked(name: str, value: object) -> None:
+    """Refuse a numpy masked array (its mask would be ignored by a plain conversion)."""
+    if isinstance(value, np.ma.MaskedArray):
+        n = int(np.ma.count_masked(value))
+        raise ValueError(f"{name} must be a plain array, got a numpy masked array ({n} "
+                         "masked values); fill or drop the masked entries first "
+                         "(e.g. value.filled(...) or value.compressed())")
+
+
+def check_real_array(name: str, value: object, *, finite: bool = True) -> np.ndarray:
+    """``value`` as a float64 array of real numbers, refusing what would be coerced.
+
+    Parameters
+    ----------
+    name : str
+        How the argument is called in messages.
+    value : object
+        The array-like.
+    finite : bool
+        Also refuse NaN and inf.
+
+    Returns
+    -------
+    numpy.ndarray
+        A C-contiguous float64 array of the same shape.
+
+    Raises
+    ------
+    ValueError
+        For a masked array, a ragged (inhomogeneous) nesting, complex, boolean or
+        non-numeric entries, or (with ``finite``) NaN or inf.
+    """
+    _refuse_masked(name, value)
+    if isinstance(value, str | bytes):
+        raise ValueError(f"{name} must be an array of real numbers, got a string {value!r}")
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of real numbers of a regular shape (not "
+                         f"ragged), got {value!r:.80}") from None
+    if raw.dtype.kind not in "iuf":
+        what = {"c": "complex", "b": "boolean"}.get(raw.dtype.kind, "non-numeric")
+        raise ValueError(f"{name} must be an array of real numbers, got {what} entries "
+                         f"(dtype {raw.dtype})")
+    try:
+        arr = np.array(raw, dtype=np.float64)
+    except OverflowError:
+        raise ValueError(f"{name} holds a number too large for a float") from None
+    if finite and not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must contain only finite values (found NaN or inf)")
+    return np.ascontiguousarray(arr)
+
+
 def check_points(name: str, points: object) -> np.ndarray:
     """Return a C-contiguous float64 array of shape (n, s) with entries in [0, 1]."""
     try:
@@ -156,6 +209,8 @@ def _by_name(K: object, names: list[str] | None) -> object:
         return K[names].to_numpy()
     if isinstance(K, pd.Series):
         return K[names].to_numpy()[None, :]
+    for n in names:
+        _refuse_masked(f"K[{n!r}]", K[n])  # type: ignore[index]
     cols = [np.asarray(K[n]) for n in names]  # type: ignore[index]
     if any(c.ndim > 1 for c in cols) or len({c.shape for c in cols}) > 1:
         raise ValueError(f"K's values must be numbers or 1-D columns of one length, got "
@@ -170,13 +225,15 @@ def check_gain_matrix(K: object, s: int, names: list[str] | None = None) -> np.n
     array is read by position, columns in ``names`` order. A :class:`pandas.DataFrame` (or
     a Series, or a mapping name -> column) is read by name: its columns are put in
     ``names`` order, and missing, unknown or duplicated names are refused. Complex, boolean
-    and non-numeric entries are refused, not converted.
+    and non-numeric entries are refused, not converted, and so is a numpy masked array
+    (its mask would be ignored).
 
     Raises
     ------
     ValueError
         For any K that is not as above.
     """
+    _refuse_masked("K", K)
     if isinstance(K, pd.DataFrame | pd.Series | Mapping):
         K = _by_name(K, names)
     try:

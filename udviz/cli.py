@@ -40,27 +40,27 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--method", choices=list(METHODS),
                    help="search method (default sequd, the recommended one; ud when --n is "
                         "given)")
-    s.add_argument("--n", type=int, help=f"runs of the UD (methods {', '.join(by_n)}; "
+    s.add_argument("--n", type=_int_arg, help=f"runs of the UD (methods {', '.join(by_n)}; "
                                          "default 301)")
-    s.add_argument("--budget", type=int, help="runs in all (other methods; default 601)")
+    s.add_argument("--budget", type=_int_arg, help="runs in all (other methods; default 601)")
     s.add_argument("--range", action="append", default=[], metavar="GAIN=LOW:HIGH",
                    help="replace a gain's range, e.g. k_ele_i=0:30 (repeatable)")
     s.add_argument("--index", help="ise, iae, itae, itse or overshoot")
-    s.add_argument("--horizon", type=float, help="simulated time, s")
+    s.add_argument("--horizon", type=_real_arg, help="simulated time, s")
     s.add_argument("--constraint", action="append", default=[],
                    help='a bound such as "overshoot_pit<=5" (repeatable)')
     s.add_argument("--uncertain", action="append", default=[], metavar="PARAM=LOW:HIGH",
                    help="an uncertain plant parameter and its range, as factors of the "
                         "nominal value (e.g. Je=0.8:1.2; repeatable): the search scores "
                         "every gain vector on plant variants")
-    s.add_argument("--samples", type=int,
+    s.add_argument("--samples", type=_int_arg,
                    help="plant variants with --uncertain (a uniform design; default 16)")
     s.add_argument("--aggregate",
                    help="mean, worst (default) or a quantile in (0, 1) of the variants' "
                         "costs, with --uncertain")
     s.add_argument("--absolute", action="store_true",
                    help="--uncertain ranges are values, not factors of the nominal value")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=_int_arg, default=0)
     s.add_argument("--csv", type=_file_path, help="write the report to this file")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     v = sub.add_parser("scene", help="write a standalone 3D replay (HTML) of a run")
@@ -69,22 +69,60 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--gains", help="comma-separated gains in the problem's order, e.g. "
                                    "--gains=-1,2,... when the first is negative (default: "
                                    "the best of a UD search with --n runs)")
-    v.add_argument("--n", type=int, default=301, help="runs of that UD search (default 301)")
-    v.add_argument("--horizon", type=float, help="simulated time, s")
-    v.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
+    v.add_argument("--n", type=_int_arg, default=301, help="runs of that UD search (default 301)")
+    v.add_argument("--horizon", type=_real_arg, help="simulated time, s")
+    v.add_argument("--fps", type=_real_arg, default=25.0, help="frames per second (default 25)")
     d = sub.add_parser("design", help="print a uniform design table and its CD2")
-    d.add_argument("n", type=int)
-    d.add_argument("s", type=int)
+    d.add_argument("n", type=_int_arg)
+    d.add_argument("s", type=_int_arg)
     d.add_argument("--method", default="auto", choices=("auto", "glp", "glp-loo", "optimized"))
-    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--seed", type=_int_arg, default=0)
     return parser
 
 
-def _file_path(text: str) -> Path:
-    """A path argument; an empty one is refused (``Path("")`` would be the folder ".")."""
+def _file_path(text: str) -> str:
+    """A path argument, kept as typed; an empty one is refused.
+
+    It stays a str: ``Path("out/")`` would drop the trailing separator (and ``Path("")``
+    would be the folder "."), so a path naming a folder is refused by the writer's checks
+    instead of writing a file named ``out``.
+    """
     if not text:
         raise argparse.ArgumentTypeError("must name a file, got ''")
-    return Path(text)
+    return text
+
+
+def _number(text: str) -> float:
+    """``float(text)``, refusing what Python's float takes but a number is not written as.
+
+    ``1_000`` (digit grouping) and a number with spaces around it raise ValueError, as a
+    non-number does.
+    """
+    if "_" in text or text != text.strip():
+        raise ValueError(f"not a plain number: {text!r}")
+    return float(text)
+
+
+def _real_arg(text: str) -> float:
+    """An argparse type: a number as :func:`_number` reads it."""
+    try:
+        return _number(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"invalid float value: {text!r} (a number must look like 2.5 or 1e-3: no '_', "
+            "no spaces)") from None
+
+
+def _int_arg(text: str) -> int:
+    """An argparse type: an integer, refusing ``1_000`` and spaces around it."""
+    if "_" in text or text != text.strip():
+        raise argparse.ArgumentTypeError(
+            f"invalid int value: {text!r} (an integer must look like 12 or -3: no '_', no "
+            "spaces)")
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid int value: {text!r}") from None
 
 
 def _parse_range(text: str, option: str = "--range",
@@ -95,18 +133,32 @@ def _parse_range(text: str, option: str = "--range",
     try:
         if not (sep and sep2 and name):
             raise ValueError
-        lo, hi = float(low), float(high)
+        lo, hi = _number(low), _number(high)
     except ValueError:
         raise UsageError(f"{option} must look like {example}, got {text!r}") from None
     return name.strip(), (lo, hi)
 
 
-def _check_writable(path: Path, option: str = "--csv") -> None:
+def _parse_ranges(texts: list[str], option: str = "--range", what: str = "gain",
+                  example: str = "GAIN=LOW:HIGH (e.g. k_ele_i=0:30)") -> dict[
+                      str, tuple[float, float]]:
+    """Each ``NAME=LOW:HIGH`` of a repeated option, refusing a name given twice."""
+    out: dict[str, tuple[float, float]] = {}
+    for text in texts:
+        name, bounds = _parse_range(text, option, example)
+        if name in out:
+            raise UsageError(f"{option} names {name} twice; give each {what} once")
+        out[name] = bounds
+    return out
+
+
+def _check_writable(path: str | Path, option: str = "--csv") -> None:
     """Refuse, before any work, a path the library's writer would refuse (one line, exit 2).
 
     The checks are :func:`udviz._files.check_writable`'s, the ones the report and the
     HTML replay are written with: a folder, a missing or unwritable folder, a socket, a
-    symlink loop and an existing file without write permission (root included).
+    symlink loop, a path ending in a separator (it names a folder) and an existing file
+    without write permission (root included).
     """
     from udviz._files import check_writable
 
@@ -161,15 +213,15 @@ def _search(args: argparse.Namespace) -> int:
         _check_writable(args.csv)
     options = {}
     if args.range:
-        options["ranges"] = dict(_parse_range(r) for r in args.range)
+        options["ranges"] = _parse_ranges(args.range)
     if args.index is not None:
         options["index"] = args.index
     if args.horizon is not None:
         options["horizon"] = args.horizon
     problem = _problem(args.problem, **options)
     if args.uncertain:
-        uncertain = dict(_parse_range(u, "--uncertain", "PARAM=LOW:HIGH (e.g. Je=0.8:1.2)")
-                         for u in args.uncertain)
+        uncertain = _parse_ranges(args.uncertain, "--uncertain", "parameter",
+                                  "PARAM=LOW:HIGH (e.g. Je=0.8:1.2)")
         problem = problem.robust(
             uncertain, samples=16 if args.samples is None else args.samples,
             aggregate="worst" if args.aggregate is None else args.aggregate,
@@ -263,7 +315,7 @@ def _scene(args: argparse.Namespace) -> int:
     names = problem.space.names
     if args.gains is not None:
         try:
-            gains = [float(g) for g in args.gains.split(",")]
+            gains = [_number(g) for g in args.gains.split(",")]
         except ValueError:
             raise UsageError(f"--gains must be {len(names)} comma-separated numbers "
                              f"({', '.join(names)}), got {args.gains!r}") from None

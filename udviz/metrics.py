@@ -21,15 +21,21 @@ through the same two functions. Crossing times are interpolated linearly between
 The functions on sampled signals take a time vector ``t`` of shape (m,) and signals of
 shape (runs, m) (a single response of shape (m,) gives scalars). A run whose samples
 contain NaN (for example one stopped by the simulator's divergence guard) gets NaN,
-silently.
+silently. Complex, boolean and non-numeric samples, masked arrays, ragged nestings and
+shapes that do not match ``t`` raise :class:`ValueError`, as does a reference ``r`` that is
+not a real number (or an array of one per run); nothing is converted.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 from numba import njit, prange
+
+from udviz._validation import check_bool, check_real, check_real_array
+from udviz.space import check_name
 
 __all__ = [
     "ACCUMULATED",
@@ -169,9 +175,25 @@ def _accumulate_samples(t, Y, R, low, high, band):  # pragma: no cover - compile
 def metric_names(output: str, *, step: bool) -> list[str]:
     """The result columns of one output, in order (``itae_<output>``, ...).
 
-    ``step``: whether the output follows a step (then it also has overshoot, rise and
-    settling times).
+    Parameters
+    ----------
+    output : str
+        The output's name (see :func:`udviz.space.check_name`).
+    step : bool
+        Whether the output follows a step (then it also has overshoot, rise and settling
+        times).
+
+    Returns
+    -------
+    list of str
+
+    Raises
+    ------
+    ValueError
+        If ``output`` is not a valid name or ``step`` not a bool.
     """
+    output = check_name("output", output)
+    step = check_bool("step", step)
     names = [f"{m}_{output}" for m in INTEGRAL_INDICES]
     if step:
         names += [f"{m}_{output}" for m in STEP_METRICS]
@@ -204,15 +226,17 @@ def columns(acc: np.ndarray, outputs: tuple[str, ...],
 # ---------------------------------------------------------------- sampled signals
 
 
-def _prepare(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
-    single = y.ndim == 1
-    y2 = y[None, :] if single else y
+def _prepare(t: object, y: object, what: str) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``t`` (m,) and the signal ``y`` as (runs, m) float arrays, checked; ``what``: its name."""
+    t = check_real_array("t", t, finite=False)
+    y = check_real_array(what, y, finite=False)
     if t.ndim != 1 or t.size < 2:
         raise ValueError(f"t must be a 1-D array of at least 2 samples, got shape {t.shape}")
+    single = y.ndim == 1
+    y2 = y[None, :] if single else y
     if y2.ndim != 2 or y2.shape[1] != t.size:
-        raise ValueError(f"signal must have shape (runs, {t.size}) to match t, got {y.shape}")
+        raise ValueError(f"{what} must have shape (runs, {t.size}) or ({t.size},) to match t "
+                         f"of shape {t.shape}, got shape {y.shape}")
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
         raise ValueError("t must be finite and strictly increasing")
     return t, np.ascontiguousarray(y2), single
@@ -222,13 +246,19 @@ def _out(values: np.ndarray, single: bool) -> np.ndarray | float:
     return float(values[0]) if single else values
 
 
-def _reference(y: np.ndarray, r: np.ndarray | float) -> np.ndarray:
-    try:
-        r = np.broadcast_to(np.asarray(r, dtype=float), (y.shape[0],))
-    except ValueError:
-        raise ValueError(f"r must be a number or one per run ({y.shape[0]}), got shape "
-                         f"{np.shape(r)}") from None
-    return np.ascontiguousarray(np.repeat(r[:, None], y.shape[1], axis=1))
+def _reference(y: np.ndarray, r: object) -> np.ndarray:
+    """The reference ``r`` (a real number, or one per run) as an array like ``y``."""
+    if isinstance(r, np.ndarray) and r.ndim == 0 and not isinstance(r, np.ma.MaskedArray):
+        r = r[()]
+    if isinstance(r, numbers.Number) or r is None or isinstance(r, str | bytes):
+        rr = np.full(y.shape[0], check_real("r", r))
+    else:
+        rr = check_real_array("r", r)
+        if rr.ndim != 1 or rr.shape[0] not in (1, y.shape[0]):
+            raise ValueError(f"r must be a real number or an array of one per run "
+                             f"(shape ({y.shape[0]},)), got shape {rr.shape}")
+        rr = np.broadcast_to(rr, (y.shape[0],))
+    return np.ascontiguousarray(np.repeat(rr[:, None], y.shape[1], axis=1))
 
 
 def _acc(t: np.ndarray, y: np.ndarray, r: np.ndarray, *, low: float = RISE_LEVELS[0],
@@ -237,7 +267,7 @@ def _acc(t: np.ndarray, y: np.ndarray, r: np.ndarray, *, low: float = RISE_LEVEL
 
 
 def _of_error(t: np.ndarray, e: np.ndarray, slot: int) -> np.ndarray | float:
-    t, e, single = _prepare(t, e)
+    t, e, single = _prepare(t, e, "e")
     return _out(_acc(t, -e, np.zeros_like(e))[:, slot], single)
 
 
@@ -255,6 +285,12 @@ def ise(t: np.ndarray, e: np.ndarray) -> np.ndarray | float:
     -------
     numpy.ndarray or float
         One value per run (a float for a single signal).
+
+    Raises
+    ------
+    ValueError
+        If ``t`` or ``e`` is not an array of real numbers, ``t`` is not 1-D, finite and
+        strictly increasing, or the shapes do not match.
     """
     return _of_error(t, e, ISE)
 
@@ -274,8 +310,9 @@ def itse(t: np.ndarray, e: np.ndarray) -> np.ndarray | float:
     return _of_error(t, e, ITSE)
 
 
-def _step_acc(t, y, r, **levels) -> tuple[np.ndarray, bool, np.ndarray]:
-    t, y, single = _prepare(t, y)
+def _step_acc(t: object, y: object, r: object,
+              **levels: float) -> tuple[np.ndarray, bool, np.ndarray]:
+    t, y, single = _prepare(t, y, "y")
     rr = _reference(y, r)
     return _acc(t, y, rr, **levels), single, rr[:, 0]
 
@@ -314,8 +351,11 @@ def rise_time(t: np.ndarray, y: np.ndarray, r: np.ndarray | float, *,
 
     NaN where the output never reaches ``high`` of the step.
     """
+    low = check_real("low", low)
+    high = check_real("high", high)
     if not 0 <= low < high <= 1:
-        raise ValueError(f"need 0 <= low < high <= 1, got low={low}, high={high}")
+        raise ValueError(f"low and high must satisfy 0 <= low < high <= 1 (fractions of the "
+                         f"step), got low={low}, high={high}")
     a, single, _ = _step_acc(t, y, r, low=low, high=high)
     return _out(a[:, T_HIGH] - a[:, T_LOW], single)
 
@@ -327,8 +367,9 @@ def settling_time(t: np.ndarray, y: np.ndarray, r: np.ndarray | float, *,
     Linearly interpolated at the last entry into the band; ``inf`` if the output is
     outside the band at the last sample, NaN for runs with NaN samples or a zero step.
     """
+    band = check_real("band", band)
     if not 0 < band < 1:
-        raise ValueError(f"band must be in (0, 1), got {band}")
+        raise ValueError(f"band must be in (0, 1) (a fraction of the step), got {band}")
     a, single, _ = _step_acc(t, y, r, band=band)
     return _out(a[:, SETTLE], single)
 

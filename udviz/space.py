@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from udviz._validation import check_int, check_real
+from udviz._validation import check_int, check_real, check_real_array
 
 __all__ = ["MAX_LEVELS", "RESERVED_NAMES", "RESERVED_PREFIX", "Factor", "ParameterSpace",
            "check_name", "check_names"]
@@ -326,7 +326,8 @@ class ParameterSpace:
         steps : sequence of float or mapping name -> float
             One positive step per factor.
         rtol : float, optional
-            Relative tolerance for ``(high - low) / lambda`` to count as an integer.
+            Relative tolerance for ``(high - low) / lambda`` to count as an integer, a
+            real number with ``0 <= rtol < 1``.
 
         Returns
         -------
@@ -337,9 +338,12 @@ class ParameterSpace:
         ------
         ValueError
             If a step is not positive and finite, does not divide its range into a whole
-            number of intervals, two factors give different ``n``, or ``n`` exceeds
-            :data:`MAX_LEVELS`.
+            number of intervals, two factors give different ``n``, ``n`` exceeds
+            :data:`MAX_LEVELS`, or ``rtol`` is not a real number in ``[0, 1)``.
         """
+        rtol = check_real("rtol", rtol)
+        if not 0 <= rtol < 1:
+            raise ValueError(f"rtol must be a real number with 0 <= rtol < 1, got {rtol}")
         if isinstance(steps, Mapping):
             missing = [n for n in self.names if n not in steps]
             extra = sorted(set(steps) - set(self.names))
@@ -401,8 +405,25 @@ class ParameterSpace:
         return pd.DataFrame(K, columns=self.names, index=pd.RangeIndex(1, n + 1, name="run"))
 
     def scale(self, points: np.ndarray) -> np.ndarray:
-        """Map points of the unit cube onto the box: ``low + (high - low) x``."""
-        x = np.asarray(points, dtype=float)
+        """Map points of the unit cube onto the box: ``low + (high - low) x``.
+
+        Parameters
+        ----------
+        points : array_like, shape (m, s)
+            Real numbers in ``[0, 1]``, one column per factor.
+
+        Returns
+        -------
+        numpy.ndarray, shape (m, s)
+
+        Raises
+        ------
+        ValueError
+            If ``points`` is not an array of finite real numbers (complex, boolean,
+            non-numeric, masked and ragged input is refused, not converted) of shape
+            (m, s) with entries in ``[0, 1]``.
+        """
+        x = check_real_array("points", points, finite=False)
         if x.ndim != 2 or x.shape[1] != self.s:
             raise ValueError(f"points must have shape (m, {self.s}), got {x.shape}")
         if not np.all(np.isfinite(x)):
@@ -413,17 +434,41 @@ class ParameterSpace:
         return self.lows + (self.highs - self.lows) * x
 
     def contains(self, K: np.ndarray) -> np.ndarray:
-        """Boolean per row of ``K`` (m, s): every gain within its range."""
-        K = np.asarray(K, dtype=float)
+        """Boolean per row of ``K`` (m, s): every gain within its range.
+
+        Parameters
+        ----------
+        K : array_like, shape (m, s)
+            Real numbers, one column per factor (a NaN is in no range).
+
+        Returns
+        -------
+        numpy.ndarray of bool, shape (m,)
+
+        Raises
+        ------
+        ValueError
+            If ``K`` is not an array of real numbers (complex, boolean, non-numeric,
+            masked and ragged input is refused) of shape (m, s).
+        """
+        K = check_real_array("K", K, finite=False)
         if K.ndim != 2 or K.shape[1] != self.s:
             raise ValueError(f"K must have shape (m, {self.s}), got {K.shape}")
         return np.all((K >= self.lows) & (K <= self.highs), axis=1)
 
 
 def _pair(name: object, rng: object) -> tuple[object, object]:
-    """``rng`` unpacked as ``(low, high)`` (their values are checked by Factor)."""
-    msg = f"range of {name!r} must be a pair (low, high), got {rng!r}"
-    if isinstance(rng, str | bytes | Mapping):  # these unpack, but are no range
+    """``rng`` unpacked as ``(low, high)`` (their values are checked by Factor).
+
+    Only an ordered pair is a range: a tuple, a list or a 1-D array of two. A set (no
+    order), a mapping or a string unpacks too, but is refused.
+    """
+    msg = (f"range of {name!r} must be a pair (low, high), got {rng!r} "
+           f"({type(rng).__name__}); a tuple, list or 1-D array of two numbers is allowed")
+    if isinstance(rng, np.ndarray):
+        if rng.ndim != 1:
+            raise ValueError(msg)
+    elif isinstance(rng, str | bytes) or not isinstance(rng, Sequence):
         raise ValueError(msg)
     try:
         low, high = rng  # type: ignore[misc]

@@ -218,10 +218,11 @@ class Problem:
             ``vectorized``, ``func(K) -> array (runs,)``. It may also return a mapping of
             metrics with a ``"cost"`` entry (per run; with ``vectorized``, a mapping of
             arrays (runs,) or a DataFrame). Every value must be a real number: ``None``,
-            booleans, complex numbers and strings are refused when it is evaluated. A
-            non-finite cost marks the run diverged (cost ``inf``). Metric names follow
-            :func:`udviz.space.check_name` and must differ from the gain names; they are
-            checked at each evaluation.
+            booleans, complex numbers, strings and integers too large for a float are
+            refused when it is evaluated, and so is a mapping whose entries differ from
+            those of another row. A non-finite cost marks the run diverged (cost
+            ``inf``). Metric names follow :func:`udviz.space.check_name` and must differ
+            from the gain names; they are checked at each evaluation.
         space : ParameterSpace
             The gains.
         name : str
@@ -526,6 +527,10 @@ class _FunctionEvaluator:
         self._keys(list(data))
         cols = {}
         for key, value in data.items():
+            if isinstance(value, np.ma.MaskedArray):
+                raise ValueError(f"{_ALLOWED}; got a numpy masked array as the {_entry(key)} "
+                                 f"({int(np.ma.count_masked(value))} masked values): its "
+                                 "mask would be ignored; return NaN for a failed run")
             arr = np.asarray(value)
             if arr.dtype.kind not in "iuf":
                 raise ValueError(f"{_ALLOWED}; got {_kind(value)} {_entry(key)} {value!r}")
@@ -547,9 +552,22 @@ class _FunctionEvaluator:
                 if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
                     raise ValueError(f"{_ALLOWED}; got {_kind(value)} {_entry(key)} "
                                      f"{value!r} ({type(value).__name__}) for row {i} of K")
+                try:
+                    row[key] = float(value)
+                except OverflowError:
+                    text = repr(value)
+                    text = text if len(text) <= 40 else f"{text[:20]}...{text[-10:]}"
+                    raise ValueError(f"{_ALLOWED}; got {_entry(key)} {text} "
+                                     f"({type(value).__name__}) for row {i} of K, too large "
+                                     "for a float (at most about 1.8e308)") from None
+            if rows and set(row) != set(rows[0]):
+                missing = [k for k in rows[0] if k not in row]
+                extra = [k for k in row if k not in rows[0]]
+                raise ValueError(f"func must return the same entries for every gain vector: "
+                                 f"row {i} of K gave {list(row)}, row 0 gave "
+                                 f"{list(rows[0])} (missing {missing}, extra {extra})")
             rows.append(row)
-        keys = list(dict.fromkeys(k for row in rows for k in row))
-        return {k: np.array([row.get(k, np.nan) for row in rows], dtype=float) for k in keys}
+        return {k: np.array([row[k] for row in rows], dtype=float) for k in rows[0]}
 
     def __call__(self, K: np.ndarray) -> pd.DataFrame:
         cols = self._batch(K) if self.vectorized else self._rows(K)

@@ -27,6 +27,7 @@ from functools import cached_property
 from types import MappingProxyType
 from typing import Any
 
+from udviz._validation import check_bool
 from udviz.problems.base import Problem, Signal
 from udviz.space import ParameterSpace
 
@@ -59,12 +60,32 @@ class ProblemSpec:
 
     @cached_property
     def default(self) -> Problem:
-        """The problem at its default options (built once)."""
-        return self.factory()
+        """The problem at its default options (built once).
+
+        Raises
+        ------
+        ValueError
+            If the factory does not return a :class:`Problem`.
+        """
+        return self._checked(self.factory())
 
     def make(self, **options: Any) -> Problem:
-        """The problem with the given options (see the factory's documentation)."""
-        return self.factory(**options)
+        """The problem with the given options (see the factory's documentation).
+
+        Raises
+        ------
+        ValueError
+            If the factory does not return a :class:`Problem` (or refuses an option).
+        """
+        return self._checked(self.factory(**options))
+
+    def _checked(self, problem: object) -> Problem:
+        """``problem`` after checking the factory made a :class:`Problem`."""
+        if not isinstance(problem, Problem):
+            raise ValueError(f"the factory {_factory_name(self.factory)} of problem "
+                             f"{self.name!r} must return a udviz Problem, got {problem!r:.80} "
+                             f"({type(problem).__name__})")
+        return problem
 
     @property
     def space(self) -> ParameterSpace:
@@ -119,15 +140,24 @@ def register_problem(name: str, factory: Callable[..., Problem], *, label: str |
         ``factory(**options) -> Problem``, taking at least the keyword options
         ``ranges``, ``horizon``, ``index`` and ``strict`` (or ``**kwargs``).
     label : str, optional
-        Human label (default ``name``).
+        Human label, a non-empty string (default ``name``).
     description : str
-        One line on what it is.
+        One line on what it is (a string; empty for none).
     replace : bool
         Allow replacing a problem registered under the same name.
 
     Returns
     -------
     ProblemSpec
+
+    Raises
+    ------
+    ValueError
+        For a malformed name, a factory that is not a function (or class) whose
+        signature takes the options above, a label that is not a non-empty string, a
+        description that is not a string, ``replace`` not a bool, or a name already
+        taken without ``replace``. What the factory returns is checked when it is
+        called (:meth:`ProblemSpec.make`).
     """
     if not isinstance(name, str) or not name or not name.replace("_", "").replace(
             "-", "").isalnum():
@@ -135,18 +165,38 @@ def register_problem(name: str, factory: Callable[..., Problem], *, label: str |
                          f"got {name!r}")
     if not callable(factory):
         raise ValueError(f"factory must be callable, got {factory!r}")
-    params = inspect.signature(factory).parameters
+    try:
+        params = inspect.signature(factory).parameters
+    except (TypeError, ValueError):
+        raise ValueError(f"factory must be a function factory(**options) -> Problem whose "
+                         f"signature can be read, got {_factory_name(factory)} (no signature "
+                         "found)") from None
     if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
         missing = [k for k in _REQUIRED if k not in params]
         if missing:
             raise ValueError(f"factory of {name!r} must take the keyword options "
                              f"{list(_REQUIRED)}; missing {missing}")
+    if label is None:
+        label = name
+    if not isinstance(label, str) or not label.strip():
+        raise ValueError(f"label must be a non-empty string (or None for the name), got "
+                         f"{label!r}")
+    if not isinstance(description, str):
+        raise ValueError(f"description must be a string, got {description!r} "
+                         f"({type(description).__name__})")
+    replace = check_bool("replace", replace)
     if name in _registry and not replace:
         raise ValueError(f"a problem named {name!r} is registered already (pass "
                          "replace=True to replace it)")
-    spec = ProblemSpec(name, label or name, factory, description)
+    spec = ProblemSpec(name, label, factory, description)
     _registry[name] = spec
     return spec
+
+
+def _factory_name(factory: object) -> str:
+    """How a factory is called in messages: its qualified name, else its repr."""
+    name = getattr(factory, "__qualname__", None)
+    return repr(name) if isinstance(name, str) else repr(factory)
 
 
 def unregister_problem(name: str) -> None:

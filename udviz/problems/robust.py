@@ -23,15 +23,20 @@ import numpy as np
 import pandas as pd
 
 from udviz._validation import check_bool, check_int, check_real
+from udviz.design.core import MAX_RUNS
 from udviz.problems.base import CompiledEvaluator, Problem
 from udviz.sim import Trajectories, simulate_metrics, simulate_trajectories
 
-__all__ = ["AGGREGATES", "ROBUST_COLUMNS", "Uncertainty", "holdout", "parse_aggregate", "robust"]
+__all__ = ["AGGREGATES", "MAX_HOLDOUT_RUNS", "ROBUST_COLUMNS", "Uncertainty", "holdout",
+           "parse_aggregate", "robust"]
 
 #: The named aggregates; a number q in (0, 1) is the q-quantile over the variants.
 AGGREGATES = ("mean", "worst")
 #: Columns a robust evaluation adds after ``cost`` and ``diverged``, before the metrics.
 ROBUST_COLUMNS = ("cost_nominal", "cost_worst", "worst_variant", "diverged_variants")
+#: Most runs one :func:`holdout` simulates, ``len(K) * (plants + 1)`` (the nominal plant
+#: too): a million runs keep its arrays within a few hundred MB; more is refused.
+MAX_HOLDOUT_RUNS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -123,8 +128,9 @@ def robust(problem: Problem, uncertain: Mapping[str, Sequence[float]], *,
         factors of the nominal value (``relative``, e.g. ``(0.8, 1.2)`` for +-20 %) or
         absolute values. Every parameter must stay positive.
     samples : int
-        Number of plant variants, >= 2: a uniform design of ``samples`` runs over the box
-        of the uncertain parameters (the other parameters keep their nominal values).
+        Number of plant variants, ``2 <= samples <= udviz.design.MAX_RUNS``: a uniform
+        design of ``samples`` runs over the box of the uncertain parameters (the other
+        parameters keep their nominal values).
     aggregate : {"mean", "worst"} or float
         How the variants' costs become the cost: their mean, their largest, or their
         q-quantile for a number ``0 < q < 1`` (linear interpolation,
@@ -148,8 +154,8 @@ def robust(problem: Problem, uncertain: Mapping[str, Sequence[float]], *,
     ------
     ValueError
         For a problem without plant parameters or already robust, an unknown parameter
-        name, a range that is not (low, high) with 0 < low < high, ``samples`` < 2, or an
-        unknown aggregate.
+        name, a range that is not (low, high) with 0 < low < high, ``samples`` not an
+        integer in ``[2, MAX_RUNS]``, or an unknown aggregate.
 
     Examples
     --------
@@ -171,6 +177,9 @@ def robust(problem: Problem, uncertain: Mapping[str, Sequence[float]], *,
     names = tuple(f.name for f in fields(problem.params))
     relative = check_bool("relative", relative)
     samples = check_int("samples", samples, minimum=2)
+    if samples > MAX_RUNS:
+        raise ValueError(f"samples must be <= {MAX_RUNS} (udviz.design.MAX_RUNS, the largest "
+                         f"uniform design of plant variants), got {samples}")
     aggregate = parse_aggregate(aggregate)
     ranges = _check_ranges(uncertain, names, relative)
     nominal = np.array(base.params, dtype=float)
@@ -200,6 +209,10 @@ def _check_ranges(uncertain: object, names: tuple[str, ...],
         if name not in names:
             raise ValueError(f"uncertain names an unknown plant parameter {name!r}; the "
                              f"parameters are {', '.join(names)}")
+        if isinstance(rng, str | bytes) or not isinstance(rng, Sequence | np.ndarray):
+            raise ValueError(f"uncertain[{name!r}] must be a pair (low, high) of numbers (a "
+                             f"tuple, list or array of two), got {rng!r} "
+                             f"({type(rng).__name__})")
         try:
             lo, hi = (check_real(f"uncertain[{name!r}]", v) for v in rng)
         except (TypeError, ValueError):
@@ -284,11 +297,12 @@ def holdout(problem: Problem, K: np.ndarray, *, plants: int = 500, seed: int = 0
     K : array_like, shape (runs, s)
         The gain vectors to check.
     plants : int
-        Number of random plants, >= 1.
+        Number of random plants, >= 1, with ``len(K) * (plants + 1)`` at most
+        :data:`MAX_HOLDOUT_RUNS`.
     seed : int
         Seed of the draw.
     labels : sequence of str, optional
-        A name per gain vector (default ``"0"``, ``"1"``, ...).
+        A distinct name per gain vector (default ``"0"``, ``"1"``, ...).
 
     Returns
     -------
@@ -297,13 +311,30 @@ def holdout(problem: Problem, K: np.ndarray, *, plants: int = 500, seed: int = 0
         plant), ``median``, ``p95`` and ``worst`` of the costs over the random plants
         (``inf`` where a plant diverged: a share of divergence shows in them) and
         ``diverged`` (share of the plants on which the run diverged).
+
+    Raises
+    ------
+    ValueError
+        If ``problem`` is not robust, ``K`` is not valid gains, ``plants`` is not an
+        integer >= 1 or gives more than :data:`MAX_HOLDOUT_RUNS` runs, ``seed`` is not an
+        integer >= 0, or ``labels`` is not a sequence of distinct strings, one per gain
+        vector.
     """
     if not isinstance(problem, Problem) or problem.uncertainty is None:
         raise ValueError("problem must be a robust problem (problem.robust(...))")
     K = problem.check_gains(K)
     plants = check_int("plants", plants, minimum=1)
+    if 2 * len(K) > MAX_HOLDOUT_RUNS:
+        raise ValueError(f"K must have at most {MAX_HOLDOUT_RUNS // 2} gain vectors: holdout "
+                         f"simulates len(K) * (plants + 1) runs, at most MAX_HOLDOUT_RUNS = "
+                         f"{MAX_HOLDOUT_RUNS}; got {len(K)}")
+    if len(K) * (plants + 1) > MAX_HOLDOUT_RUNS:
+        raise ValueError(f"plants must be <= {MAX_HOLDOUT_RUNS // len(K) - 1} for {len(K)} "
+                         f"gain vectors: holdout simulates len(K) * (plants + 1) runs (the "
+                         f"nominal plant too), at most MAX_HOLDOUT_RUNS = {MAX_HOLDOUT_RUNS}; "
+                         f"got plants={plants}")
     seed = check_int("seed", seed, minimum=0, maximum=2**63 - 1)
-    labels = [str(i) for i in range(len(K))] if labels is None else [str(x) for x in labels]
+    labels = [str(i) for i in range(len(K))] if labels is None else _check_labels(labels)
     if len(labels) != len(K):
         raise ValueError(f"labels must give one name per gain vector ({len(K)}), got "
                          f"{len(labels)}")
@@ -325,3 +356,20 @@ def holdout(problem: Problem, K: np.ndarray, *, plants: int = 500, seed: int = 0
                               "diverged": (~np.isfinite(on)).mean(axis=1)},
                              index=pd.Index(labels, name="gains"))
     return frame
+
+
+def _check_labels(labels: object) -> list[str]:
+    """``labels`` as a list after checking it is a sequence of distinct strings."""
+    if isinstance(labels, str | bytes) or not isinstance(labels, Sequence | np.ndarray
+                                                             | pd.Index):
+        raise ValueError(f"labels must be a sequence of strings, one per gain vector (a "
+                         f"list or tuple), got {labels!r} ({type(labels).__name__})")
+    labels = list(labels)
+    bad = [x for x in labels if not isinstance(x, str)]
+    if bad:
+        raise ValueError(f"labels must be strings, got {bad[0]!r} ({type(bad[0]).__name__}) "
+                         f"in {labels!r}")
+    dupes = sorted({x for x in labels if labels.count(x) > 1})
+    if dupes:
+        raise ValueError(f"labels must be distinct, duplicated: {dupes}")
+    return labels

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
-from udviz._validation import check_choice
+from udviz._validation import check_bool, check_choice
 from udviz.search.protocol import SearchMethod, SizeKind, check_size
 
 if TYPE_CHECKING:
@@ -62,7 +62,8 @@ class MethodSpec:
         Raises
         ------
         ValueError
-            For an option the method does not take (the message lists those it does).
+            For an option the method does not take (the message lists those it does), or
+            a factory that does not make a :class:`SearchMethod`.
         """
         unknown = sorted(set(options) - set(self.options))
         if unknown:
@@ -71,8 +72,9 @@ class MethodSpec:
                              f"options are: {allowed}")
         method = self.factory(**options)
         if not isinstance(method, SearchMethod):
-            raise TypeError(f"the factory of method {self.name!r} made a "
-                            f"{type(method).__name__}, not a SearchMethod")
+            raise ValueError(f"the factory {_factory_name(self.factory)} of method "
+                             f"{self.name!r} must make a SearchMethod, got {method!r:.80} "
+                             f"({type(method).__name__})")
         method.name, method.size = self.name, self.size  # as registered (the report says so)
         return method
 
@@ -116,9 +118,20 @@ _registry: dict[str, MethodSpec] = {}
 METHODS = MappingProxyType(_registry)
 
 
+def _factory_name(factory: object) -> str:
+    """How a factory is called in messages: its qualified name, else its repr."""
+    name = getattr(factory, "__qualname__", None)
+    return repr(name) if isinstance(name, str) else repr(factory)
+
+
 def _options(factory: Callable[..., Any]) -> tuple[str, ...]:
     bound = set(factory.keywords) if isinstance(factory, functools.partial) else set()
-    params = inspect.signature(factory).parameters.values()
+    try:
+        params = inspect.signature(factory).parameters.values()
+    except (TypeError, ValueError):
+        raise ValueError(f"factory must be a SearchMethod subclass or a callable "
+                         f"factory(**options) -> SearchMethod whose signature can be read, "
+                         f"got {_factory_name(factory)} (no signature found)") from None
     kinds = (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
     return tuple(p.name for p in params if p.kind in kinds and p.name not in bound)
 
@@ -147,11 +160,19 @@ def register_method(factory: type[SearchMethod] | Callable[..., SearchMethod], *
     Raises
     ------
     ValueError
-        For a missing or malformed name, label or size, or a name already taken.
+        For a factory that is neither a SearchMethod subclass nor a callable whose
+        signature can be read, a missing or malformed name, label or size, ``replace``
+        not a bool, or a name already taken. What a callable factory makes is checked
+        when it is called (:meth:`MethodSpec.create`).
     """
     if not callable(factory):
         raise ValueError(f"factory must be a SearchMethod subclass or a callable, got "
                          f"{type(factory).__name__}")
+    if isinstance(factory, type) and not issubclass(factory, SearchMethod):
+        raise ValueError(f"factory must be a SearchMethod subclass or a callable, got the "
+                         f"class {factory.__qualname__!r}, which does not subclass "
+                         "SearchMethod")
+    replace = check_bool("replace", replace)
     name = getattr(factory, "name", None) if name is None else name
     label = getattr(factory, "label", None) if label is None else label
     size = getattr(factory, "size", None) if size is None else size

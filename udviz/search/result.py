@@ -11,6 +11,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from udviz.space import RESERVED_NAMES, RESERVED_PREFIX
+
 __all__ = ["SearchResult", "read_report"]
 
 
@@ -126,6 +128,46 @@ def _json_default(o: Any) -> Any:
 #: The columns every report has besides the gains (those come after ``run``).
 _REQUIRED = ("stage", "run", "cost", "diverged", "feasible", "rank")
 _BOOLEAN = {"True": True, "False": False}
+#: The dtypes :meth:`SearchResult.to_csv` writes in a header's ``dtypes`` (numeric columns
+#: only: ``diverged`` and ``feasible`` are bool, written True/False); a narrower float
+#: would lose digits.
+_DTYPES = ("float64", "int64")
+
+
+def _report_path(path: object) -> str:
+    """``path`` as a str, after checking it names an existing regular file (or a link to one).
+
+    A missing file is left to the read (an OSError, FileNotFoundError); anything else that
+    is not a regular file (a folder, a FIFO, a device, a socket) is refused, as reading it
+    could hang or never end.
+    """
+    import stat
+
+    try:
+        name = os.fspath(path)
+    except TypeError:
+        raise ValueError(f"report path must be a str or os.PathLike, got {path!r} "
+                         f"({type(path).__name__})") from None
+    if not isinstance(name, str):
+        raise ValueError(f"report path must be a str or os.PathLike of str, got {path!r} "
+                         f"({type(path).__name__})")
+    if name == "":
+        raise ValueError("report path is empty; name a file")
+    if "\x00" in name:
+        raise ValueError(f"report path {name!r} contains a NUL byte; name a file")
+    try:
+        mode = os.stat(name).st_mode
+    except FileNotFoundError:
+        return name  # the read says so
+    except OSError as exc:
+        raise ValueError(f"report {name} cannot be read: {exc.strerror}") from None
+    if not stat.S_ISREG(mode):
+        kinds = [(stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"),
+                 (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                 (stat.S_ISSOCK, "a socket")]
+        kind = next((k for test, k in kinds if test(mode)), "not a regular file")
+        raise ValueError(f"report {name} is {kind}; a report is a regular file")
+    return name
 
 
 def read_report(path: str | os.PathLike) -> SearchResult:
@@ -145,25 +187,32 @@ def read_report(path: str | os.PathLike) -> SearchResult:
     Raises
     ------
     ValueError
-        With one message naming the file and what is wrong, if it is not a complete udviz
-        report: no ``# key: value`` header or one without ``gains`` or ``runs``; a
+        If ``path`` is not a str or os.PathLike, is empty, holds a NUL byte or names
+        something other than a regular file (a folder, a FIFO, a device: after following
+        symbolic links). With one message naming the file and what is wrong, if it is not
+        a complete udviz report: no ``# key: value`` header or one without ``gains`` or ``runs``; a
         malformed header line (its line number given); missing columns (``stage``,
         ``run``, each gain, ``cost``, ``diverged``, ``feasible``, ``rank``); a row with
         too few or too many cells, a blank required cell, a non-number where a number
-        belongs, or a ``diverged``/``feasible`` cell other than ``True``/``False``; a last
-        row cut short; or fewer or more rows than the header's ``runs``. Where the report
+        belongs (``1_000`` and a number with spaces around it included: the writer writes
+        neither), or a ``diverged``/``feasible`` cell other than ``True``/``False``; a
+        ``run`` other than the row's number (runs are 1 to n in order) or a ``stage``
+        below 1; a gain name that is reserved (:data:`udviz.space.RESERVED_NAMES`, or
+        starting with ``level_``); a ``dtypes`` entry other than ``float64`` and
+        ``int64``, the dtypes the writer writes; a last row cut short; or fewer or more
+        rows than the header's ``runs``. Where the report
         was written by another udviz version, the message says which (or that it is from
         before reports recorded their version).
     OSError
-        If the file cannot be read.
+        If the file does not exist or cannot be read.
     """
     import csv
     import io
     import json
 
-    name = os.fspath(path)
+    name = _report_path(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        text = Path(name).read_text(encoding="utf-8")
     except UnicodeDecodeError:
         raise ValueError(f"report {name}: not a udviz report (not UTF-8 text)") from None
     header_end = 0
@@ -177,6 +226,7 @@ def read_report(path: str | os.PathLike) -> SearchResult:
         return ValueError(f"report {name}{at}: {problem}{note}")
 
     info: dict[str, Any] = {}
+    lines: dict[str, int] = {}  # the header line of each key
     header = text[:header_end].split("\n") if header_end else []
     if header and header[-1] == "":
         header.pop()  # after the last line end (a header cut short has none)
@@ -187,6 +237,7 @@ def read_report(path: str | os.PathLike) -> SearchResult:
                                "'# key: value', the value JSON)")
         if key in info:
             raise fail(number, f"malformed header: the key {key!r} is repeated")
+        lines[key] = number
         try:
             info[key] = json.loads(value, parse_constant=float)
         except json.JSONDecodeError as exc:
@@ -199,8 +250,26 @@ def read_report(path: str | os.PathLike) -> SearchResult:
             raise fail(None, f"not a udviz report (its header has no {key!r} line)")
     gains = _header_gains(info.pop("gains"))
     if gains is None:
-        raise fail(None, "malformed header: 'gains' must be a list of different, non-empty "
-                         "gain names")
+        raise fail(lines["gains"], "malformed header: 'gains' must be a list of different, "
+                                   "non-empty gain names")
+    reserved = [g for g in gains if g in RESERVED_NAMES or g.startswith(RESERVED_PREFIX)]
+    if reserved:
+        raise fail(lines["gains"], f"malformed header: 'gains' names {reserved[0]!r}, one "
+                                   f"of udviz's own column names; reserved are "
+                                   f"{list(RESERVED_NAMES)} and any name starting with "
+                                   f"{RESERVED_PREFIX!r}")
+    types = info.pop("dtypes", None)
+    if types is None:  # before reports recorded them: the gains and costs are floats
+        types = {c: "float64" for c in [*gains, "cost"]}
+    elif not isinstance(types, dict):
+        raise fail(lines["dtypes"], f"malformed header: 'dtypes' must map columns to "
+                                    f"numeric dtypes, got {types!r}")
+    else:
+        for col, dtype in types.items():
+            if dtype not in _DTYPES:
+                raise fail(lines["dtypes"], f"malformed header: 'dtypes' gives column "
+                                            f"{col!r} the dtype {dtype!r}; only "
+                                            f"{' and '.join(_DTYPES)} are written")
     expected = info["runs"]
     if isinstance(expected, bool) or not isinstance(expected, int) or expected < 0:
         raise fail(None, f"malformed header: 'runs' must be a count >= 0, got {expected!r}")
@@ -225,6 +294,7 @@ def read_report(path: str | os.PathLike) -> SearchResult:
                                     f"(a report has {', '.join(required)})")
     width = len(columns)
     place = {c: columns.index(c) for c in required}
+    extra = {c: columns.index(c) for c in types if c in columns and c not in place}
     count = (f"{len(records)} row{'' if len(records) == 1 else 's'} where its header says "
              f"runs: {expected}" if len(records) != expected else "")
     for k, (number, cells) in enumerate(records):
@@ -238,18 +308,30 @@ def read_report(path: str | os.PathLike) -> SearchResult:
                                f"incomplete{'; ' + count if count else ''}")
         if len(cells) != width:
             raise fail(number, f"{len(cells)} cells where the column line has {width}")
-        for col, j in place.items():
+        for col, j in [*place.items(), *extra.items()]:
             cell = cells[j]
             if cell == "":
+                if col not in place:
+                    continue  # a metric may be NaN, written blank
                 raise fail(number, f"blank {col!r} cell")
             if col in ("diverged", "feasible"):
                 if cell not in _BOOLEAN:
                     raise fail(number, f"{col!r} must be True or False, got {cell!r}")
-            else:
-                try:
-                    float(cell)
-                except ValueError:
-                    raise fail(number, f"{col!r} must be a number, got {cell!r}") from None
+                continue
+            try:
+                value = float(cell)
+            except ValueError:
+                value = None
+            if value is None:
+                raise fail(number, f"{col!r} must be a number, got {cell!r}")
+            if "_" in cell or cell != cell.strip():
+                raise fail(number, f"{col!r} must be a number as reports write them (no "
+                                   f"'_', no spaces around it), got {cell!r}")
+            if col == "run" and cell != str(k + 1):
+                raise fail(number, f"'run' must be {k + 1} here (runs are numbered 1 to "
+                                   f"{len(records)} in order), got {cell!r}")
+            if col == "stage" and not value >= 1:
+                raise fail(number, f"'stage' must be >= 1, got {cell!r}")
     if count:
         raise fail(None, f"{count}: the report is incomplete or was edited")
     if not records and not body.endswith("\n"):
@@ -260,12 +342,9 @@ def read_report(path: str | os.PathLike) -> SearchResult:
         raise fail(None, f"malformed CSV ({exc})") from None
     for col in ("diverged", "feasible"):
         runs[col] = runs[col].map(_BOOLEAN).astype(bool)
-    types = info.pop("dtypes", None)
-    if types is None:  # before reports recorded them: the gains and costs are floats
-        types = {c: "float64" for c in [*gains, "cost"]}
     problem = _cast(runs, types)
     if problem:
-        raise fail(None, f"malformed header: 'dtypes' {problem}")
+        raise fail(lines.get("dtypes"), f"malformed header: 'dtypes' {problem}")
     timings = {key[5:]: info.pop(key) for key in list(info) if key.startswith("time_")}
     return SearchResult(runs, gains, timings, info)
 

@@ -7,7 +7,8 @@ accumulated at each step by :func:`udviz.metrics.acc_step_batch`.
 Every value the user's callables return is checked at every call: the right-hand side
 must return real numbers of shape exactly (runs, states), each output and input (runs,)
 and each reference a real number; anything else (a shape numpy would broadcast, a
-complex or non-numeric value) raises :class:`ValueError` naming the callable, the shape
+complex or non-numeric value, a numpy masked array) raises :class:`ValueError` naming
+the callable, the shape
 and dtype it returned and the shape expected. Non-finite values are not errors: they make
 the run diverge.
 """
@@ -25,7 +26,15 @@ __all__ = ["simulate_rhs"]
 
 
 def _real(value: object, what: str, shape: tuple[int, ...], label: str = "") -> np.ndarray:
-    """``value`` as an array after checking it holds real numbers of shape ``shape``."""
+    """``value`` as an array after checking it holds real numbers of shape ``shape``.
+
+    A numpy masked array is refused: its mask would be ignored.
+    """
+    if isinstance(value, np.ma.MaskedArray):
+        raise ValueError(f"{what} must return a plain array, got a numpy masked array "
+                         f"({int(np.ma.count_masked(value))} masked values) of shape "
+                         f"{np.shape(value)}; fill the masked entries (or return NaN to "
+                         "mark a run diverged)")
     arr = np.asarray(value)
     if arr.shape != shape or arr.dtype.kind not in "iuf":
         kind = {"c": "complex", "b": "boolean"}.get(arr.dtype.kind, "non-numeric")

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from udviz._validation import check_int
+from udviz._validation import check_bool, check_int
 from udviz.viz.server import quiet
 
 if TYPE_CHECKING:
@@ -89,29 +89,41 @@ class Recorder:
             missing or unwritable folder and an existing file without write permission
             (``is read-only``, whoever runs udviz) are refused.
         runs : sequence of int, optional
-            One or two different 0-based runs: the main one and a ghost.
+            One or two different 0-based runs (a list or tuple of indices in range, not a
+            single int nor a mapping): the main one and a ghost.
         dark_mode : bool
-            Viser's dark theme.
+            Viser's dark theme (True or False only).
 
         Returns
         -------
         str
             The HTML.
+
+        Raises
+        ------
+        ValueError
+            For a bad ``path``, ``runs`` or ``dark_mode``, before anything is drawn.
         """
         import viser
 
         from udviz._files import check_writable, write_text
 
+        dark_mode = check_bool("dark_mode", dark_mode)
         if path is not None:
             check_writable(path, what="HTML replay")
+        n = len(self.labels)
         if runs is not None:
+            if isinstance(runs, str | bytes) or not isinstance(runs, Sequence | np.ndarray):
+                raise ValueError(f"runs must be a sequence of one or two different run "
+                                 f"indices in 0..{n - 1}, got {runs!r} "
+                                 f"({type(runs).__name__})")
             chosen = list(runs)
         elif getattr(self, "ghost", None) is not None:
             chosen = [self.main, self.ghost]
         else:
             chosen = list(range(min(2, len(self.labels))))
         for r in chosen:
-            check_int("runs", r, minimum=0, maximum=len(self.labels) - 1)
+            check_int("runs", r, minimum=0, maximum=n - 1)
         if not 1 <= len(chosen) <= 2 or len(set(chosen)) != len(chosen):
             raise ValueError(f"runs must name one or two different runs, got {chosen}")
         with quiet():

@@ -18,7 +18,7 @@ import numpy as np
 from udviz._validation import check_int, check_real
 from udviz.sim import Trajectories
 from udviz.viz import _palette as palette
-from udviz.viz.machines import Machine, machine_for, machine_for_problem
+from udviz.viz.machines import MACHINES, Machine, machine_for, machine_for_problem
 from udviz.viz.player import Player
 from udviz.viz.recorder import Recorder
 
@@ -31,6 +31,23 @@ __all__ = ["MAX_FPS", "Replay"]
 MAX_FPS = 120.0
 
 
+def _check_labels(labels: object, runs: int) -> list[str]:
+    """``labels`` as a list of ``runs`` distinct strings (the default when None)."""
+    if labels is None:
+        return [f"run {k + 1}" for k in range(runs)]
+    if isinstance(labels, str | bytes) or not isinstance(labels, Sequence | np.ndarray):
+        raise ValueError(f"labels must be a sequence of {runs} distinct strings, one per "
+                         f"run, got {labels!r} ({type(labels).__name__})")
+    out = list(labels)
+    bad = [x for x in out if not isinstance(x, str)]
+    if bad:
+        raise ValueError(f"labels must be a sequence of {runs} distinct strings, one per "
+                         f"run, got {out!r}: {bad[0]!r} is a {type(bad[0]).__name__}")
+    if len(out) != runs or len(set(out)) != runs:
+        raise ValueError(f"labels must be {runs} distinct names, one per run, got {out}")
+    return out
+
+
 class Replay(Player, Recorder):
     """Runs of a simulation, shown in 3D with playback, or written as standalone HTML.
 
@@ -39,11 +56,14 @@ class Replay(Player, Recorder):
     traj : Trajectories
         From ``Problem.simulate(K)``; each row of ``K`` is a run that can be shown.
     labels : sequence of str, optional
-        A name for each run (default ``"run 1"``, ...). The first is shown first.
+        A distinct name for each run, one per run (default ``"run 1"``, ...); a single
+        string and non-string names are refused. The first is shown first.
     machine : Machine, optional
-        How to draw it; chosen from the output names by default.
+        How to draw it (a :class:`~udviz.viz.machines.Machine` instance); chosen from the
+        output names by default.
     fps : float
-        Frames per second of playback and of the HTML recording, ``0 < fps <= 120``. Every
+        Frames per second of playback and of the HTML recording, ``1 / T <= fps <= 120``
+        for runs lasting T s (a frame interval no longer than the runs). Every
         k-th sample is a frame, k = round(1 / (fps dt)) (at least 1), so the rate played is
         1 / (k dt): 33.3 for fps = 30 at dt = 0.01 s, and at most one frame per sample.
     ghost : int, optional
@@ -60,15 +80,24 @@ class Replay(Player, Recorder):
         if runs < 1:
             raise ValueError("traj must hold at least one run")
         self.traj = traj
-        self.labels = [str(x) for x in labels] if labels is not None else [
-            f"run {k + 1}" for k in range(runs)]
-        if len(self.labels) != runs or len(set(self.labels)) != runs:
-            raise ValueError(f"labels must be {runs} distinct names, got {self.labels}")
+        self.labels = _check_labels(labels, runs)
+        if machine is not None and not isinstance(machine, Machine):
+            known = ", ".join(f"{cls.__name__}() ({key!r})" for key, cls in MACHINES.items())
+            raise ValueError(f"machine must be a udviz.viz.Machine such as {known}, or None "
+                             f"to choose one from the outputs, got {machine!r} "
+                             f"({type(machine).__name__})")
         self.machine = machine if machine is not None else machine_for(traj)
         self.fps = check_real("fps", fps, positive=True)
         if self.fps > MAX_FPS:
             raise ValueError(f"fps must be at most {MAX_FPS:g}, got {fps!r}")
         dt = float(traj.t[1] - traj.t[0]) if len(traj.t) > 1 else 1.0
+        span = float(traj.t[-1] - traj.t[0])
+        # a frame interval 1 / fps longer than the runs (two frames at the least); tested as
+        # fps * span < 1 so that a tiny fps never divides by zero or overflows
+        if span > 0 and self.fps * span < 1.0 - 1e-9:
+            raise ValueError(f"fps must be in [1 / {span:g} s = {1.0 / span:.6g}, "
+                             f"{MAX_FPS:g}] for runs of {span:g} s (one frame interval, "
+                             f"1 / fps, at most the run's length), got {fps!r}")
         stride = max(1, round(1.0 / (self.fps * dt)))
         self.frames = np.arange(0, len(traj.t), stride)
         self.times = traj.t[self.frames]
