@@ -276,7 +276,7 @@ def test_bad_paths_are_refused(tmp_path, name, message):
 
 
 def test_bad_arguments_are_refused(tmp_path):
-    message = "report path must be a str or os.PathLike, got int"
+    message = "report path must be a str or os.PathLike, got 3 (int)"
     with pytest.raises(ValueError, match=re.escape(message)):
         write_text(3, "x", what="report")
     with pytest.raises(ValueError, match="report text must be a str, got bytes"):

@@ -255,13 +255,14 @@ def test_holdout_caps_the_runs(small):
 
 
 @pytest.mark.parametrize(("labels", "message"), [
-    ("ab", "labels must be a sequence of strings, one per gain vector (a list or tuple), got "
-           "'ab' (str)"),
-    ({"a", "b"}, "labels must be a sequence of strings, one per gain vector"),
-    (["x", "x"], "labels must be distinct, duplicated: ['x']"),
-    ([1, 2], "labels must be strings, got 1 (int) in [1, 2]"),
-    (["a", None], "labels must be strings, got None (NoneType) in ['a', None]"),
-    (["a"], "labels must give one name per gain vector (2), got 1"),
+    ("ab", "labels must be a sequence of 2 distinct strings, one per gain vector, got 'ab' "
+           "(str)"),
+    ({"a", "b"}, "labels must be a sequence of 2 distinct strings, one per gain vector"),
+    (["x", "x"], "labels must be 2 distinct names, one per gain vector, got ['x', 'x']"),
+    ([1, 2], "labels must be a sequence of 2 distinct strings, one per gain vector, got "
+             "[1, 2]: 1 is a int"),
+    (["a", None], "got ['a', None]: None is a NoneType"),
+    (["a"], "labels must be 2 distinct names, one per gain vector, got ['a']"),
 ])
 def test_holdout_labels(small, labels, message):
     rp, K = small

@@ -147,19 +147,29 @@ def _open_in_place(raw: str, target: str, st: os.stat_result, what: str) -> int:
     return fd
 
 
-def _resolve(path: str | os.PathLike, what: str) -> tuple[str, str, os.stat_result | None]:
-    """The path as given, the file really written (a link's target) and its stat."""
+def check_path(path: object, what: str) -> str:
+    """``path`` as a str: a str or os.PathLike of str, not empty, without a NUL byte.
+
+    The one owner of what a path argument is (the writer and :func:`read_report` call it).
+    """
     try:
         raw = os.fspath(path)
     except TypeError:
-        raise ValueError(f"{what} path must be a str or os.PathLike, got "
-                         f"{type(path).__name__}") from None
+        raise ValueError(f"{what} path must be a str or os.PathLike, got {path!r} "
+                         f"({type(path).__name__})") from None
     if not isinstance(raw, str):
-        raise ValueError(f"{what} path must be a str or os.PathLike of str, got {raw!r}")
+        raise ValueError(f"{what} path must be a str or os.PathLike of str, got {path!r} "
+                         f"({type(path).__name__})")
     if raw == "":
         raise ValueError(f"{what} path is empty; name a file")
     if "\x00" in raw:
         raise ValueError(f"{what} path {raw!r} contains a NUL byte; name a file")
+    return raw
+
+
+def _resolve(path: str | os.PathLike, what: str) -> tuple[str, str, os.stat_result | None]:
+    """The path as given, the file really written (a link's target) and its stat."""
+    raw = check_path(path, what)
     if raw.endswith(os.sep) or (os.altsep and raw.endswith(os.altsep)):
         raise ValueError(f"{what} {raw} ends with {os.sep!r}: it names a folder; name a file")
     target = os.path.realpath(raw) if os.path.islink(raw) else raw

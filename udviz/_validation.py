@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -264,3 +264,23 @@ def check_bool(name: str, value: object) -> bool:
     if isinstance(value, bool | np.bool_):
         return bool(value)
     raise ValueError(f"{name} must be True or False, got {value!r}")
+
+
+def check_labels(labels: object, n: int, *, each: str = "run") -> list[str]:
+    """``labels`` as a list of ``n`` distinct strings, one per ``each`` (a run, ...).
+
+    The one owner of this rule: replays and :func:`udviz.problems.holdout` call it. A
+    string is not a sequence of labels (it would be split into its characters).
+    """
+    if isinstance(labels, str | bytes) or not isinstance(labels, Sequence | np.ndarray
+                                                             | pd.Index):
+        raise ValueError(f"labels must be a sequence of {n} distinct strings, one per "
+                         f"{each}, got {labels!r} ({type(labels).__name__})")
+    out = list(labels)
+    bad = [x for x in out if not isinstance(x, str)]
+    if bad:
+        raise ValueError(f"labels must be a sequence of {n} distinct strings, one per "
+                         f"{each}, got {out!r}: {bad[0]!r} is a {type(bad[0]).__name__}")
+    if len(out) != n or len(set(out)) != n:
+        raise ValueError(f"labels must be {n} distinct names, one per {each}, got {out}")
+    return out

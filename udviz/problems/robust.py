@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from udviz._validation import check_bool, check_int, check_real
+from udviz._validation import check_bool, check_int, check_labels, check_real
 from udviz.design.core import MAX_RUNS
 from udviz.problems.base import CompiledEvaluator, Problem
 from udviz.sim import Trajectories, simulate_metrics, simulate_trajectories
@@ -334,10 +334,8 @@ def holdout(problem: Problem, K: np.ndarray, *, plants: int = 500, seed: int = 0
                          f"nominal plant too), at most MAX_HOLDOUT_RUNS = {MAX_HOLDOUT_RUNS}; "
                          f"got plants={plants}")
     seed = check_int("seed", seed, minimum=0, maximum=2**63 - 1)
-    labels = [str(i) for i in range(len(K))] if labels is None else _check_labels(labels)
-    if len(labels) != len(K):
-        raise ValueError(f"labels must give one name per gain vector ({len(K)}), got "
-                         f"{len(labels)}")
+    labels = ([str(i) for i in range(len(K))] if labels is None
+              else check_labels(labels, len(K), each="gain vector"))
     u = problem.uncertainty
     rng = np.random.default_rng(seed)
     drawn = np.tile(u.nominal, (plants, 1))
@@ -356,20 +354,3 @@ def holdout(problem: Problem, K: np.ndarray, *, plants: int = 500, seed: int = 0
                               "diverged": (~np.isfinite(on)).mean(axis=1)},
                              index=pd.Index(labels, name="gains"))
     return frame
-
-
-def _check_labels(labels: object) -> list[str]:
-    """``labels`` as a list after checking it is a sequence of distinct strings."""
-    if isinstance(labels, str | bytes) or not isinstance(labels, Sequence | np.ndarray
-                                                             | pd.Index):
-        raise ValueError(f"labels must be a sequence of strings, one per gain vector (a "
-                         f"list or tuple), got {labels!r} ({type(labels).__name__})")
-    labels = list(labels)
-    bad = [x for x in labels if not isinstance(x, str)]
-    if bad:
-        raise ValueError(f"labels must be strings, got {bad[0]!r} ({type(bad[0]).__name__}) "
-                         f"in {labels!r}")
-    dupes = sorted({x for x in labels if labels.count(x) > 1})
-    if dupes:
-        raise ValueError(f"labels must be distinct, duplicated: {dupes}")
-    return labels

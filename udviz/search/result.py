@@ -143,18 +143,9 @@ def _report_path(path: object) -> str:
     """
     import stat
 
-    try:
-        name = os.fspath(path)
-    except TypeError:
-        raise ValueError(f"report path must be a str or os.PathLike, got {path!r} "
-                         f"({type(path).__name__})") from None
-    if not isinstance(name, str):
-        raise ValueError(f"report path must be a str or os.PathLike of str, got {path!r} "
-                         f"({type(path).__name__})")
-    if name == "":
-        raise ValueError("report path is empty; name a file")
-    if "\x00" in name:
-        raise ValueError(f"report path {name!r} contains a NUL byte; name a file")
+    from udviz._files import check_path
+
+    name = check_path(path, "report")
     try:
         mode = os.stat(name).st_mode
     except FileNotFoundError:

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from udviz._validation import check_int, check_real
+from udviz._validation import check_int, check_labels, check_real
 from udviz.sim import Trajectories
 from udviz.viz import _palette as palette
 from udviz.viz.machines import MACHINES, Machine, machine_for, machine_for_problem
@@ -35,17 +35,7 @@ def _check_labels(labels: object, runs: int) -> list[str]:
     """``labels`` as a list of ``runs`` distinct strings (the default when None)."""
     if labels is None:
         return [f"run {k + 1}" for k in range(runs)]
-    if isinstance(labels, str | bytes) or not isinstance(labels, Sequence | np.ndarray):
-        raise ValueError(f"labels must be a sequence of {runs} distinct strings, one per "
-                         f"run, got {labels!r} ({type(labels).__name__})")
-    out = list(labels)
-    bad = [x for x in out if not isinstance(x, str)]
-    if bad:
-        raise ValueError(f"labels must be a sequence of {runs} distinct strings, one per "
-                         f"run, got {out!r}: {bad[0]!r} is a {type(bad[0]).__name__}")
-    if len(out) != runs or len(set(out)) != runs:
-        raise ValueError(f"labels must be {runs} distinct names, one per run, got {out}")
-    return out
+    return check_labels(labels, runs)
 
 
 class Replay(Player, Recorder):
