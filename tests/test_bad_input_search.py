@@ -154,3 +154,28 @@ def test_background_runs_check_their_arguments_at_once():
         with pytest.raises(ValueError, match="timeout must"):
             run.wait(bad)
     assert len(run.result(timeout=30).runs) == 11
+
+
+def test_best_gains_on_a_bound_are_named():
+    space = ParameterSpace([Factor("a", 0, 1), Factor("b", -1, 1), Factor("c", 0, 2)])
+    # minimum beyond a's upper bound and b's lower bound; c's is inside
+    p = Problem.from_function(lambda k: (k[0] - 2) ** 2 + (k[1] + 3) ** 2 + (k[2] - 1) ** 2,
+                              space)
+    r = search(p, "sequd", 120, seed=0)
+    assert r.best_on_bounds() == {"a": "high", "b": "low"}
+    assert r.bounds_note() == ("the best gains sit on their range's bound: a = 1 (upper "
+                               "bound), b = -1 (lower bound); the optimum may lie outside "
+                               "the ranges searched")
+    inside = search(Problem.from_function(lambda k: float((k - 0.3) @ (k - 0.3)), space),
+                    "sequd", 120, seed=0)
+    assert inside.best_on_bounds() == {} and inside.bounds_note() is None
+    with pytest.raises(ValueError, match=re.escape("rtol must be in [0, 0.5), got 0.7")):
+        r.best_on_bounds(rtol=0.7)
+
+
+def test_the_command_line_says_when_the_best_gains_sit_on_a_bound(capsys):
+    from udviz.cli import main
+
+    assert main(["search", "helicopter", "--budget", "120", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "note: the best gains sit on their range's bound: k_ele_p = 60 (upper bound)" in out

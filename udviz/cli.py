@@ -277,6 +277,9 @@ def _search(args: argparse.Namespace) -> int:
           f"{result.timings['total']:.2f} s")
     if result.info.get("stopped"):
         print(f"note: {result.info['stopped']}")
+    bounds = result.bounds_note()
+    if bounds is not None:
+        print(f"note: {bounds}")
     rows = [(g, best[g]) for g in problem.space.names]
     rows += [("cost", best["cost"])]
     if problem.uncertainty is not None:

@@ -402,7 +402,10 @@ class TuneState(param.Parameterized):
                                       + (f", best cost {best['cost']:.6g}" if best is not None
                                          else "") + self._robust_note
                                       + (f" ({result.info['stopped']})"
-                                         if result.info.get("stopped") else ""))
+                                         if result.info.get("stopped") else "")
+                                      + (f"; {result.bounds_note()}"
+                                         if len(result.runs) and result.bounds_note()
+                                         else ""))
         self.param.update(**update)  # one batch: views see a consistent state
 
     def wait(self, timeout: float | None = None) -> None:

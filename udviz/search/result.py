@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from udviz._validation import check_real
 from udviz.space import RESERVED_NAMES, RESERVED_PREFIX
 
 __all__ = ["SearchResult", "read_report"]
@@ -53,6 +54,41 @@ class SearchResult:
         """The best run's gains by name."""
         b = self.best
         return {g: float(b[g]) for g in self.gains}
+
+    def best_on_bounds(self, *, rtol: float = 1e-6) -> dict[str, str]:
+        """Gains of the best run that sit on a bound of their range: ``{gain: "low"|"high"}``.
+
+        A best point on a bound says the optimum may lie outside the ranges searched
+        (widen them if the plant allows). ``rtol`` is the distance to a bound counted as
+        on it, as a fraction of the range. Empty when the ranges are not recorded.
+        """
+        rtol = check_real("rtol", rtol)
+        if not 0 <= rtol < 0.5:
+            raise ValueError(f"rtol must be in [0, 0.5), got {rtol}")
+        ranges = self.info.get("ranges") or {}
+        best = self.best_gains
+        out = {}
+        for g, v in best.items():
+            if g not in ranges:
+                continue
+            lo, hi = (float(x) for x in ranges[g])
+            tol = rtol * (hi - lo)
+            if v <= lo + tol:
+                out[g] = "low"
+            elif v >= hi - tol:
+                out[g] = "high"
+        return out
+
+    def bounds_note(self) -> str | None:
+        """One sentence naming the best run's gains on a bound (None when there are none)."""
+        on = self.best_on_bounds()
+        if not on:
+            return None
+        ranges = self.info["ranges"]
+        parts = [f"{g} = {ranges[g][0 if side == 'low' else 1]:g} "
+                 f"({'lower' if side == 'low' else 'upper'} bound)" for g, side in on.items()]
+        return (f"the best gains sit on their range's bound: {', '.join(parts)}; the "
+                "optimum may lie outside the ranges searched")
 
     @property
     def cd2(self) -> float | None:
