@@ -179,3 +179,36 @@ def test_the_command_line_says_when_the_best_gains_sit_on_a_bound(capsys):
     assert main(["search", "helicopter", "--budget", "120", "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "note: the best gains sit on their range's bound: k_ele_p = 60 (upper bound)" in out
+
+
+def test_start_takes_the_method_and_size_as_keywords():
+    from udviz.search import start
+
+    run = start(FUNC2, method="ud", size=11)
+    assert len(run.result(timeout=30).runs) == 11
+
+
+def test_the_scene_command_checks_fps_before_simulating(capsys, monkeypatch, tmp_path):
+    from udviz import cli
+    from udviz.problems import Problem as P
+
+    monkeypatch.chdir(tmp_path)
+    calls = []
+    monkeypatch.setattr(P, "simulate", lambda self, K: calls.append(K))
+    assert cli.main(["scene", "helicopter", "--html", "x.html", "--fps", "0.01",
+                     "--gains", "1,1,1,1,1,1"]) == 2
+    err = capsys.readouterr().err
+    assert "--fps must be in [1 / 20 s = 0.05, 120] for runs of 20 s" in err
+    assert calls == [] and not (tmp_path / "x.html").exists()
+
+
+def test_sessions_keep_their_own_plant_parameters():
+    from udviz.app.state import TuneState
+
+    heli = TuneState()
+    quad = TuneState(problem="quadrotor", uncertain=["m"])
+    assert quad.plant_parameters() == ["m", "l", "Ix", "Iy", "Iz", "g"]
+    assert quad.uncertain == ["m"]
+    assert heli.plant_parameters() == ["Kf", "La", "Je", "Jp", "g", "m", "Lh"]
+    assert TuneState().plant_parameters() == ["Kf", "La", "Je", "Jp", "g", "m", "Lh"]
+    assert TuneState.param.uncertain.objects != quad.plant_parameters()

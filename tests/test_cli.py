@@ -169,8 +169,8 @@ def test_scene_without_gains_replays_the_best_of_a_ud_search(tmp_path, capsys):
     (["--gains", "1,2,x,4,5,6"], "--gains must be 6 comma-separated numbers"),
     (["--gains=nan,1,1,1,1,1"], "--gains must be finite"),
     (["--n", "3"], "n must be >= 7 (gains + 1) for 6 gains, got 3"),
-    (["--fps", "0"], "--fps must be in (0, 120], got 0"),
-    (["--fps", "1000"], "--fps must be in (0, 120], got 1000"),
+    (["--fps", "0"], "--fps must be > 0, got 0.0"),
+    (["--fps", "1000"], "--fps must be at most 120, got 1000.0"),
 ])
 def test_scene_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, args, message):
     path = tmp_path / "x.html"
@@ -200,7 +200,7 @@ def test_scene_fps_too_small_for_the_horizon_is_one_line(tmp_path, capsys, fps):
     assert main(["scene", "helicopter", "--html", str(path), "--gains", "1,1,1,1,1,1",
                  "--horizon", "0.2", "--fps", fps]) == 2
     assert _one_line(capsys) == (
-        f"udviz: error: fps must be in [1 / 0.2 s = 5, 120] for runs of 0.2 s (one frame "
+        f"udviz: error: --fps must be in [1 / 0.2 s = 5, 120] for runs of 0.2 s (one frame "
         f"interval, 1 / fps, at most the run's length), got {float(fps)!r}")
     assert list(tmp_path.iterdir()) == []
 

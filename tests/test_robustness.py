@@ -43,7 +43,7 @@ def test_simulator_checks_its_array_sizes():
         simulate_metrics("helicopter_pid", np.ones((2, 6)), np.ones((2, 7)), pid_settings(),
                          np.zeros(8), np.full(8, 1e9), dt=0.01, horizon=20.0)
     with pytest.raises(ValueError, match=re.escape(
-            "model must have shape (7,) for helicopter_pid, got (6,)")):
+            "model must be 7 finite numbers for helicopter_pid, got shape (6,)")):
         simulate_metrics("helicopter_pid", np.ones((1, 6)), p, pid_settings(), np.zeros(8),
                          np.full(8, 1e9), dt=0.01, horizon=20.0, model=np.ones(6))
     with pytest.raises(ValueError, match=re.escape(

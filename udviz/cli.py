@@ -304,7 +304,8 @@ def _search(args: argparse.Namespace) -> int:
 def _scene(args: argparse.Namespace) -> int:
     from udviz.problems import PROBLEMS
     from udviz.search import method_spec, ud_search
-    from udviz.viz import MACHINES, MAX_FPS, Replay
+    from udviz.viz import MACHINES, Replay
+    from udviz.viz.replay import check_fps
 
     options = {} if args.horizon is None else {"horizon": args.horizon}
     problem = _problem(args.problem, **options)
@@ -313,8 +314,10 @@ def _scene(args: argparse.Namespace) -> int:
         raise UsageError(f"problem {args.problem!r} has no 3D model; those with one: "
                          f"{', '.join(with_3d)}")
     _check_writable(args.html, "--html")
-    if not (math.isfinite(args.fps) and 0 < args.fps <= MAX_FPS):
-        raise UsageError(f"--fps must be in (0, {MAX_FPS:g}], got {args.fps:g}")
+    try:  # before anything is simulated
+        check_fps(args.fps, problem.horizon)
+    except ValueError as exc:
+        raise UsageError(f"--{exc}") from None
     names = problem.space.names
     if args.gains is not None:
         try:

@@ -188,9 +188,12 @@ class TuneState(param.Parameterized):
         self.param.problem.objects = problem_names()
         self.param.method.objects = list(method_names())
         self.param.compare_methods.objects = list(method_names())
-        problem = params.get("problem", self.param.problem.default)
-        self.param.uncertain.objects = plant_parameters(problem)
+        uncertain = params.pop("uncertain", None)
         super().__init__(**params)
+        # per session (set on the instance: the class's list is shared by every session)
+        self.param.uncertain.objects = plant_parameters(self.problem)
+        if uncertain is not None:
+            self.uncertain = uncertain
         self._run: SearchRun | None = None
         self._compare_run: SearchRun | None = None
         self._compare_queue: list[str] = []

@@ -188,7 +188,7 @@ def start(search: Callable[..., SearchResult] | Problem, *args: Any,
     elif not callable(search):
         raise ValueError(f"start() takes a Problem (then a method and a size) or a search "
                          f"function, got {type(search).__name__}")
-    if search is _orchestrate and len(args) < 3:
+    if search is _orchestrate and len(args) + ("method" in kwargs) + ("size" in kwargs) < 3:
         raise ValueError("start(problem, method, size, ...) needs a method and a size, e.g. "
                          "start(problem, 'sequd', 601)")
     run = SearchRun(search, args, kwargs, on_progress, on_chunk, on_done)

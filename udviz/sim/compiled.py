@@ -241,10 +241,10 @@ def _check(kind: str, K: object, x0: np.ndarray, bounds: np.ndarray, dt: float,
             raise ValueError("model (the controller's parameters) must be given when params "
                              "differ from run to run")
         model = params
-    model = np.ascontiguousarray(model, dtype=np.float64)
-    if model.shape != (loop.params,):
-        raise ValueError(f"model must have shape ({loop.params},) for {kind}, got "
-                         f"{model.shape}")
+    model = np.array(model, dtype=np.float64, order="C")
+    if model.shape != (loop.params,) or not np.all(np.isfinite(model)):
+        raise ValueError(f"model must be {loop.params} finite numbers for {kind}, got "
+                         f"shape {model.shape}")
     if settings.shape != (loop.settings,):
         raise ValueError(f"settings must have shape ({loop.settings},) for {kind}, got "
                          f"{settings.shape}")
@@ -252,7 +252,8 @@ def _check(kind: str, K: object, x0: np.ndarray, bounds: np.ndarray, dt: float,
         raise ValueError(f"x0 and bounds must have shape ({loop.states},) for {kind}, "
                          f"got {x0.shape} and {bounds.shape}")
     _, _, n_steps = check_steps(horizon, dt)
-    P = np.ascontiguousarray(np.broadcast_to(params, (runs, loop.params)))
+    # a writable C copy: a read-only view would be a second numba specialisation
+    P = np.array(np.broadcast_to(params, (runs, loop.params)), dtype=np.float64, order="C")
     return loop, K, n_steps, P, model
 
 

@@ -31,6 +31,40 @@ __all__ = ["MAX_FPS", "Replay"]
 MAX_FPS = 120.0
 
 
+def check_fps(fps: object, span: float) -> float:
+    """``fps`` as a float in ``[1 / span, MAX_FPS]`` for runs lasting ``span`` seconds.
+
+    One frame interval, ``1 / fps``, is at most the run's length (two frames at the
+    least). The one owner of this rule: :class:`Replay` and the command line (before it
+    simulates anything) call it.
+
+    Parameters
+    ----------
+    fps : float
+        Frames per second.
+    span : float
+        Length of the runs, s (0 or less: only the upper limit applies).
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        For a non-real, non-positive or out-of-range ``fps``.
+    """
+    value = check_real("fps", fps, positive=True)
+    if value > MAX_FPS:
+        raise ValueError(f"fps must be at most {MAX_FPS:g}, got {fps!r}")
+    # tested as fps * span < 1 so that a tiny fps never divides by zero or overflows
+    if span > 0 and value * span < 1.0 - 1e-9:
+        raise ValueError(f"fps must be in [1 / {span:g} s = {1.0 / span:.6g}, "
+                         f"{MAX_FPS:g}] for runs of {span:g} s (one frame interval, "
+                         f"1 / fps, at most the run's length), got {fps!r}")
+    return value
+
+
 def _check_labels(labels: object, runs: int) -> list[str]:
     """``labels`` as a list of ``runs`` distinct strings (the default when None)."""
     if labels is None:
@@ -77,17 +111,8 @@ class Replay(Player, Recorder):
                              f"to choose one from the outputs, got {machine!r} "
                              f"({type(machine).__name__})")
         self.machine = machine if machine is not None else machine_for(traj)
-        self.fps = check_real("fps", fps, positive=True)
-        if self.fps > MAX_FPS:
-            raise ValueError(f"fps must be at most {MAX_FPS:g}, got {fps!r}")
         dt = float(traj.t[1] - traj.t[0]) if len(traj.t) > 1 else 1.0
-        span = float(traj.t[-1] - traj.t[0])
-        # a frame interval 1 / fps longer than the runs (two frames at the least); tested as
-        # fps * span < 1 so that a tiny fps never divides by zero or overflows
-        if span > 0 and self.fps * span < 1.0 - 1e-9:
-            raise ValueError(f"fps must be in [1 / {span:g} s = {1.0 / span:.6g}, "
-                             f"{MAX_FPS:g}] for runs of {span:g} s (one frame interval, "
-                             f"1 / fps, at most the run's length), got {fps!r}")
+        self.fps = check_fps(fps, float(traj.t[-1] - traj.t[0]))
         stride = max(1, round(1.0 / (self.fps * dt)))
         self.frames = np.arange(0, len(traj.t), stride)
         self.times = traj.t[self.frames]
