@@ -645,3 +645,122 @@ def test_an_int_too_large_for_a_float_is_refused():
         g.evaluate([[0.1, 0.1]])
     assert Problem.from_function(lambda k: 10**300, two_state_space()).evaluate(
         [[0.1, 0.1]])["cost"].tolist() == [1e300]
+
+
+# ------------------------------------------------- a row of a mixed-type DataFrame as K
+
+
+@pytest.fixture(scope="module")
+def searched():
+    from udviz.search import ud_search
+
+    p = helicopter_pid(horizon=2.0)
+    return p, ud_search(p, 31)
+
+
+@pytest.mark.parametrize("form", ["series", "to_numpy", "np.array"])
+def test_the_best_row_of_a_result_is_gains(searched, form):
+    p, r = searched
+    row = r.best[p.space.names]
+    assert row.dtype == object  # the runs mix ints, floats and bools
+    K = {"series": row, "to_numpy": row.to_numpy(), "np.array": np.array(row)}[form]
+    expected = np.array([r.best_gains[g] for g in p.space.names])[None, :]
+    assert p.evaluate(K)["cost"].tolist() == p.evaluate(expected)["cost"].tolist()
+    assert p.evaluate(K)["cost"].iloc[0] == r.best["cost"]
+    got, want = p.simulate(K), p.simulate(expected)
+    np.testing.assert_array_equal(got.outputs, want.outputs)
+
+
+@pytest.mark.parametrize(("entry", "what"), [
+    ("1.0", "non-numeric"), (None, "non-numeric"), (True, "boolean"), (np.bool_(False),
+                                                                      "boolean"),
+    (1 + 0j, "complex"), ([1.0], "non-numeric"),
+])
+def test_an_object_row_with_an_entry_that_is_not_real_is_refused(h, entry, what):
+    values = [1.0, 2, np.float32(3.0), np.int64(4), 0.5, entry]
+    row = pd.Series(values, index=h.space.names, dtype=object)
+    message = (f"K must be a numeric array of shape (runs, 6) holding real numbers, got {what} "
+               "entries (dtype object)")
+    for K in (row, row.to_numpy(), pd.DataFrame([row]).astype(object)):
+        with raises(message):
+            h.evaluate(K)
+        with raises(message):
+            h.simulate(K)
+
+
+def test_an_object_row_of_reals_is_read_as_floats():
+    from udviz._validation import check_gain_matrix, check_real_array
+
+    row = np.array([1, 2.5, np.float32(0.5), np.int8(3)], dtype=object)
+    np.testing.assert_array_equal(check_gain_matrix(row, 4), [[1.0, 2.5, 0.5, 3.0]])
+    got = check_real_array("x", row)
+    assert got.dtype == np.float64 and got.tolist() == [1.0, 2.5, 0.5, 3.0]
+    with raises("x holds a number too large for a float"):
+        check_real_array("x", np.array([1, 10**400], dtype=object))
+    with raises("x must be an array of real numbers, got boolean entries (dtype object)"):
+        check_real_array("x", np.array([1.0, True], dtype=object))
+    with raises("x must be an array of real numbers, got non-numeric entries (dtype object)"):
+        check_real_array("x", np.array([1.0, "2"], dtype=object))
+
+
+# ------------------------------------------------- points of the discrepancies
+
+
+@pytest.mark.parametrize("func", ["cd2", "wd2", "md2"])
+@pytest.mark.parametrize(("points", "message"), [
+    ([[True, False], [False, True]], "points must be an array of real numbers, got boolean "
+                                     "entries (dtype bool)"),
+    ([[0.5 + 0j, 0.25]], "points must be an array of real numbers, got complex entries "
+                         "(dtype complex128)"),
+    ([[0.5, "0.25"]], "points must be an array of real numbers, got non-numeric entries "
+                      "(dtype <U32)"),
+    (np.ma.masked_array([[0.5, 0.5]], mask=[[True, False]]), "points " + MASKED),
+    ([[0.5, np.nan]], "points must contain only finite values (found NaN or inf)"),
+    ([0.5, 0.5], "points must be a 2-D array of shape (n, s) with n, s >= 1, got shape (2,)"),
+    ([[0.5, 1.5]], "points must lie in the unit cube [0, 1]^s, got values in [0.5, 1.5]"),
+])
+def test_discrepancy_points_are_real_arrays(func, points, message):
+    import udviz.design
+
+    with raises(message):
+        getattr(udviz.design, func)(points)
+
+
+def test_discrepancy_of_an_object_array_of_reals():
+    from udviz.design import cd2
+
+    x = [[0.25, 0.75], [0.75, 0.25]]
+    assert cd2(np.array(x, dtype=object)) == cd2(np.array(x))
+
+
+# ------------------------------------------------- one rule for a pair (low, high)
+
+
+@pytest.mark.parametrize("value", [{5, -5}, {-5: 5}, "ab", np.array([[-5.0, 5.0]]), 5,
+                                   (-5, 0, 5)])
+def test_input_limits_must_be_an_ordered_pair(value):
+    with raises(f"u1_limits must be a pair (low, high) of numbers, got {value!r} "
+                f"({type(value).__name__}); a tuple, list, 1-D array or pandas Series of "
+                "two numbers is allowed"):
+        helicopter_pid(u1_limits=value)
+
+
+@pytest.mark.parametrize("value", [(-5, 5), [-5.0, 5.0], np.array([-5.0, 5.0]),
+                                   pd.Series([-5.0, 5.0])])
+def test_input_limits_of_any_ordered_pair_kind(value):
+    from udviz._validation import check_interval
+
+    assert check_interval("u1_limits", value) == (-5.0, 5.0)
+    K = helicopter_pid().space.scale([[0.5] * 6])
+    a = helicopter_pid(u1_limits=value, horizon=1.0).evaluate(K)
+    b = helicopter_pid(u1_limits=(-5.0, 5.0), horizon=1.0).evaluate(K)
+    pd.testing.assert_frame_equal(a, b)
+
+
+def test_labels_may_be_a_series():
+    from udviz._validation import check_labels
+
+    assert check_labels(pd.Series(["a", "b"], index=[3, 1]), 2) == ["a", "b"]
+    with raises("labels must be a sequence of 2 distinct strings, one per run, got [1, 2]: "
+                "1 is a int"):
+        check_labels(pd.Series([1, 2]), 2)

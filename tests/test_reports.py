@@ -445,3 +445,81 @@ def test_numbers_with_underscores_or_spaces_are_refused(report_text, tmp_path, c
     _refused(tmp_path, text, f"report {{path}}, line {line}: {column!r} must be a number as "
                              f"reports write them (no '_', no spaces around it), got "
                              f"{value!r}")
+
+
+# ------------------------------------------------- one dtype rule for writer and reader
+
+
+def _space():
+    from udviz.space import ParameterSpace
+
+    return ParameterSpace.from_ranges({"a": (0.0, 1.0), "b": (-1.0, 1.0)})
+
+
+def test_float32_and_int32_metrics_of_a_vectorized_function_round_trip(tmp_path):
+    from udviz.problems import Problem
+
+    def func(K):
+        return {"cost": (K[:, 0] ** 2 + K[:, 1] ** 2).astype(np.float32),
+                "spread": np.abs(K[:, 0] - K[:, 1]).astype(np.float32),
+                "count": np.arange(len(K), dtype=np.int32)}
+
+    problem = Problem.from_function(func, _space(), vectorized=True)
+    frame = problem.evaluate([[0.5, 0.5], [0.25, -1.0]])
+    assert [str(frame[c].dtype) for c in ("cost", "spread", "count")] == ["float64"] * 3
+    assert frame["spread"].tolist() == [0.0, 1.25] and frame["count"].tolist() == [0.0, 1.0]
+    result = ud_search(problem, 7)
+    path = result.to_csv(tmp_path / "r.csv")  # float32/int32 in the header were refused
+    back = read_report(path)
+    pd.testing.assert_frame_equal(back.runs, result.runs, check_exact=True)
+
+
+def test_to_csv_writes_float64_and_int64_for_narrower_columns(tmp_path):
+    runs = pd.DataFrame({"stage": np.array([1, 1], dtype=np.int32), "run": [1, 2],
+                         "a": np.array([0.1, 0.7], dtype=np.float32), "b": [0.0, 1.0],
+                         "cost": np.array([2.5, np.inf], dtype=np.float32),
+                         "diverged": [False, True], "feasible": [True, False],
+                         "small": np.array([3, -4], dtype=np.int8),
+                         "rank": np.array([1, 2], dtype=np.uint16)})
+    path = SearchResult(runs, ["a", "b"]).to_csv(tmp_path / "r.csv")
+    line = next(x for x in path.read_text().split("\n") if x.startswith("# dtypes: "))
+    assert line == ('# dtypes: {"stage": "int64", "run": "int64", "a": "float64", "b": '
+                    '"float64", "cost": "float64", "small": "int64", "rank": "int64"}')
+    back = read_report(path)
+    assert {str(t) for c, t in back.runs.dtypes.items()
+            if c not in ("diverged", "feasible")} == {"float64", "int64"}
+    assert back.runs["a"].tolist() == [float(np.float32(0.1)), float(np.float32(0.7))]
+    assert back.runs["cost"].tolist() == [2.5, math.inf]
+    assert back.runs["small"].tolist() == [3, -4] and back.runs["rank"].tolist() == [1, 2]
+    assert back.runs["stage"].dtype == np.int64 and back.runs["small"].dtype == np.int64
+
+
+# ------------------------------------------------- runs and udviz_version always written
+
+
+def _header(path) -> dict[str, str]:
+    return dict(line[2:].split(": ", 1) for line in path.read_text().split("\n")
+                if line.startswith("# "))
+
+
+def test_a_trimmed_result_reads_back(tmp_path):
+    r = ud_search(helicopter_pid(), 11)
+    trimmed = SearchResult(r.runs.head(1), r.gains, r.timings, r.info)
+    path = trimmed.to_csv(tmp_path / "r.csv")  # its header said runs: 11 and was refused
+    assert _header(path)["runs"] == "1"
+    back = read_report(path)
+    pd.testing.assert_frame_equal(back.runs, trimmed.runs, check_exact=True)
+    assert back.info == {**r.info, "runs": 1}
+
+
+def test_a_result_built_by_hand_reads_back_with_this_version(tmp_path):
+    runs = pd.DataFrame({"stage": [1, 1], "run": [1, 2], "a": [0.5, 0.25], "b": [0.0, 1.0],
+                         "cost": [0.25, 1.0625], "diverged": [False, False],
+                         "feasible": [True, True], "rank": [1, 2]})
+    for info in ({}, {"runs": 7, "udviz_version": "0.0.1", "method": "mine"}):
+        path = SearchResult(runs, ["a", "b"], {}, info).to_csv(tmp_path / "r.csv")
+        header = _header(path)
+        assert header["runs"] == "2" and header["udviz_version"] == f'"{VERSION}"'
+        back = read_report(path)
+        pd.testing.assert_frame_equal(back.runs, runs, check_exact=True)
+        assert back.info == {**info, "runs": 2, "udviz_version": VERSION}

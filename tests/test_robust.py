@@ -1,5 +1,6 @@
 """Robust problems: gains scored on a uniform design of plant variants."""
 
+import math
 import multiprocessing
 import pickle
 import re
@@ -13,14 +14,17 @@ from udviz import read_report
 from udviz.design import MAX_RUNS, uniform_design
 from udviz.plants import HelicopterParams, QuadrotorParams
 from udviz.problems import (
+    MAX_HOLDOUT_RUNS,
     ROBUST_COLUMNS,
     Problem,
     helicopter_pid,
     holdout,
+    parse_aggregate,
     quadrotor_backstepping,
     robust,
 )
-from udviz.problems.robust import MAX_HOLDOUT_RUNS
+from udviz.problems.robust import MAX_VARIANT_TRAJECTORIES, RobustEvaluator, _quantile
+from udviz.problems.robust import parse_aggregate as parse_aggregate_here
 from udviz.search import search
 from udviz.space import Factor, ParameterSpace
 
@@ -42,6 +46,24 @@ def _separate(uncertainty, K, **options):
     return frames
 
 
+def _linear_quantile(row, q):
+    """The q-quantile of ``row`` by linear interpolation, infs counted as the largest.
+
+    A settling time never reached is inf: the quantile is inf where the interpolation
+    gives an inf any weight (np.quantile made it NaN, inf - inf), NaN where a NaN is.
+    """
+    xs = sorted(row)
+    if any(math.isnan(x) for x in xs):
+        return math.nan
+    h = (len(xs) - 1) * q
+    lo = math.floor(h)
+    frac = h - lo
+    if frac == 0:
+        return xs[lo]
+    a, b = xs[lo], xs[lo + 1]
+    return math.inf if math.isinf(b) else a + frac * (b - a)
+
+
 @pytest.mark.parametrize("aggregate", ["worst", "mean", 0.75])
 def test_equals_separate_evaluations_of_each_variant(aggregate):
     problem = helicopter_pid()
@@ -58,7 +80,7 @@ def test_equals_separate_evaluations_of_each_variant(aggregate):
         with np.errstate(invalid="ignore"):  # rows with inf: not compared
             if aggregate in ("worst", "mean"):
                 return X.max(axis=1) if aggregate == "worst" else X.mean(axis=1)
-            return np.quantile(X, aggregate, axis=1)
+        return np.array([_linear_quantile(row, aggregate) for row in X])
     ok = ~any_div
     np.testing.assert_allclose(ours["cost"].to_numpy()[ok], reduce(costs)[ok], rtol=1e-12)
     assert np.isinf(ours["cost"].to_numpy()[any_div]).all()
@@ -230,11 +252,20 @@ def test_samples_beyond_the_design_limit_name_samples():
         helicopter_pid().robust({"Je": (0.8, 1.2)}, samples=10**6)
 
 
-@pytest.mark.parametrize("rng", [{0.8, 1.2}, {0.8: 1.2}])
+@pytest.mark.parametrize("rng", [{0.8, 1.2}, {0.8: 1.2}, "ab", np.array([[0.8, 1.2]]),
+                                 (0.8, 1.0, 1.2)])
 def test_uncertain_range_must_be_an_ordered_pair(rng):
-    with raises(f"uncertain['Je'] must be a pair (low, high) of numbers (a tuple, list or "
-                f"array of two), got {rng!r} ({type(rng).__name__})"):
+    with raises(f"uncertain['Je'] must be a pair (low, high) of numbers, got {rng!r} "
+                f"({type(rng).__name__}); a tuple, list, 1-D array or pandas Series of two "
+                "numbers is allowed"):
         helicopter_pid().robust({"Je": rng})
+
+
+@pytest.mark.parametrize("rng", [(0.8, 1.2), [0.8, 1.2], np.array([0.8, 1.2]),
+                                 pd.Series([0.8, 1.2], index=["low", "high"])])
+def test_uncertain_range_of_any_ordered_pair_kind(rng):
+    p = helicopter_pid(horizon=1.0).robust({"Je": rng}, samples=2)
+    assert p.uncertainty.ranges == {"Je": (0.8, 1.2)}
 
 
 @pytest.fixture(scope="module")
@@ -275,3 +306,125 @@ def test_holdout_with_good_labels(small):
     frame = holdout(rp, K, plants=2, labels=("best", "second"))
     assert frame.index.tolist() == ["best", "second"]
     assert holdout(rp, K, plants=2).index.tolist() == ["0", "1"]
+
+
+# ------------------------------------------------- quantiles of rows holding inf (diverged)
+
+INF = math.inf
+NAN = math.nan
+
+
+@pytest.mark.parametrize(("row", "q", "expected"), [
+    ([1.0, 2.0, 3.0, INF, INF], 0.5, 3.0),   # 2 of 5 diverged: the median is a finite run
+    ([1.0, 2.0, INF, INF, INF], 0.5, INF),   # 3 of 5: inf (np.quantile gave NaN)
+    ([1.0, 3.0, 5.0, INF], 0.5, 4.0),
+    ([1.0, 3.0, INF, INF], 0.5, INF),        # the midpoint of 3 and inf
+    ([1.0, 2.0, 3.0, INF, INF], 0.25, 2.0),
+    ([INF, INF, INF], 0.95, INF),
+    ([1.0, NAN, INF], 0.5, NAN),             # NaN stays NaN
+    ([4.0, 1.0, 3.0, 2.0, 5.0], 0.75, 4.0),
+])
+def test_quantile_of_rows_with_inf(row, q, expected):
+    got = _quantile(np.array([row]), q)
+    assert got.shape == (1,)
+    if math.isnan(expected):
+        assert math.isnan(got[0])
+    else:
+        assert got[0] == expected
+
+
+def test_quantile_matches_numpy_on_finite_rows():
+    X = np.random.default_rng(3).uniform(size=(7, 11))
+    np.testing.assert_array_equal(_quantile(X, 0.9), np.quantile(X, 0.9, axis=1))
+
+
+def test_quantile_aggregate_of_inf_columns_is_inf(small):
+    # a settling time is inf on a variant that never settles; a quantile over them was NaN
+    rp, _ = small
+    ev = RobustEvaluator(rp._evaluate.base, rp._evaluate.variants, 0.9)
+    got = ev._reduce(np.array([[1.0, INF, INF], [1.0, 2.0, 3.0], [1.0, 2.0, INF]]))
+    assert got.tolist() == [INF, 2.8, INF]
+
+
+def test_holdout_median_and_p95_are_inf_not_nan_when_plants_diverge():
+    p = helicopter_pid(horizon=2.0, strict=False)
+    rp = p.robust({"Je": (0.1, 3.0)}, samples=4)
+    K = np.array([[199.9, 1098.6, 94.4, 908.6, 375.0, 43.3],   # diverges on 8 of 100
+                  [827.6, 600.4, 46.3, 586.1, 255.4, 15.9],    # on 3 of 100
+                  [47.5, 634.3, 275.6, 74.8, 769.6, 102.3]])   # on every plant
+    h = holdout(rp, K, plants=100)
+    assert h["diverged"].tolist() == [0.08, 0.03, 1.0]
+    assert h["worst"].tolist() == [INF, INF, INF]
+    # more than 5 % diverged: p95 is inf (np.quantile interpolated inf - inf into NaN)
+    assert h["p95"].tolist()[0] == INF and h["p95"].tolist()[2] == INF
+    assert math.isfinite(h["p95"].iloc[1])
+    # more than half diverged: the median is inf; fewer: a finite cost
+    assert h["median"].iloc[2] == INF
+    assert math.isfinite(h["median"].iloc[0]) and math.isfinite(h["median"].iloc[1])
+    assert not h.isna().any().any()
+
+
+# ---------------------------------------------------------------------- parse_aggregate
+
+@pytest.mark.parametrize("text", [" 0.9", "0.9 ", "0.9_9", "0_5", "\t0.5", "mean ",
+                                  "Worst", ""])
+def test_parse_aggregate_refuses_strings_reports_would_not_write(text):
+    # float() accepted " 0.9" and "0.9_9"
+    with raises(f"aggregate must be 'mean', 'worst' or a quantile in (0, 1), got {text!r}"):
+        parse_aggregate(text)
+
+
+@pytest.mark.parametrize(("text", "shown"), [("nan", "nan"), ("1", "1.0"), ("0", "0.0")])
+def test_parse_aggregate_refuses_numbers_outside_the_interval(text, shown):
+    with raises(f"aggregate must be 'mean', 'worst' or a quantile in (0, 1), got {shown}"):
+        parse_aggregate(text)
+
+
+@pytest.mark.parametrize(("value", "expected"), [
+    ("0.9", 0.9), ("mean", "mean"), ("worst", "worst"), (0.25, 0.25), ("5e-1", 0.5),
+    (np.float32(0.5), 0.5),
+])
+def test_parse_aggregate_reads(value, expected):
+    got = parse_aggregate(value)
+    assert got == expected and type(got) is type(expected)
+
+
+@pytest.mark.parametrize("value", [True, 0.0, 1.0, math.nan, None, 2])
+def test_parse_aggregate_refuses_values(value):
+    with raises(f"aggregate must be 'mean', 'worst' or a quantile in (0, 1), got {value!r}"):
+        parse_aggregate(value)
+
+
+def test_parse_aggregate_and_holdout_limit_are_exported():
+    import udviz.problems
+
+    assert udviz.problems.parse_aggregate is parse_aggregate_here
+    assert udviz.problems.MAX_HOLDOUT_RUNS == 1_000_000
+    assert {"parse_aggregate", "MAX_HOLDOUT_RUNS"} <= set(udviz.problems.__all__)
+
+
+# ---------------------------------------------------------------------- simulate_variants
+
+def test_simulate_variants_beyond_the_trajectory_limit_names_samples():
+    rp = helicopter_pid(horizon=1.0).robust({"Je": (0.8, 1.2)}, samples=400)
+    K = rp.space.scale([[0.5] * rp.space.s] * 3)
+    with raises(f"K has 3 gain vectors and the problem samples = 400 plant variants: "
+                f"simulate_variants keeps len(K) * samples = 1200 trajectories, at most "
+                f"{MAX_VARIANT_TRAJECTORIES}; pass at most 2 gain vectors at a time"):
+        rp.simulate_variants(K)
+    assert rp.simulate_variants(K[:2]).diverged.shape == (800,)
+
+
+def test_simulate_variants_when_samples_alone_exceed_the_limit():
+    rp = helicopter_pid(horizon=1.0).robust({"Je": (0.8, 1.2)}, samples=1001)
+    K = rp.space.scale([[0.5] * rp.space.s])
+    with raises("K has 1 gain vector and the problem samples = 1001 plant variants: "
+                "simulate_variants keeps len(K) * samples = 1001 trajectories, at most "
+                "1000; make the problem with fewer samples"):
+        rp.simulate_variants(K)
+
+
+def test_holdout_labels_from_a_series(small):
+    rp, K = small
+    frame = holdout(rp, K, plants=2, labels=pd.Series(["best", "second"]))
+    assert frame.index.tolist() == ["best", "second"]

@@ -70,6 +70,38 @@ def _refuse_masked(name: str, value: object) -> None:
                          "(e.g. value.filled(...) or value.compressed())")
 
 
+def _kind_of(x: object) -> str:
+    """What an entry that is not a real number is, for messages."""
+    if isinstance(x, bool | np.bool_):
+        return "boolean"
+    if isinstance(x, numbers.Complex):
+        return "complex"
+    return "non-numeric"
+
+
+def _object_reals(raw: np.ndarray) -> tuple[np.ndarray | None, str]:
+    """An object array as float64 if every entry is a real number; else why not.
+
+    A row of a mixed-type DataFrame (``result.best[gains]``) is an object Series of
+    numbers: it is read as such. Booleans, complex numbers, strings, None and anything
+    else that is not a :class:`numbers.Real` are refused, as in a typed array.
+
+    Returns
+    -------
+    tuple
+        ``(array, "")`` on success; ``(None, what)`` with what the first refused entry is
+        (``"boolean"``, ``"complex"``, ``"non-numeric"``) otherwise, or ``(None, "large")``
+        for an integer too large for a float.
+    """
+    for x in raw.flat:
+        if isinstance(x, bool | np.bool_) or not isinstance(x, numbers.Real):
+            return None, _kind_of(x)
+    try:
+        return np.array(raw.tolist() if raw.ndim else raw[()], dtype=np.float64), ""
+    except OverflowError:
+        return None, "large"
+
+
 def check_real_array(name: str, value: object, *, finite: bool = True) -> np.ndarray:
     """``value`` as a float64 array of real numbers, refusing what would be coerced.
 
@@ -91,7 +123,9 @@ def check_real_array(name: str, value: object, *, finite: bool = True) -> np.nda
     ------
     ValueError
         For a masked array, a ragged (inhomogeneous) nesting, complex, boolean or
-        non-numeric entries, or (with ``finite``) NaN or inf.
+        non-numeric entries, or (with ``finite``) NaN or inf. An object array (a row of
+        a mixed-type DataFrame, say) is accepted when every entry is a real number
+        (:class:`numbers.Real`, not a bool).
     """
     _refuse_masked(name, value)
     if isinstance(value, str | bytes):
@@ -101,6 +135,14 @@ def check_real_array(name: str, value: object, *, finite: bool = True) -> np.nda
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be an array of real numbers of a regular shape (not "
                          f"ragged), got {value!r:.80}") from None
+    if raw.dtype == object:
+        converted, what = _object_reals(raw)
+        if what == "large":
+            raise ValueError(f"{name} holds a number too large for a float")
+        if converted is None:
+            raise ValueError(f"{name} must be an array of real numbers, got {what} entries "
+                             f"(dtype {raw.dtype})")
+        raw = converted
     if raw.dtype.kind not in "iuf":
         what = {"c": "complex", "b": "boolean"}.get(raw.dtype.kind, "non-numeric")
         raise ValueError(f"{name} must be an array of real numbers, got {what} entries "
@@ -115,11 +157,28 @@ def check_real_array(name: str, value: object, *, finite: bool = True) -> np.nda
 
 
 def check_points(name: str, points: object) -> np.ndarray:
-    """Return a C-contiguous float64 array of shape (n, s) with entries in [0, 1]."""
-    try:
-        arr = np.asarray(points, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a numeric array of shape (n, s): {exc}") from None
+    """Return a C-contiguous float64 array of shape (n, s) with entries in [0, 1].
+
+    Parameters
+    ----------
+    name : str
+        How the argument is called in messages.
+    points : array_like, shape (n, s)
+        The points.
+
+    Returns
+    -------
+    numpy.ndarray
+        The points as a C-contiguous float64 array.
+
+    Raises
+    ------
+    ValueError
+        For what :func:`check_real_array` refuses (complex, boolean or non-numeric
+        entries, a masked array, a ragged nesting, NaN or inf), a shape other than
+        (n, s) with n, s >= 1, or a value outside [0, 1].
+    """
+    arr = check_real_array(name, points, finite=False)
     if arr.ndim != 2 or arr.shape[0] < 1 or arr.shape[1] < 1:
         raise ValueError(f"{name} must be a 2-D array of shape (n, s) with n, s >= 1, "
                          f"got shape {arr.shape}")
@@ -132,7 +191,25 @@ def check_points(name: str, points: object) -> np.ndarray:
 
 
 def check_limit(name: str, value: object) -> float:
-    """``value`` as a float limit: a real number > 0, ``inf`` allowed (no limit), NaN not."""
+    """``value`` as a float limit: a real number > 0, ``inf`` allowed (no limit), NaN not.
+
+    Parameters
+    ----------
+    name : str
+        How the argument is called in messages.
+    value : object
+        The limit.
+
+    Returns
+    -------
+    float
+        ``value`` as a float (``inf`` for no limit).
+
+    Raises
+    ------
+    ValueError
+        If ``value`` is not a real number (a bool is not), or is not > 0 (NaN included).
+    """
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name} must be a real number > 0 (inf for none), got {value!r} "
                          f"({type(value).__name__})")
@@ -142,14 +219,72 @@ def check_limit(name: str, value: object) -> float:
     return value
 
 
-def check_interval(name: str, value: object) -> tuple[float, float]:
-    """``value`` as a pair ``(low, high)`` of real numbers, ``low < high``; ends may be inf."""
+def check_pair(name: str, value: object) -> tuple[object, object]:
+    """``value`` unpacked as ``(low, high)``: only an ordered pair of two is a pair.
+
+    The one owner of this rule for numeric pairs (:func:`check_interval`, the ranges of
+    :func:`udviz.problems.robust`). The two entries are returned as they are: the caller
+    checks their values.
+
+    Parameters
+    ----------
+    name : str
+        How the argument is called in messages.
+    value : object
+        A tuple, a list, a 1-D numpy array or a pandas Series of two entries.
+
+    Returns
+    -------
+    tuple
+        ``(low, high)``, unchecked.
+
+    Raises
+    ------
+    ValueError
+        For anything else: a set (it has no order), a mapping, a string or bytes, an
+        array that is not 1-D, or a sequence of other than two entries.
+    """
+    msg = (f"{name} must be a pair (low, high) of numbers, got {value!r} "
+           f"({type(value).__name__}); a tuple, list, 1-D array or pandas Series of two "
+           "numbers is allowed")
+    if isinstance(value, np.ndarray | pd.Series):
+        if value.ndim != 1:
+            raise ValueError(msg)
+        value = value.tolist()
+    elif isinstance(value, str | bytes) or not isinstance(value, Sequence):
+        raise ValueError(msg)
     try:
         lo, hi = value  # type: ignore[misc]
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a pair (low, high) of numbers, got {value!r}") from None
+        raise ValueError(msg) from None
+    return lo, hi
+
+
+def check_interval(name: str, value: object) -> tuple[float, float]:
+    """``value`` as a pair ``(low, high)`` of real numbers, ``low < high``; ends may be inf.
+
+    Parameters
+    ----------
+    name : str
+        How the argument is called in messages (``"u1_limits"``, ...).
+    value : object
+        An ordered pair (:func:`check_pair`): a tuple, list, 1-D array or pandas Series
+        of two real numbers.
+
+    Returns
+    -------
+    tuple of float
+        ``(low, high)``.
+
+    Raises
+    ------
+    ValueError
+        If ``value`` is not an ordered pair (a set, a mapping and a string are not), an
+        entry is not a real number (a bool is not) or is NaN, or ``low >= high``.
+    """
+    lo, hi = check_pair(name, value)
     for v in (lo, hi):
-        if isinstance(v, bool) or not isinstance(v, numbers.Real):
+        if isinstance(v, bool | np.bool_) or not isinstance(v, numbers.Real):
             raise ValueError(f"{name} must be a pair (low, high) of numbers, got {value!r}")
     lo, hi = float(lo), float(hi)
     if math.isnan(lo) or math.isnan(hi):
@@ -226,7 +361,9 @@ def check_gain_matrix(K: object, s: int, names: list[str] | None = None) -> np.n
     a Series, or a mapping name -> column) is read by name: its columns are put in
     ``names`` order, and missing, unknown or duplicated names are refused. Complex, boolean
     and non-numeric entries are refused, not converted, and so is a numpy masked array
-    (its mask would be ignored).
+    (its mask would be ignored). An object array or Series (a row of a mixed-type
+    DataFrame such as ``result.best[gains]``) is read when every entry is a real number
+    (:class:`numbers.Real`, not a bool).
 
     Raises
     ------
@@ -240,6 +377,15 @@ def check_gain_matrix(K: object, s: int, names: list[str] | None = None) -> np.n
         raw = np.asarray(K)
     except (TypeError, ValueError):
         raise ValueError(f"K must be a numeric array of shape (runs, {s})") from None
+    if raw.dtype == object:
+        converted, what = _object_reals(raw)
+        if what == "large":
+            raise ValueError(f"K must be a numeric array of shape (runs, {s}) holding real "
+                             "numbers, got a number too large for a float")
+        if converted is None:
+            raise ValueError(f"K must be a numeric array of shape (runs, {s}) holding real "
+                             f"numbers, got {what} entries (dtype {raw.dtype})")
+        raw = converted
     if raw.dtype.kind not in "iuf":
         what = {"c": "complex", "b": "boolean"}.get(raw.dtype.kind, "non-numeric")
         raise ValueError(f"K must be a numeric array of shape (runs, {s}) holding real "
@@ -271,9 +417,29 @@ def check_labels(labels: object, n: int, *, each: str = "run") -> list[str]:
 
     The one owner of this rule: replays and :func:`udviz.problems.holdout` call it. A
     string is not a sequence of labels (it would be split into its characters).
+
+    Parameters
+    ----------
+    labels : object
+        A sequence, numpy array, pandas Index or pandas Series of strings.
+    n : int
+        How many labels there must be.
+    each : str
+        What one label names, for messages.
+
+    Returns
+    -------
+    list of str
+        The labels, in order.
+
+    Raises
+    ------
+    ValueError
+        If ``labels`` is a string, bytes or not a sequence (a set or a mapping), holds
+        something other than strings, or is not ``n`` distinct strings.
     """
     if isinstance(labels, str | bytes) or not isinstance(labels, Sequence | np.ndarray
-                                                             | pd.Index):
+                                                             | pd.Index | pd.Series):
         raise ValueError(f"labels must be a sequence of {n} distinct strings, one per "
                          f"{each}, got {labels!r} ({type(labels).__name__})")
     out = list(labels)

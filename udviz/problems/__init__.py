@@ -30,14 +30,23 @@ from udviz.problems.registry import (
     register_problem,
     unregister_problem,
 )
-from udviz.problems.robust import AGGREGATES, ROBUST_COLUMNS, Uncertainty, holdout, robust
+from udviz.problems.robust import (
+    AGGREGATES,
+    MAX_HOLDOUT_RUNS,
+    ROBUST_COLUMNS,
+    Uncertainty,
+    holdout,
+    parse_aggregate,
+    robust,
+)
 
 register_problem("helicopter", helicopter_pid, label="3-DOF helicopter, PID",
                  description="The paper's Example 1: PID on elevation and pitch (6 gains).")
 register_problem("quadrotor", quadrotor_backstepping, label="Quadrotor, backstepping",
                  description="The paper's Example 2: backstepping on a quadrotor (12 gains).")
 
-__all__ = ["AGGREGATES", "BEST_KNOWN", "HELICOPTER_GAINS", "INDICES", "PROBLEMS",
-           "QUADROTOR_GAINS", "ROBUST_COLUMNS", "Problem", "ProblemSpec", "Signal",
-           "Uncertainty", "helicopter_pid", "holdout", "problem_names", "problem_spec",
-           "quadrotor_backstepping", "register_problem", "robust", "unregister_problem"]
+__all__ = ["AGGREGATES", "BEST_KNOWN", "HELICOPTER_GAINS", "INDICES", "MAX_HOLDOUT_RUNS",
+           "PROBLEMS", "QUADROTOR_GAINS", "ROBUST_COLUMNS", "Problem", "ProblemSpec", "Signal",
+           "Uncertainty", "helicopter_pid", "holdout", "parse_aggregate", "problem_names",
+           "problem_spec", "quadrotor_backstepping", "register_problem", "robust",
+           "unregister_problem"]

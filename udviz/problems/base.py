@@ -187,6 +187,30 @@ class Problem:
         """The problem on plant variants: each gain vector is scored on all of them.
 
         See :func:`udviz.problems.robust` (this method calls it).
+
+        Parameters
+        ----------
+        uncertain : mapping name -> (low, high)
+            The uncertain plant parameters (names of :attr:`params`) and their ranges,
+            factors of the nominal value (``relative``) or absolute values.
+        samples : int
+            Number of plant variants, ``2 <= samples <= udviz.design.MAX_RUNS``.
+        aggregate : {"mean", "worst"} or float
+            How the variants' costs become the cost: mean, largest, or a quantile in
+            (0, 1) (see :func:`udviz.problems.parse_aggregate`).
+        relative : bool
+            Whether the ranges are factors of the nominal values.
+
+        Returns
+        -------
+        Problem
+            The robust problem (its :attr:`uncertainty` describes the variants).
+
+        Raises
+        ------
+        ValueError
+            For a problem not on the compiled simulator or already robust, or an
+            argument not as above (see :func:`udviz.problems.robust`).
         """
         from udviz.problems.robust import robust
 
@@ -198,6 +222,23 @@ class Problem:
 
         Runs are ordered gain by gain: run ``i * samples + j`` is gain vector ``i`` on
         variant ``j`` (``uncertainty.variants[j]``).
+
+        Parameters
+        ----------
+        K : array_like, shape (runs, s), or DataFrame, Series or mapping of columns
+            The gain vectors, as for :meth:`evaluate`; ``len(K) * samples`` must be at
+            most :data:`udviz.problems.robust.MAX_VARIANT_TRAJECTORIES` (1000).
+
+        Returns
+        -------
+        Trajectories
+            ``len(K) * samples`` runs, in the order above.
+
+        Raises
+        ------
+        ValueError
+            If the problem is not robust, ``K`` is not valid gains (:meth:`check_gains`),
+            or ``len(K) * samples`` exceeds the limit (the message names ``samples``).
         """
         if self.uncertainty is None:
             raise ValueError(f"problem {self.name!r} has no plant variants; make one with "
@@ -537,7 +578,7 @@ class _FunctionEvaluator:
             if arr.shape != (runs,):
                 raise ValueError(f"{_ALLOWED}; the {_entry(key)} must have shape "
                                  f"({runs},), one per gain vector, got shape {arr.shape}")
-            cols[key] = arr
+            cols[key] = arr.astype(np.float64)  # as the row path: one dtype for reports
         return cols
 
     def _rows(self, K: np.ndarray) -> dict[str, np.ndarray]:

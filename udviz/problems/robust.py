@@ -22,18 +22,21 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from udviz._validation import check_bool, check_int, check_labels, check_real
+from udviz._validation import check_bool, check_int, check_labels, check_pair, check_real
 from udviz.design.core import MAX_RUNS
 from udviz.problems.base import CompiledEvaluator, Problem
 from udviz.sim import Trajectories, simulate_metrics, simulate_trajectories
 
-__all__ = ["AGGREGATES", "MAX_HOLDOUT_RUNS", "ROBUST_COLUMNS", "Uncertainty", "holdout",
-           "parse_aggregate", "robust"]
+__all__ = ["AGGREGATES", "MAX_HOLDOUT_RUNS", "MAX_VARIANT_TRAJECTORIES", "ROBUST_COLUMNS",
+           "Uncertainty", "holdout", "parse_aggregate", "robust"]
 
 #: The named aggregates; a number q in (0, 1) is the q-quantile over the variants.
 AGGREGATES = ("mean", "worst")
 #: Columns a robust evaluation adds after ``cost`` and ``diverged``, before the metrics.
 ROBUST_COLUMNS = ("cost_nominal", "cost_worst", "worst_variant", "diverged_variants")
+#: Most trajectories one :meth:`Problem.simulate_variants` keeps, ``len(K) * samples``
+#: (those of :func:`udviz.sim.simulate_trajectories`).
+MAX_VARIANT_TRAJECTORIES = 1000
 #: Most runs one :func:`holdout` simulates, ``len(K) * (plants + 1)`` (the nominal plant
 #: too): a million runs keep its arrays within a few hundred MB; more is refused.
 MAX_HOLDOUT_RUNS = 1_000_000
@@ -74,7 +77,14 @@ class Uncertainty:
     cd2_squared: float
 
     def absolute(self) -> dict[str, tuple[float, float]]:
-        """Each uncertain parameter's range in its own unit."""
+        """Each uncertain parameter's range in its own unit.
+
+        Returns
+        -------
+        dict name -> (low, high)
+            The ranges as absolute values: those of :attr:`ranges` times the nominal
+            value when :attr:`relative`, else :attr:`ranges` themselves.
+        """
         out = {}
         for name, (lo, hi) in self.ranges.items():
             v = self.nominal[self.names.index(name)] if self.relative else 1.0
@@ -82,12 +92,28 @@ class Uncertainty:
         return out
 
     def variants_frame(self) -> pd.DataFrame:
-        """The variants' values of the uncertain parameters, one row per variant."""
+        """The variants' values of the uncertain parameters, one row per variant.
+
+        Returns
+        -------
+        pandas.DataFrame
+            One column per uncertain parameter (absolute values, in the order of
+            :attr:`ranges`), one row per variant (index ``variant``: 0 to
+            ``samples - 1``, the rows of :attr:`variants`).
+        """
         cols = {n: self.variants[:, self.names.index(n)] for n in self.ranges}
         return pd.DataFrame(cols, index=pd.RangeIndex(len(self.variants), name="variant"))
 
     def describe(self) -> dict[str, Any]:
-        """What a report records: ranges, ``relative``, ``samples`` and ``aggregate``."""
+        """What a report records: ranges, ``relative``, ``samples`` and ``aggregate``.
+
+        Returns
+        -------
+        dict
+            ``uncertain`` (name -> [low, high], as given), ``relative``, ``samples`` and
+            ``aggregate``: the arguments of :func:`robust` that rebuild the variants,
+            every value JSON.
+        """
         return {"uncertain": {k: list(v) for k, v in self.ranges.items()},
                 "relative": self.relative, "samples": self.samples,
                 "aggregate": self.aggregate}
@@ -96,16 +122,35 @@ class Uncertainty:
 def parse_aggregate(aggregate: object) -> str | float:
     """``"mean"``, ``"worst"``, or a quantile q with 0 < q < 1 (as a float).
 
-    Strings that are numbers (``"0.9"``, from a command line) are read as quantiles.
+    Parameters
+    ----------
+    aggregate : str or float
+        ``"mean"``, ``"worst"``, a real number q with ``0 < q < 1``, or a string that is
+        such a number (``"0.9"``, from a command line), written plainly: no ``_`` and no
+        spaces around it.
+
+    Returns
+    -------
+    str or float
+        ``"mean"`` or ``"worst"``, or the quantile as a float.
+
+    Raises
+    ------
+    ValueError
+        For anything else: another string (``" 0.9"`` and ``"0.9_9"`` included), a
+        bool, a number outside (0, 1) or NaN.
     """
     if isinstance(aggregate, str):
         if aggregate in AGGREGATES:
             return aggregate
+        text = aggregate
         try:
-            aggregate = float(aggregate)
+            if "_" in text or text != text.strip():
+                raise ValueError(text)
+            aggregate = float(text)
         except ValueError:
             raise ValueError(f"aggregate must be 'mean', 'worst' or a quantile in (0, 1), "
-                             f"got {aggregate!r}") from None
+                             f"got {text!r}") from None
     if isinstance(aggregate, bool) or not isinstance(aggregate, numbers.Real) or not (
             0.0 < float(aggregate) < 1.0):
         raise ValueError(f"aggregate must be 'mean', 'worst' or a quantile in (0, 1), got "
@@ -209,13 +254,10 @@ def _check_ranges(uncertain: object, names: tuple[str, ...],
         if name not in names:
             raise ValueError(f"uncertain names an unknown plant parameter {name!r}; the "
                              f"parameters are {', '.join(names)}")
-        if isinstance(rng, str | bytes) or not isinstance(rng, Sequence | np.ndarray):
-            raise ValueError(f"uncertain[{name!r}] must be a pair (low, high) of numbers (a "
-                             f"tuple, list or array of two), got {rng!r} "
-                             f"({type(rng).__name__})")
+        pair = check_pair(f"uncertain[{name!r}]", rng)
         try:
-            lo, hi = (check_real(f"uncertain[{name!r}]", v) for v in rng)
-        except (TypeError, ValueError):
+            lo, hi = (check_real(f"uncertain[{name!r}]", v) for v in pair)
+        except ValueError:
             raise ValueError(f"uncertain[{name!r}] must be a pair (low, high) of numbers, "
                              f"got {rng!r}") from None
         if not 0 < lo < hi:
@@ -266,7 +308,7 @@ class RobustEvaluator:
                 return X.mean(axis=1)
             if self.aggregate == "worst":
                 return X.max(axis=1)
-            return np.quantile(X, float(self.aggregate), axis=1)
+        return _quantile(X, float(self.aggregate))
 
     def simulate(self, K: np.ndarray) -> Trajectories:
         return self.base.simulate(K)
@@ -274,12 +316,42 @@ class RobustEvaluator:
     def simulate_variants(self, K: np.ndarray) -> Trajectories:
         b = self.base
         v = len(self.variants)
+        if len(K) * v > MAX_VARIANT_TRAJECTORIES:
+            fit = MAX_VARIANT_TRAJECTORIES // v
+            hint = (f"pass at most {fit} gain vector{'' if fit == 1 else 's'} at a time"
+                    if fit else "make the problem with fewer samples")
+            raise ValueError(f"K has {len(K)} gain vector{'' if len(K) == 1 else 's'} and the "
+                             f"problem samples = {v} plant variants: simulate_variants keeps "
+                             f"len(K) * samples = {len(K) * v} trajectories, at most "
+                             f"{MAX_VARIANT_TRAJECTORIES}; {hint}")
         outs, ins = b.spec.outputs, b.inputs
         return simulate_trajectories(
             b.kind, np.repeat(K, v, axis=0), np.tile(self.variants, (len(K), 1)), b.settings,
             b.x0, b.bounds, dt=b.dt, horizon=b.horizon, model=b.params,
             output_names=tuple(o.name for o in outs), input_names=tuple(i.name for i in ins),
-            output_units=tuple(o.unit for o in outs), input_units=tuple(i.unit for i in ins))
+            output_units=tuple(o.unit for o in outs), input_units=tuple(i.unit for i in ins),
+            max_runs=MAX_VARIANT_TRAJECTORIES)
+
+
+def _quantile(X: np.ndarray, q: float) -> np.ndarray:
+    """The q-quantile of each row of ``X`` (linear, as :func:`numpy.quantile`), inf-aware.
+
+    ``np.quantile`` interpolates ``inf - inf`` into NaN where a row holds infs (diverged
+    plants, settling times never reached). Here infs count as the largest values: the
+    quantile is ``inf`` where the interpolation gives an inf any weight (more than
+    ``(1 - q)`` of the row, about), and NaN only where the row holds a NaN.
+    """
+    X = np.asarray(X, dtype=float)
+    n = X.shape[1]
+    big = np.finfo(float).max
+    infs = np.isposinf(X)
+    with np.errstate(invalid="ignore", over="ignore"):
+        out = np.quantile(np.where(infs, big, X), q, axis=1)
+    # sorted, a row's k infs take the places n - k .. n - 1; the quantile's virtual index
+    # (n - 1) q gives one of them weight iff it lies beyond place n - k - 1
+    k = infs.sum(axis=1)
+    on_inf = (k > 0) & ((n - 1) * q > n - 1 - k)
+    return np.where(np.isnan(out), np.nan, np.where(on_inf | (out >= big), np.inf, out))
 
 
 def holdout(problem: Problem, K: np.ndarray, *, plants: int = 500, seed: int = 0,
@@ -309,7 +381,9 @@ def holdout(problem: Problem, K: np.ndarray, *, plants: int = 500, seed: int = 0
     pandas.DataFrame
         One row per gain vector (index: the labels): ``nominal`` (cost on the nominal
         plant), ``median``, ``p95`` and ``worst`` of the costs over the random plants
-        (``inf`` where a plant diverged: a share of divergence shows in them) and
+        (``inf`` where a plant diverged: a share of divergence shows in them; the
+        median and ``p95`` are ``inf`` once more than half, or 5 %, of the plants
+        diverge, never NaN) and
         ``diverged`` (share of the plants on which the run diverged).
 
     Raises
@@ -348,9 +422,7 @@ def holdout(problem: Problem, K: np.ndarray, *, plants: int = 500, seed: int = 0
                                 model=b.params)
     cost = b.spec.arrays(acc, div)[0].reshape(len(K), plants + 1)
     on = cost[:, 1:]
-    with np.errstate(invalid="ignore"):
-        frame = pd.DataFrame({"nominal": cost[:, 0], "median": np.quantile(on, 0.5, axis=1),
-                              "p95": np.quantile(on, 0.95, axis=1), "worst": on.max(axis=1),
-                              "diverged": (~np.isfinite(on)).mean(axis=1)},
-                             index=pd.Index(labels, name="gains"))
-    return frame
+    return pd.DataFrame({"nominal": cost[:, 0], "median": _quantile(on, 0.5),
+                         "p95": _quantile(on, 0.95), "worst": on.max(axis=1),
+                         "diverged": (~np.isfinite(on)).mean(axis=1)},
+                        index=pd.Index(labels, name="gains"))

@@ -59,8 +59,24 @@ class SearchResult:
         """Gains of the best run that sit on a bound of their range: ``{gain: "low"|"high"}``.
 
         A best point on a bound says the optimum may lie outside the ranges searched
-        (widen them if the plant allows). ``rtol`` is the distance to a bound counted as
-        on it, as a fraction of the range. Empty when the ranges are not recorded.
+        (widen them if the plant allows).
+
+        Parameters
+        ----------
+        rtol : float
+            The distance to a bound counted as on it, as a fraction of the range,
+            ``0 <= rtol < 0.5``.
+
+        Returns
+        -------
+        dict gain -> {"low", "high"}
+            The best run's gains on a bound, in gain order; empty when the ranges are not
+            recorded (``info["ranges"]``) or none is on a bound.
+
+        Raises
+        ------
+        ValueError
+            If ``rtol`` is not a finite real number in [0, 0.5), or there are no runs.
         """
         rtol = check_real("rtol", rtol)
         if not 0 <= rtol < 0.5:
@@ -80,7 +96,19 @@ class SearchResult:
         return out
 
     def bounds_note(self) -> str | None:
-        """One sentence naming the best run's gains on a bound (None when there are none)."""
+        """One sentence naming the best run's gains on a bound (None when there are none).
+
+        Returns
+        -------
+        str or None
+            The sentence (each gain with its bound's value, from
+            :meth:`best_on_bounds`), or None when no best gain sits on a bound.
+
+        Raises
+        ------
+        ValueError
+            If there are no runs.
+        """
         on = self.best_on_bounds()
         if not on:
             return None
@@ -109,10 +137,13 @@ class SearchResult:
     def to_csv(self, path: str | os.PathLike) -> Path:
         """Write the report: ``# key: value`` header lines, then one row per run.
 
-        The header holds :attr:`info` (``udviz_version`` and ``runs``, the row count,
-        among it), ``gains`` as a JSON list, ``dtypes`` (the numeric columns' dtypes, so
-        that a float column of whole numbers reads back as floats) and the timings as
-        ``time_<part>``; every value is JSON. :func:`read_report` reads it back exactly.
+        The header holds :attr:`info`, ``runs`` (the row count) and ``udviz_version``
+        (this udviz's, written whatever :attr:`info` says, so that a result built by
+        hand or trimmed reads back), ``gains`` as a JSON list, ``dtypes`` (``float64``
+        for every float column, ``int64`` for every integer one, so that a float column
+        of whole numbers reads back as floats) and the timings as ``time_<part>``; every
+        value is JSON. :func:`read_report` reads it back exactly (a narrower numeric
+        column, float32 or int32, reads back with the same values as float64 or int64).
 
         Parameters
         ----------
@@ -133,10 +164,15 @@ class SearchResult:
             If ``path`` is empty, a folder, in a missing or unwritable folder, or an
             existing file without write permission (``is read-only``), whoever runs udviz.
         """
+        from udviz import __version__
         from udviz._files import write_text
 
-        numeric = {c: str(t) for c, t in self.runs.dtypes.items() if t.kind in "iuf"}
-        header = {**self.info, "gains": list(self.gains), "dtypes": numeric,
+        # the reader's rule (_DTYPES): a float column reads back as float64 (written
+        # %.17g, a float32 value is exact in it), an integer column as int64
+        numeric = {c: "float64" if t.kind == "f" else "int64"
+                   for c, t in self.runs.dtypes.items() if t.kind in "iuf"}
+        header = {**self.info, "runs": len(self.runs), "udviz_version": __version__,
+                  "gains": list(self.gains), "dtypes": numeric,
                   **{f"time_{k}": v for k, v in self.timings.items()}}
         text = "".join(f"# {k}: {_encode(v)}\n" for k, v in header.items())
         body = self.runs.to_csv(index=False, float_format="%.17g", lineterminator="\n")
