@@ -169,7 +169,7 @@ def test_widgets_answer_during_a_run_in_this_and_another_session(page, server):
     other.wait_for_selector("text=Gain ranges", timeout=60_000)
     page.get_by_label("Problem", exact=True).select_option("quadrotor")
     page.get_by_label("Method", exact=True).select_option(label="Sequential UD")
-    set_number(page, "Budget (runs)", 3000)
+    set_number(page, "Budget (runs)", 30000)  # long enough to be running throughout
     page.get_by_role("button", name="Run").click()
     deadline = time.monotonic() + 60
     while not status_text(page).startswith("running") or "0/0" in status_text(page):

@@ -81,7 +81,26 @@ def check_names(what: str, names: Iterable[object], taken: Iterable[str] = (),
                 taken_what: str = "names already used") -> list[str]:
     """Check every name with :func:`check_name`, and that none repeats or is ``taken``.
 
-    ``taken_what`` says in messages what the ``taken`` names are.
+    Parameters
+    ----------
+    what : str
+        What the names are, for messages (``"gain name"``, ``"output name"``, ...).
+    names : iterable
+        The names to check.
+    taken : iterable of str
+        Names they must not reuse (e.g. the gains, for metric names).
+    taken_what : str
+        What the ``taken`` names are, for messages.
+
+    Returns
+    -------
+    list of str
+        The names, in order.
+
+    Raises
+    ------
+    ValueError
+        For a name that breaks :func:`check_name`, repeats, or is taken.
     """
     names = [check_name(what, n) for n in names]
     dupes = sorted({n for n in names if names.count(n) > 1})
