@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -102,6 +103,23 @@ def _object_reals(raw: np.ndarray) -> tuple[np.ndarray | None, str]:
         return None, "large"
 
 
+def _real_entries(raw: np.ndarray) -> tuple[np.ndarray | None, str]:
+    """``raw`` with real entries (object arrays of reals converted), or why it has none.
+
+    Returns ``(array, "")``, or ``(None, what)`` with ``what`` one of ``"large"``,
+    ``"boolean"``, ``"complex"``, ``"non-numeric"``: what the callers name in their
+    messages.
+    """
+    if raw.dtype == object:
+        converted, what = _object_reals(raw)
+        if converted is None:
+            return None, what
+        raw = converted
+    if raw.dtype.kind not in "iuf":
+        return None, {"c": "complex", "b": "boolean"}.get(raw.dtype.kind, "non-numeric")
+    return raw, ""
+
+
 def check_real_array(name: str, value: object, *, finite: bool = True) -> np.ndarray:
     """``value`` as a float64 array of real numbers, refusing what would be coerced.
 
@@ -135,18 +153,13 @@ def check_real_array(name: str, value: object, *, finite: bool = True) -> np.nda
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be an array of real numbers of a regular shape (not "
                          f"ragged), got {value!r:.80}") from None
-    if raw.dtype == object:
-        converted, what = _object_reals(raw)
-        if what == "large":
-            raise ValueError(f"{name} holds a number too large for a float")
-        if converted is None:
-            raise ValueError(f"{name} must be an array of real numbers, got {what} entries "
-                             f"(dtype {raw.dtype})")
-        raw = converted
-    if raw.dtype.kind not in "iuf":
-        what = {"c": "complex", "b": "boolean"}.get(raw.dtype.kind, "non-numeric")
+    real, what = _real_entries(raw)
+    if what == "large":
+        raise ValueError(f"{name} holds a number too large for a float")
+    if real is None:
         raise ValueError(f"{name} must be an array of real numbers, got {what} entries "
                          f"(dtype {raw.dtype})")
+    raw = real
     try:
         arr = np.array(raw, dtype=np.float64)
     except OverflowError:
@@ -244,19 +257,29 @@ def check_pair(name: str, value: object) -> tuple[object, object]:
         For anything else: a set (it has no order), a mapping, a string or bytes, an
         array that is not 1-D, or a sequence of other than two entries.
     """
-    msg = (f"{name} must be a pair (low, high) of numbers, got {value!r} "
-           f"({type(value).__name__}); a tuple, list, 1-D array or pandas Series of two "
-           "numbers is allowed")
-    if isinstance(value, np.ndarray | pd.Series):
+    return unpack_pair(value, f"{name} must be a pair (low, high) of numbers, got {value!r} "
+                              f"({type(value).__name__}); a tuple, list, 1-D array or pandas "
+                              "Series of two numbers is allowed")
+
+
+def unpack_pair(value: object, message: str, *, series: bool = True) -> tuple[Any, Any]:
+    """``value`` unpacked as ``(low, high)`` when it is an ordered pair, else ValueError.
+
+    An ordered pair is a tuple, a list, a 1-D array or (with ``series``) a pandas Series
+    of two entries; a set (no order), a mapping or a string unpacks too, but is refused.
+    ``message`` is the error's text. Their values are the caller's to check.
+    """
+    arrays = (np.ndarray, pd.Series) if series else (np.ndarray,)
+    if isinstance(value, arrays):
         if value.ndim != 1:
-            raise ValueError(msg)
-        value = value.tolist()
+            raise ValueError(message)
+        value = list(value)
     elif isinstance(value, str | bytes) or not isinstance(value, Sequence):
-        raise ValueError(msg)
+        raise ValueError(message)
     try:
         lo, hi = value  # type: ignore[misc]
     except (TypeError, ValueError):
-        raise ValueError(msg) from None
+        raise ValueError(message) from None
     return lo, hi
 
 
@@ -377,19 +400,14 @@ def check_gain_matrix(K: object, s: int, names: list[str] | None = None) -> np.n
         raw = np.asarray(K)
     except (TypeError, ValueError):
         raise ValueError(f"K must be a numeric array of shape (runs, {s})") from None
-    if raw.dtype == object:
-        converted, what = _object_reals(raw)
-        if what == "large":
-            raise ValueError(f"K must be a numeric array of shape (runs, {s}) holding real "
-                             "numbers, got a number too large for a float")
-        if converted is None:
-            raise ValueError(f"K must be a numeric array of shape (runs, {s}) holding real "
-                             f"numbers, got {what} entries (dtype {raw.dtype})")
-        raw = converted
-    if raw.dtype.kind not in "iuf":
-        what = {"c": "complex", "b": "boolean"}.get(raw.dtype.kind, "non-numeric")
+    real, what = _real_entries(raw)
+    if what == "large":
+        raise ValueError(f"K must be a numeric array of shape (runs, {s}) holding real "
+                         "numbers, got a number too large for a float")
+    if real is None:
         raise ValueError(f"K must be a numeric array of shape (runs, {s}) holding real "
                          f"numbers, got {what} entries (dtype {raw.dtype})")
+    raw = real
     try:
         K = np.array(raw, dtype=np.float64)
     except (TypeError, ValueError):

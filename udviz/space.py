@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from udviz._validation import check_int, check_real, check_real_array
+from udviz._validation import check_int, check_real, check_real_array, unpack_pair
 
 __all__ = ["MAX_LEVELS", "RESERVED_NAMES", "RESERVED_PREFIX", "Factor", "ParameterSpace",
            "check_name", "check_names"]
@@ -482,15 +482,6 @@ def _pair(name: object, rng: object) -> tuple[object, object]:
     Only an ordered pair is a range: a tuple, a list or a 1-D array of two. A set (no
     order), a mapping or a string unpacks too, but is refused.
     """
-    msg = (f"range of {name!r} must be a pair (low, high), got {rng!r} "
-           f"({type(rng).__name__}); a tuple, list or 1-D array of two numbers is allowed")
-    if isinstance(rng, np.ndarray):
-        if rng.ndim != 1:
-            raise ValueError(msg)
-    elif isinstance(rng, str | bytes) or not isinstance(rng, Sequence):
-        raise ValueError(msg)
-    try:
-        low, high = rng  # type: ignore[misc]
-    except (TypeError, ValueError):
-        raise ValueError(msg) from None
-    return low, high
+    return unpack_pair(rng, f"range of {name!r} must be a pair (low, high), got {rng!r} "
+                            f"({type(rng).__name__}); a tuple, list or 1-D array of two "
+                            "numbers is allowed", series=False)

@@ -279,16 +279,23 @@ class RobustEvaluator:
     variants: np.ndarray
     aggregate: str | float
 
-    def __call__(self, K: np.ndarray) -> pd.DataFrame:
+    def per_plant(self, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """Every gain vector on the nominal plant (column 0), then on each variant.
+
+        Returns the cost, the divergence flags and each metric column, each of shape
+        (runs, 1 + variants): one flat batch of the compiled simulator.
+        """
         b = self.base
         m, v = len(K), len(self.variants)
-        # gain vector i on the nominal plant (row i (v + 1)), then on each variant
         P = np.tile(np.vstack([b.params[None], self.variants]), (m, 1))
         acc, div = simulate_metrics(b.kind, np.repeat(K, v + 1, axis=0), P, b.settings, b.x0,
                                     b.bounds, dt=b.dt, horizon=b.horizon, model=b.params)
         cost, cols = b.spec.arrays(acc, div)
-        div = div.reshape(m, v + 1)
-        cost = cost.reshape(m, v + 1)
+        return (cost.reshape(m, v + 1), div.reshape(m, v + 1),
+                {name: col.reshape(m, v + 1) for name, col in cols.items()})
+
+    def __call__(self, K: np.ndarray) -> pd.DataFrame:
+        cost, div, cols = self.per_plant(K)
         any_div = div.any(axis=1)
         out: dict[str, Any] = {
             "cost": np.where(any_div, np.inf, self._reduce(cost[:, 1:])),
@@ -299,7 +306,7 @@ class RobustEvaluator:
             "diverged_variants": div[:, 1:].sum(axis=1),
         }
         for name, col in cols.items():
-            out[name] = np.where(any_div, np.nan, self._reduce(col.reshape(m, v + 1)[:, 1:]))
+            out[name] = np.where(any_div, np.nan, self._reduce(col[:, 1:]))
         return pd.DataFrame(out)
 
     def _reduce(self, X: np.ndarray) -> np.ndarray:
@@ -415,12 +422,7 @@ def holdout(problem: Problem, K: np.ndarray, *, plants: int = 500, seed: int = 0
     drawn = np.tile(u.nominal, (plants, 1))
     for name, (lo, hi) in u.absolute().items():
         drawn[:, u.names.index(name)] = rng.uniform(lo, hi, plants)
-    b = problem._evaluate.base
-    acc, div = simulate_metrics(b.kind, np.repeat(K, plants + 1, axis=0),
-                                np.tile(np.vstack([b.params[None], drawn]), (len(K), 1)),
-                                b.settings, b.x0, b.bounds, dt=b.dt, horizon=b.horizon,
-                                model=b.params)
-    cost = b.spec.arrays(acc, div)[0].reshape(len(K), plants + 1)
+    cost = RobustEvaluator(problem._evaluate.base, drawn, "worst").per_plant(K)[0]
     on = cost[:, 1:]
     return pd.DataFrame({"nominal": cost[:, 0], "median": _quantile(on, 0.5),
                          "p95": _quantile(on, 0.95), "worst": on.max(axis=1),
