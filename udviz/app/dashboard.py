@@ -347,7 +347,7 @@ class TuneApp(pn.viewable.Viewer):
         traj = self.state.simulate_runs(rows)
         labels = [int(self.state.runs.iloc[r]["run"]) for r in rows]
         self._responses.object = views.responses(traj, labels,
-                                                 self.state.simulate_envelope(rows))
+                                                 self.state.simulate_envelope(rows, traj))
 
     # ------------------------------------------------------------------ 3D
 

@@ -560,15 +560,20 @@ class TuneState(param.Parameterized):
             return None
         return self._problem.simulate(self._gains(rows))
 
-    def simulate_envelope(self, rows: list[int]) -> Envelope | None:
+    def simulate_envelope(self, rows: list[int],
+                          nominal: Trajectories | None = None) -> Envelope | None:
         """The :class:`Envelope` of the given rows over every plant of a robust search.
 
-        None when there are no rows or the search was not robust.
+        ``nominal``: the rows' trajectories on the nominal plant when already simulated
+        (:meth:`simulate_runs`), so they are not simulated twice. None when there are no
+        rows or the search was not robust.
         """
         if self.runs is None or not rows or self._problem.uncertainty is None:
             return None
         K = self._gains(rows)
-        return envelope(self._problem.simulate(K), self._problem.simulate_variants(K))
+        if nominal is None:
+            nominal = self._problem.simulate(K)
+        return envelope(nominal, self._problem.simulate_variants(K))
 
     def _gains(self, rows: list[int]) -> Any:
         # The gains of the problem that made the runs (the form may have moved on).
