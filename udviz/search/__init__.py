@@ -9,6 +9,7 @@ libraries: :class:`CMAES` (pycma), :class:`NelderMead` (scipy) and :class:`Optun
 :func:`lhs_search`, :func:`sobol_search` and :func:`de_search` are shorthands.
 """
 
+from udviz.search.analysis import INFLUENCE_METHODS, influence, main_effects, pareto_front
 from udviz.search.baselines import adaptive_ga, de_search, lhs_search, random_search, sobol_search
 from udviz.search.cmaes import CMAES
 from udviz.search.core import sequential_ud, ud_search
@@ -34,6 +35,7 @@ from udviz.search.ud import SequentialUD, UniformDesignSearch
 
 __all__ = [
     "CMAES",
+    "INFLUENCE_METHODS",
     "METHODS",
     "AdaptiveGA",
     "Batch",
@@ -54,9 +56,12 @@ __all__ = [
     "UniformDesignSearch",
     "adaptive_ga",
     "de_search",
+    "influence",
     "lhs_search",
+    "main_effects",
     "method_names",
     "method_spec",
+    "pareto_front",
     "parse_constraint",
     "random_search",
     "read_report",

@@ -118,6 +118,68 @@ class SearchResult:
         return (f"the best gains sit on their range's bound: {', '.join(parts)}; the "
                 "optimum may lie outside the ranges searched")
 
+    def influence(self, *, column: str = "cost", method: str = "main_effect",
+                  log: bool = True, bins: int | None = None) -> pd.DataFrame:
+        """Rank the gains by their influence on ``column`` over these runs.
+
+        See :func:`udviz.search.analysis.influence` (same parameters, the gains are
+        :attr:`gains`): ``"main_effect"`` is the share of the variance of log cost each gain
+        explains alone, ``"src"`` the standardised coefficients of a linear fit.
+
+        Returns
+        -------
+        pandas.DataFrame
+            ``gain``, ``influence``, ``direction`` and ``rank``, most influential first.
+        """
+        from udviz.search.analysis import influence
+
+        return influence(self.runs, self.gains, column=column, method=method, log=log,
+                         bins=bins)
+
+    def pareto(self, x: str, y: str, *, feasible_only: bool = False) -> pd.DataFrame:
+        """The runs on the Pareto front of two metrics (both minimised), sorted by ``x``.
+
+        Parameters
+        ----------
+        x, y : str
+            Columns of :attr:`runs` (for example ``"itae_ele"`` and ``"overshoot_ele"``).
+        feasible_only : bool
+            Whether only feasible runs compete (the front of what the constraints allow).
+
+        Returns
+        -------
+        pandas.DataFrame
+            The rows of :attr:`runs` on the front (diverged runs and runs with a
+            non-finite ``x`` or ``y`` never are), by increasing ``x``.
+
+        Raises
+        ------
+        ValueError
+            If ``x`` or ``y`` is not a column of :attr:`runs`.
+        """
+        from udviz._validation import check_bool
+        from udviz.search.analysis import pareto_front
+
+        feasible_only = check_bool("feasible_only", feasible_only)
+        for name, col in (("x", x), ("y", y)):
+            if not isinstance(col, str) or col not in self.runs.columns:
+                raise ValueError(f"{name} must be a column of runs, got {col!r}; the "
+                                 f"metrics are {', '.join(self.metric_columns())}")
+        runs = self.runs
+        if feasible_only:
+            runs = runs[runs["feasible"].to_numpy(dtype=bool)]
+        mask = pareto_front(runs[x].to_numpy(dtype=float), runs[y].to_numpy(dtype=float))
+        return runs[mask].sort_values([x, y], kind="stable")
+
+    def metric_columns(self) -> list[str]:
+        """The metric columns of :attr:`runs`: numbers, not the run's number, stage, levels,
+        gains, rank or a robust run's worst variant (an index)."""
+        skip = {"stage", "run", "rank", "diverged", "feasible", "worst_variant", *self.gains}
+        return [c for c in self.runs.columns
+                if c not in skip and not c.startswith("level_")
+                and pd.api.types.is_numeric_dtype(self.runs[c])
+                and not pd.api.types.is_bool_dtype(self.runs[c])]
+
     @property
     def cd2(self) -> float | None:
         """CD2 (the paper's square root) of the first stage's design, if it had one."""
