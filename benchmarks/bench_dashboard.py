@@ -1,8 +1,11 @@
 """The dashboard in a real browser: time from Run to the final results, and widget latency.
 
-Run:  .venv/bin/python benchmarks/bench_dashboard.py [--repeats 3]
+Run:  .venv/bin/python benchmarks/bench_dashboard.py [--repeats 3] [--before REV]
 
-Serves ``apps/tune.py`` on 127.0.0.1 and drives Debian's Chromium with Playwright.
+Serves ``apps/tune.py`` on 127.0.0.1 and drives Debian's Chromium with Playwright. With
+``--before REV`` (a git revision), the same measurements run first on that revision's
+dashboard (checked out in a temporary git worktree and served from it), then on this
+one, so "before" and "after" come from one run on one machine.
 
 1. **Run to results.** For the helicopter at n = 301 and 601 and the quadrotor at n = 301,
    on the Results tab: the time from clicking Run until the status says done, the table
@@ -22,6 +25,7 @@ import socket
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 import urllib.request
 from pathlib import Path
@@ -53,14 +57,17 @@ DEEP_TEXT = f"""([sel]) => {{
 }}"""
 
 
-def serve() -> tuple[subprocess.Popen, str]:
+def serve(root: Path = ROOT) -> tuple[subprocess.Popen, str]:
+    """Serve ``root``'s dashboard (its own ``udviz`` first on the path)."""
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
+    env = {**os.environ, "PYTHONPATH": str(root)}
     proc = subprocess.Popen([sys.executable, "-m", "panel", "serve",
-                             str(ROOT / "apps" / "tune.py"), "--address", "127.0.0.1",
+                             str(root / "apps" / "tune.py"), "--address", "127.0.0.1",
                              "--port", str(port), f"--allow-websocket-origin=127.0.0.1:{port}"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=root,
+                            env=env)
     url = f"http://127.0.0.1:{port}/tune"
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
@@ -118,11 +125,17 @@ def run_to_results(browser, url, problem: str, n: int) -> tuple[float, float]:
     page = open_page(browser, url)
     if problem != "helicopter":
         page.get_by_label("Problem", exact=True).select_option(problem)
-        page.wait_for_timeout(500)
+        first = problem_gains(problem)[0]
+        page.get_by_label(f"{first} min", exact=True).wait_for()
+    # The one-shot UD search: its run count is n (the form opens on sequential UD).
+    page.get_by_label("Method", exact=True).select_option(label="UD (the paper)")
     set_number(page, "n (UD runs)", n)
-    page.wait_for_timeout(500)
     page.locator(".bk-tab", has_text="Results").click()
-    page.wait_for_timeout(1000)
+    # the form has taken n (the Run button is enabled) and the Results tab is drawn
+    page.wait_for_function(f"""() => {{
+      const b = ({FIND})('button.bk-btn-primary');
+      return b && !b.disabled && ({FIND})('.udviz-table-caption') !== null;
+    }}""")
     t0 = time.perf_counter()
     page.get_by_role("button", name="Run").click()
     t1 = wait_js(page, RESULTS_SHOWN, [n])
@@ -142,55 +155,91 @@ def widget_latency(page, horizon_ok: float) -> float:
     return ((t1 - t0) + (t3 - t2)) / 2
 
 
+def problem_gains(problem: str) -> list[str]:
+    from udviz.problems import problem_spec
+
+    return list(problem_spec(problem).space.names)
+
+
+def measure(browser, url: str, repeats: int) -> tuple[list, list]:
+    """Run-to-results rows and widget-latency rows of one served dashboard."""
+    run_to_results(browser, url, "helicopter", 61)  # warm the server's imports
+    rows = []
+    for problem, n in [("helicopter", 301), ("helicopter", 601), ("quadrotor", 301)]:
+        times = [run_to_results(browser, url, problem, n) for _ in range(repeats)]
+        total = statistics.median(t for t, _ in times)
+        search = statistics.median(s for _, s in times)
+        rows.append((f"{problem}, n = {n}", total, search))
+    a, b = open_page(browser, url), open_page(browser, url)
+    idle = [widget_latency(b, 20) for _ in range(5)]
+    a.get_by_label("Problem", exact=True).select_option("quadrotor")
+    a.get_by_label("k12 min", exact=True).wait_for()
+    a.get_by_label("Method", exact=True).select_option(label="Sequential UD")
+    set_number(a, "Budget (runs)", 3000)
+    a.get_by_role("button", name="Run").click()
+    wait_js(a, STATUS_IS, ["running", None])
+    # well into the run: some runs are in
+    a.wait_for_function(f"""() => /running - [1-9]/.test(({DEEP_TEXT})(['.udviz-status']))""")
+    same = [widget_latency(a, 50) for _ in range(5)]
+    other = [widget_latency(b, 20) for _ in range(5)]
+    still = text(a, ".udviz-status")
+    a.get_by_role("button", name="Cancel").click()
+    a.close()
+    b.close()
+    return rows, [("idle (nothing running)", idle), ("the session running the search", same),
+                  ("another session, during the search", other), ("status", still)]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--before", default=None,
+                    help="a git revision whose dashboard is measured first")
     args = ap.parse_args()
     from playwright.sync_api import sync_playwright
 
-    proc, url = serve()
+    roots = [("this revision", ROOT)]
+    tmp = None
+    if args.before:
+        tmp = Path(tempfile.mkdtemp(prefix="udviz-before-"))
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tmp),
+                        args.before], check=True, capture_output=True)
+        roots.insert(0, (f"before ({args.before})", tmp))
+    results = {}
     try:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-            run_to_results(browser, url, "helicopter", 61)  # warm the server's imports
-            print("## Run to final results (median of", args.repeats, "runs)\n")
-            print("| case | click Run -> results shown | the search itself | page overhead |")
-            print("|---|---|---|---|")
-            for problem, n in [("helicopter", 301), ("helicopter", 601), ("quadrotor", 301)]:
-                times = [run_to_results(browser, url, problem, n) for _ in range(args.repeats)]
-                total = statistics.median(t for t, _ in times)
-                search = statistics.median(s for _, s in times)
-                print(f"| {problem}, n = {n} | {total:.2f} s | {search:.2f} s | "
-                      f"{total - search:.2f} s |")
-
-            print("\n## Widget latency: bad horizon -> inline message and back\n")
-            a, b = open_page(browser, url), open_page(browser, url)
-            idle = [widget_latency(b, 20) for _ in range(5)]
-            a.get_by_label("Problem", exact=True).select_option("quadrotor")
-            a.get_by_label("Method", exact=True).select_option(label="Sequential UD")
-            set_number(a, "Budget (runs)", 3000)
-            a.wait_for_timeout(500)
-            a.get_by_role("button", name="Run").click()
-            wait_js(a, STATUS_IS, ["running", None])
-            a.wait_for_timeout(1500)  # well into the run
-            same = [widget_latency(a, 50) for _ in range(5)]
-            other = [widget_latency(b, 20) for _ in range(5)]
-            still = text(a, ".udviz-status")
-            a.get_by_role("button", name="Cancel").click()
-            print("| where | median | max | vs idle |")
-            print("|---|---|---|---|")
-            base = statistics.median(idle)
-            for name, xs in [("idle (nothing running)", idle),
-                             ("the session running the search", same),
-                             ("another session, during the search", other)]:
-                med = statistics.median(xs)
-                print(f"| {name} | {med * 1e3:.0f} ms | {max(xs) * 1e3:.0f} ms | "
-                      f"{med / base:.2f} x |")
-            print(f"\n(status when the latency runs ended: {still!r})")
+            for name, root in roots:
+                proc, url = serve(root)
+                try:
+                    results[name] = measure(browser, url, args.repeats)
+                finally:
+                    proc.terminate()
+                    proc.wait(timeout=20)
             browser.close()
     finally:
-        proc.terminate()
-        proc.wait(timeout=20)
+        if tmp is not None:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
+                            str(tmp)], check=False)
+    print(f"## Run to final results (median of {args.repeats} runs; UD search, Results tab)\n")
+    print("| dashboard | case | click Run -> results shown | the search itself | "
+          "page overhead |")
+    print("|---|---|---|---|---|")
+    for name, (rows, _) in results.items():
+        for case, total, search in rows:
+            print(f"| {name} | {case} | {total:.2f} s | {search:.2f} s | "
+                  f"{total - search:.2f} s |")
+    print("\n## Widget latency: bad horizon -> inline message and back\n")
+    print("| dashboard | where | median | max | vs idle |")
+    print("|---|---|---|---|---|")
+    for name, (_, lat) in results.items():
+        base = statistics.median(lat[0][1])
+        for where, xs in lat[:3]:
+            med = statistics.median(xs)
+            print(f"| {name} | {where} | {med * 1e3:.0f} ms | {max(xs) * 1e3:.0f} ms | "
+                  f"{med / base:.2f} x |")
+    for name, (_, lat) in results.items():
+        print(f"\n({name}: status when the latency runs ended: {lat[3][1]!r})")
 
 
 if __name__ == "__main__":

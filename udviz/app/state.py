@@ -6,6 +6,7 @@ Pure ``param``: no Panel import, so it is tested without a browser or a server. 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass, fields
@@ -26,9 +27,12 @@ from udviz.problems import (
 )
 from udviz.problems.robust import parse_aggregate
 from udviz.search import (
+    INFLUENCE_METHODS,
     METHODS,
     SearchResult,
     SearchRun,
+    influence,
+    main_effects,
     method_names,
     method_spec,
     parse_constraint,
@@ -171,6 +175,23 @@ class TuneState(param.Parameterized):
     ghost_worst = param.Boolean(default=False, doc="the 3D replay ghosts each run's worst "
                                                    "plant variant")
 
+    # What the views show (no widgets here: the dashboard makes them from these)
+    colour_by = param.Selector(default="cost", objects=["cost", "stage"],
+                               doc="the design's points coloured by cost (log scale) or by "
+                                   "the stage of a sequential search")
+    order_by = param.Selector(default="value", objects=["value", "run"],
+                              doc="the bars of each metric sorted by value, or in run order")
+    influence_method = param.Selector(default="main_effect", objects=list(INFLUENCE_METHODS),
+                                      doc="how the gains are ranked (udviz.search.influence)")
+    pareto_x = param.Selector(default=None, objects=[], allow_None=True,
+                              doc="the trade-off view's x metric (default the first "
+                                  "output's index)")
+    pareto_y = param.Selector(default=None, objects=[], allow_None=True,
+                              doc="its y metric (default that output's overshoot, else its "
+                                  "largest error)")
+    picked = param.List(default=[], item_type=int,
+                        doc="run numbers ticked in any view (the table included)")
+
     status = param.String(default="ready", doc="ready, running, done, cancelled, failed")
     message = param.String(default="")
     errors = param.List(default=[], doc="form errors; non-empty means Run is refused")
@@ -203,6 +224,7 @@ class TuneState(param.Parameterized):
             self._reset_ranges()
         if not self.uncertain_ranges:
             self.uncertain_ranges = {n: list(DEFAULT_FACTORS) for n in self.plant_parameters()}
+        self._reset_pareto()
         self.validate()
 
     # ------------------------------------------------------------------ the form
@@ -214,13 +236,23 @@ class TuneState(param.Parameterized):
             self._run.cancel()
         if self._run is not None or self.runs is not None:
             self._run = None
-            self.param.update(result=None, runs=None, status="ready",
+            self.param.update(result=None, runs=None, status="ready", picked=[],
                               progress=(0, 0, math.inf), message="")
         spec = problem_spec(self.problem)
         self.ranges = {f.name: [f.low, f.high] for f in spec.space.factors}
         self.horizon = spec.horizon
         if self.index not in spec.indices:
             self.index = "itae" if "itae" in spec.indices else spec.indices[0]
+        self._reset_pareto()
+
+    @param.depends("index", "uncertain", watch=True)
+    def _reset_pareto(self) -> None:
+        # The trade-off's metrics: those of the current problem, default index / overshoot.
+        names = self.metric_names()
+        x, y = self.default_pareto()
+        self.param.pareto_x.objects = names
+        self.param.pareto_y.objects = names
+        self.param.update(pareto_x=x, pareto_y=y)
 
     @param.depends("problem", watch=True)
     def _reset_uncertainty(self) -> None:
@@ -238,6 +270,94 @@ class TuneState(param.Parameterized):
     def robust(self) -> bool:
         """Whether the form describes a robust search (some plant parameter is ticked)."""
         return bool(self.uncertain)
+
+    def output_names(self) -> list[str]:
+        """Outputs of the current problem, in order."""
+        return [o.name for o in problem_spec(self.problem).default.outputs]
+
+    def metric_names(self) -> list[str]:
+        """The metrics of a run of the form's search.
+
+        The cost (with a robust search's nominal and worst cost), then every index and
+        step metric of each output.
+        """
+        metrics = [m for m in problem_spec(self.problem).default.metrics or ()]
+        robust = ["cost_nominal", "cost_worst"] if self.robust else []
+        return ["cost", *robust, *metrics]
+
+    def default_pareto(self) -> tuple[str, str]:
+        """The trade-off view's default metrics.
+
+        The first output's index, against its overshoot where it follows a step, else its
+        largest error.
+        """
+        names = self.metric_names()
+        outputs = self.output_names()
+        if not outputs:
+            return names[0], names[0]
+        first = outputs[0]
+        x = f"{self.index}_{first}"
+        y = f"overshoot_{first}" if first in self.step_outputs() else f"max_error_{first}"
+        return (x if x in names else names[0]), (y if y in names else names[0])
+
+    def metric_views(self) -> list[tuple[str, str, bool]]:
+        """The bar views of the Results tab: ``(column, title, log scale)``.
+
+        The cost, then the chosen index of each output, then the overshoot of each output
+        that follows a step.
+        """
+        views = [("cost", "cost", True)]
+        views += [(f"{self.index}_{o}", f"{self.index.upper()} of {o}", True)
+                  for o in self.output_names()]
+        views += [(f"overshoot_{o}", f"overshoot of {o} (%)", False)
+                  for o in self.step_outputs()]
+        return views
+
+    def influence_table(self) -> pd.DataFrame | None:
+        """The gains ranked by :attr:`influence_method` over the runs so far.
+
+        None while there are too few runs with a finite cost.
+        """
+        runs = self.runs
+        if runs is None or runs.empty:
+            return None
+        try:
+            return influence(runs, list(self._problem.space.names),
+                             method=self.influence_method)
+        except ValueError:  # too few usable runs yet
+            return None
+
+    def trends(self) -> dict[str, pd.DataFrame]:
+        """The main-effect trend of log cost for each gain, over the runs so far."""
+        runs = self.runs
+        if runs is None or runs.empty:
+            return {}
+        key = (id(runs), len(runs))
+        if getattr(self, "_trends_key", None) != key:
+            self._trends = main_effects(runs, list(self._problem.space.names))
+            self._trends_key = key
+        return self._trends
+
+    def picked_rows(self) -> list[int]:
+        """0-based rows of :attr:`runs` of the :attr:`picked` run numbers, in table order."""
+        if self.runs is None or not self.picked:
+            return []
+        return np.flatnonzero(self.runs["run"].isin(self.picked).to_numpy()).tolist()
+
+    def best_row(self) -> int | None:
+        """0-based row of :attr:`runs` of the best run (None before the first result)."""
+        if self.result is None or not len(self.result.runs):
+            return None
+        best = self.result.runs["rank"].idxmin()
+        return int(np.flatnonzero(self.result.runs.index == best)[0])
+
+    def constraint_objects(self) -> list:
+        """The form's constraints, parsed (those that do not parse are left out)."""
+        out = []
+        for text in self._constraint_texts():
+            with contextlib.suppress(ValueError):  # the form's errors say why
+                out.append(parse_constraint(text))
+        return out
 
     def step_outputs(self) -> list[str]:
         """Outputs of the current problem that follow steps (they have an overshoot)."""
@@ -354,6 +474,7 @@ class TuneState(param.Parameterized):
         size = self.size()
         self.result = None
         self.runs = None
+        self.picked = []
         self._seen_chunks = 0
         self.progress = (0, size, math.inf)
         self.status = "running"

@@ -5,6 +5,7 @@ Functions of data only (DataFrames, trajectories); the dashboard places them.
 
 from __future__ import annotations
 
+import math
 from itertools import combinations
 from typing import TYPE_CHECKING
 
@@ -168,3 +169,442 @@ def best_so_far(results: dict) -> hv.Overlay:
     return hv.Overlay(curves).opts(title="Best cost so far", logy=True, width=700, height=320,
                                    legend_position="top_right")
 
+
+
+# ---------------------------------------------------------------------- the cockpit views
+#
+# Each view is a pair: a base element holding every run that can be selected (its
+# Selection1D stream ticks runs, the row order being the element's data order, with a
+# ``run`` column), and an overlay of marks (the best run, diverged runs, the runs ticked
+# elsewhere, bounds and lines) drawn over it.
+
+#: Colours of what the marks mean, the same in every view.
+_PICKED = "#000000"
+_DIVERGED = "#7f7f7f"
+_INFEASIBLE = "#ff7f0e"
+_BAND = "#2ca02c"
+#: Margin of each cell of the design matrix, a fraction of the cell.
+_PAD = 0.08
+
+
+def _empty(columns: list[str]) -> pd.DataFrame:
+    return pd.DataFrame({c: pd.Series(dtype=float) for c in columns})
+
+
+def _finite(runs: pd.DataFrame, column: str) -> np.ndarray:
+    return np.isfinite(pd.to_numeric(runs[column], errors="coerce").to_numpy(dtype=float))
+
+
+def _best_run(runs: pd.DataFrame | None) -> int | None:
+    """Run number of the best run (rank 1, else the lowest finite cost); None if none."""
+    if runs is None or runs.empty:
+        return None
+    if "rank" in runs and runs["rank"].notna().any():
+        return int(runs.loc[runs["rank"].idxmin(), "run"])
+    cost = runs["cost"].replace([np.inf, -np.inf], np.nan)
+    return None if cost.isna().all() else int(runs.loc[cost.idxmin(), "run"])
+
+
+def matrix_cells(gains: list[str], ranges: dict) -> pd.DataFrame:
+    """The cells of the design matrix: one per pair below the diagonal, one per gain on it.
+
+    Cell ``(i, j)`` (row ``i``, column ``j``, ``i >= j``) spans ``[j, j + 1]`` in x and
+    ``[s - 1 - i, s - i]`` in y; below the diagonal it plots gain ``j`` (x) against gain
+    ``i`` (y), on the diagonal it names gain ``i`` and its range.
+    """
+    s = len(gains)
+    rows = []
+    for i in range(s):
+        for j in range(i + 1):
+            lo, hi = ranges[gains[i]]
+            rows.append({"i": i, "j": j, "x0": j, "y0": s - 1 - i, "x1": j + 1,
+                         "y1": s - i, "diagonal": i == j, "gain": gains[i],
+                         "label": f"{gains[i]}\n{lo:g} to {hi:g}" if i == j else ""})
+    return pd.DataFrame(rows)
+
+
+_MATRIX_COLS = ["X", "Y", "run", "cost", "stage", "pair", "x", "y"]
+
+
+def matrix_points(runs: pd.DataFrame | None, gains: list[str], ranges: dict, *,
+                  diverged: bool = False) -> pd.DataFrame:
+    """Every run in every cell below the diagonal of the design matrix.
+
+    Each gain is scaled to its range, so cell ``(i, j)`` holds gain ``j`` against gain
+    ``i`` within ``[j, j + 1] x [s - 1 - i, s - i]`` (less a margin). ``diverged``: the
+    diverged runs (non-finite cost) instead of the others.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``X``, ``Y`` (matrix coordinates), ``run``, ``cost``, ``stage``, ``pair``
+        (``"x gain / y gain"``), ``x`` and ``y`` (the gains' values), cell by cell.
+    """
+    if runs is None or runs.empty:
+        return _empty(_MATRIX_COLS)
+    keep = ~_finite(runs, "cost") if diverged else _finite(runs, "cost")
+    r = runs[keep]
+    if r.empty:
+        return _empty(_MATRIX_COLS)
+    s = len(gains)
+    unit = {}
+    for g in gains:
+        lo, hi = (float(v) for v in ranges[g])
+        unit[g] = (r[g].to_numpy(dtype=float) - lo) / (hi - lo if hi > lo else 1.0)
+    stage = r["stage"].to_numpy() if "stage" in r else np.zeros(len(r), dtype=int)
+    parts = []
+    for i in range(1, s):
+        for j in range(i):
+            parts.append(pd.DataFrame({
+                "X": j + _PAD + unit[gains[j]] * (1 - 2 * _PAD),
+                "Y": s - 1 - i + _PAD + unit[gains[i]] * (1 - 2 * _PAD),
+                "run": r["run"].to_numpy(), "cost": r["cost"].to_numpy(dtype=float),
+                "stage": stage, "pair": f"{gains[j]} / {gains[i]}",
+                "x": r[gains[j]].to_numpy(dtype=float),
+                "y": r[gains[i]].to_numpy(dtype=float)}))
+    return pd.concat(parts, ignore_index=True) if parts else _empty(_MATRIX_COLS)
+
+
+def _cost_colours(data: pd.DataFrame) -> dict:
+    """Colour by cost on a log scale (a placeholder range while there are no runs)."""
+    style = {"color": "cost", "cmap": "viridis", "logz": True, "colorbar": True,
+             "clabel": "cost (log scale)"}
+    if data.empty:  # a log colour bar needs a range
+        style["clim"] = (1.0, 10.0)
+    return style
+
+
+def design_matrix(runs: pd.DataFrame | None, gains: list[str], ranges: dict, *,
+                  colour: str = "cost", size: int = 600) -> hv.Points:
+    """The design as a lower-triangle scatter matrix, one figure, coloured by cost or stage.
+
+    Parameters
+    ----------
+    runs : pandas.DataFrame or None
+        The runs so far.
+    gains : list of str
+        The gains, in the problem's order.
+    ranges : dict
+        gain -> (low, high): each cell spans its gains' ranges.
+    colour : {"cost", "stage"}
+        Colour by cost on a log scale (runs with a finite cost; diverged runs are marked
+        by :func:`design_matrix_marks`), or by stage of a sequential search.
+    size : int
+        Width and height of the figure, pixels.
+    """
+    data = matrix_points(runs, gains, ranges)
+    if colour == "stage":
+        data = data.assign(stage=data["stage"].astype(str))
+        style = {"color": "stage", "cmap": "Category10"}
+    else:
+        # the log colour scale needs positive costs
+        data = data[data["cost"] > 0]
+        style = _cost_colours(data)
+    s = len(gains)
+    return hv.Points(data, kdims=["X", "Y"], vdims=_MATRIX_COLS[2:]).opts(
+        size=4 if s <= 6 else 2, alpha=0.85, tools=_SELECT_TOOLS, width=size + 110,
+        height=size, xaxis=None, yaxis=None, xlim=(0, s), ylim=(0, s),
+        show_grid=False, framewise=True,
+        title="Design: each gain against each other gain (colour: "
+              + ("stage" if colour == "stage" else "cost, log scale") + ")", **style)
+
+
+def design_matrix_marks(runs: pd.DataFrame | None, gains: list[str], ranges: dict,
+                        picked: list[int]) -> hv.Overlay:
+    """Cells, gain names, diverged runs (grey x), the best run (red star), ticked runs."""
+    cells = matrix_cells(gains, ranges)
+    grid = hv.Rectangles(cells[["x0", "y0", "x1", "y1"]]).opts(
+        fill_alpha=0, line_color="#999999", line_width=0.5)
+    diag = cells[cells["diagonal"]]
+    names = hv.Labels((diag["x0"] + 0.5, diag["y0"] + 0.5, diag["label"]),
+                      ["X", "Y"], "label").opts(text_font_size="8pt" if len(gains) > 6
+                                                else "10pt", text_color="#555555")
+    points = matrix_points(runs, gains, ranges)
+    best = _best_run(runs)
+    parts = [grid, names,
+             hv.Points(matrix_points(runs, gains, ranges, diverged=True), ["X", "Y"],
+                       label="diverged").opts(color=_DIVERGED, marker="x", size=5),
+             hv.Points(points[points["run"] == best], ["X", "Y"], label="best").opts(
+                 color=_BEST, marker="star", size=12, line_color="white"),
+             hv.Points(points[points["run"].isin(picked)], ["X", "Y"], label="ticked").opts(
+                 color=_PICKED, fill_alpha=0, marker="circle", size=9, line_width=1.5)]
+    return hv.Overlay(parts).opts(show_legend=False)
+
+
+def pair_points(runs: pd.DataFrame | None, pair: tuple[str, str], *, colour: str = "cost",
+                size: int = 420) -> hv.Points:
+    """One pair of gains at full size, on their own axes, coloured like the matrix."""
+    cols = [*pair, "run", "cost", "stage"]
+    data = _empty(cols) if runs is None or runs.empty else runs[_finite(runs, "cost")][cols]
+    if colour == "stage":
+        data = data.assign(stage=data["stage"].astype(str))
+        style = {"color": "stage", "cmap": "Category10"}
+    else:
+        data = data[data["cost"] > 0]
+        style = _cost_colours(data)
+    return hv.Points(data, kdims=list(pair), vdims=["run", "cost", "stage"]).opts(
+        size=5, alpha=0.85, tools=_SELECT_TOOLS, width=size + 110, height=size,
+        framewise=True, title=f"{pair[0]} against {pair[1]}", **style)
+
+
+def pair_marks(runs: pd.DataFrame | None, pair: tuple[str, str],
+               picked: list[int]) -> hv.Overlay:
+    """The best run, the diverged runs and the ticked runs over :func:`pair_points`."""
+    cols = list(pair)
+    if runs is None or runs.empty:
+        runs = _empty([*cols, "run", "cost"])
+    best = _best_run(runs)
+    finite = _finite(runs, "cost") if len(runs) else np.zeros(0, dtype=bool)
+    return hv.Overlay([
+        hv.Points(runs[~finite][cols], cols, label="diverged").opts(
+            color=_DIVERGED, marker="x", size=6),
+        hv.Points(runs[runs["run"] == best][cols], cols, label="best").opts(
+            color=_BEST, marker="star", size=16, line_color="white"),
+        hv.Points(runs[runs["run"].isin(picked)][cols], cols, label="ticked").opts(
+            color=_PICKED, fill_alpha=0, size=11, line_width=1.5)]).opts(show_legend=False)
+
+
+def gain_points(runs: pd.DataFrame | None, gain: str, *, unit: str = "",
+                width: int = 280, height: int = 200) -> hv.Points:
+    """Cost against one gain, every run with a positive finite cost (log cost axis)."""
+    cols = [gain, "cost", "run"]
+    if runs is None or runs.empty:
+        data = _empty(cols)
+    else:
+        data = runs[_finite(runs, "cost") & (runs["cost"] > 0)][cols]
+    xdim = hv.Dimension(gain, label=f"{gain} ({unit})" if unit else gain)
+    return hv.Points(data, kdims=[xdim, "cost"], vdims=["run"]).opts(
+        size=3, color=_RUN, alpha=0.5, tools=_SELECT_TOOLS, logy=True, width=width,
+        height=height, framewise=True, title=f"cost against {gain}")
+
+
+def gain_marks(runs: pd.DataFrame | None, gain: str, picked: list[int], *,
+               trend: pd.DataFrame | None = None) -> hv.Overlay:
+    """Marks over :func:`gain_points`.
+
+    The main-effect trend (the mean log cost over bins of the gain, ``trend`` from
+    :func:`udviz.search.main_effects`), the best run (red star) and the ticked runs.
+    """
+    cols = [gain, "cost"]
+    if runs is None or runs.empty:
+        runs = _empty([*cols, "run"])
+    ok = runs[_finite(runs, "cost") & (runs["cost"] > 0)] if len(runs) else runs
+    best = _best_run(runs)
+    line = (trend["x"], 10 ** trend["mean"]) if trend is not None and len(trend) else ([], [])
+    return hv.Overlay([
+        hv.Curve(line, gain, "cost", label="trend").opts(color="#444444", line_width=2),
+        hv.Points(ok[ok["run"] == best][cols], cols, label="best").opts(
+            color=_BEST, marker="star", size=13, line_color="white"),
+        hv.Points(ok[ok["run"].isin(picked)][cols], cols, label="ticked").opts(
+            color=_PICKED, fill_alpha=0, size=9, line_width=1.5)]).opts(show_legend=False)
+
+
+def influence_bars(table: pd.DataFrame | None, *, width: int = 420) -> hv.Bars:
+    """The gains ranked by influence (from :func:`udviz.search.influence`), most at the top.
+
+    Bars are red where the cost rises with the gain and blue where it falls.
+    """
+    if table is None or table.empty:
+        data = pd.DataFrame({"gain": [], "influence": [], "cost rises with it": []})
+        title = "Which gains matter: no runs yet"
+    else:
+        data = pd.DataFrame({"gain": table["gain"], "influence": table["influence"],
+                             "cost rises with it": np.where(table["direction"] > 0, "yes",
+                                                            "no")})[::-1]
+        attrs = table.attrs
+        name = "main effect" if attrs.get("method") == "main_effect" else \
+            "standardised regression coefficient"
+        extra = f", R^2 = {attrs['r2']:.2f}" if "r2" in attrs else ""
+        title = f"Which gains matter: {name} of log cost ({attrs.get('runs_used')} runs{extra})"
+    return hv.Bars(data, kdims=["gain"], vdims=["influence", "cost rises with it"]).opts(
+        invert_axes=True, color="cost rises with it", cmap={"yes": _BEST, "no": _RUN},
+        width=width, height=max(160, 28 * len(data) + 60), title=title, tools=["hover"],
+        show_legend=False, framewise=True)
+
+
+def ordered(runs: pd.DataFrame | None, column: str, *, order: str = "value") -> pd.DataFrame:
+    """The runs with a finite ``column``, as a bar each: ``position``, ``run``, the value.
+
+    ``order="value"``: position 1 is the lowest value (ties by run number); ``"run"``: the
+    run number is the position.
+    """
+    if runs is None or runs.empty or column not in runs:
+        return _empty(["position", "run", column])
+    data = runs[["run", column]][_finite(runs, column)]
+    if order == "value":
+        data = data.sort_values([column, "run"], kind="stable")
+        position = np.arange(1, len(data) + 1)
+    else:
+        position = data["run"].to_numpy()
+    return pd.DataFrame({"position": position, "run": data["run"].to_numpy(),
+                         column: data[column].to_numpy(dtype=float)})
+
+
+def _rects(data: pd.DataFrame, column: str, logy: bool) -> pd.DataFrame:
+    if logy:
+        data = data[data[column] > 0]
+    value = data[column].to_numpy(dtype=float)
+    base = (value.min() / 2 if len(value) else 1.0) if logy else 0.0
+    pos = data["position"].to_numpy(dtype=float)
+    return pd.DataFrame({"x0": pos - 0.4, "y0": np.full_like(value, base), "x1": pos + 0.4,
+                         column: value, "run": data["run"].to_numpy()})
+
+
+def metric_bars(runs: pd.DataFrame | None, column: str, *, order: str = "value",
+                logy: bool = True, title: str | None = None, width: int = 440,
+                height: int = 220) -> hv.Rectangles:
+    """One bar per run of one metric, sorted by value (default) or in run order.
+
+    Runs with a non-finite value (diverged) are left out, and on a log axis runs with a
+    value <= 0 (the title counts them).
+    """
+    data = ordered(runs, column, order=order)
+    bars = _rects(data, column, logy)
+    left = (0 if runs is None else len(runs)) - len(bars)
+    xlabel = f"runs by {column}, lowest first" if order == "value" else "run"
+    x0 = hv.Dimension("x0", label=xlabel)
+    head = title or column
+    return hv.Rectangles(bars, kdims=[x0, hv.Dimension("y0", label=column), "x1",
+                                      column], vdims=["run"]).opts(
+        color=_RUN, line_alpha=0, width=width, height=height, tools=_SELECT_TOOLS[:3],
+        title=head + (f" ({left} runs left out)" if left and runs is not None else ""),
+        logy=logy, framewise=True, xlabel=xlabel, ylabel=column)
+
+
+def metric_marks(runs: pd.DataFrame | None, column: str, picked: list[int], *,
+                 order: str = "value", logy: bool = True) -> hv.Overlay:
+    """Over :func:`metric_bars`: the best run's bar in red, the ticked runs' outlined."""
+    data = _rects(ordered(runs, column, order=order), column, logy)
+    best = _best_run(runs)
+    kd = ["x0", "y0", "x1", column]
+    return hv.Overlay([
+        hv.Rectangles(data[data["run"] == best], kdims=kd, label="best").opts(
+            color=_BEST, line_alpha=0),
+        hv.Rectangles(data[data["run"].isin(picked)], kdims=kd, label="ticked").opts(
+            fill_alpha=0, line_color=_PICKED, line_width=1.5)]).opts(show_legend=False)
+
+
+def _log_axis(values: np.ndarray) -> bool:
+    v = values[np.isfinite(values)]
+    return bool(len(v) and v.min() > 0 and v.max() / v.min() > 100)
+
+
+def pareto_points(runs: pd.DataFrame | None, x: str, y: str, *, width: int = 640,
+                  height: int = 420) -> hv.Points:
+    """Every run with finite ``x`` and ``y``: feasible ones blue, infeasible orange.
+
+    An axis is logarithmic when its values are positive and span more than two decades.
+    """
+    cols = [x, y, "run", "feasible"]
+    if runs is None or runs.empty or x not in runs or y not in runs:
+        data = _empty(cols)
+    else:
+        data = runs[_finite(runs, x) & _finite(runs, y)][cols]
+        data = data.assign(feasible=np.where(data["feasible"].to_numpy(dtype=bool), "yes",
+                                             "no"))
+    return hv.Points(data, kdims=[x, y], vdims=["run", "feasible"]).opts(
+        color="feasible", cmap={"yes": _RUN, "no": _INFEASIBLE}, size=5, alpha=0.6,
+        tools=_SELECT_TOOLS, width=width, height=height, framewise=True,
+        logx=_log_axis(data[x].to_numpy(dtype=float)),
+        logy=_log_axis(data[y].to_numpy(dtype=float)), show_legend=False,
+        title=f"Trade-off: {y} against {x} (both lower is better)")
+
+
+def pareto_marks(runs: pd.DataFrame | None, x: str, y: str, picked: list[int], *,
+                 constraints: list | None = None) -> hv.Overlay:
+    """Marks over :func:`pareto_points`.
+
+    The Pareto front of the feasible runs (red), the constraints on ``x`` or ``y`` (dashed
+    lines), the best run (star) and the ticked runs.
+    """
+    from udviz.search.analysis import pareto_front
+
+    cols = [x, y]
+    if runs is None or runs.empty or x not in runs or y not in runs:
+        runs = _empty([*cols, "run", "feasible"])
+    ok = runs[_finite(runs, x) & _finite(runs, y)] if len(runs) else runs
+    feasible = ok[ok["feasible"].to_numpy(dtype=bool)] if len(ok) else ok
+    front = feasible[pareto_front(feasible[x].to_numpy(dtype=float),
+                                  feasible[y].to_numpy(dtype=float))] \
+        if len(feasible) else feasible
+    front = front.sort_values([x, y])
+    best = _best_run(runs)
+    parts = [hv.Curve(front[cols], x, y, label="Pareto front").opts(
+                 color=_BEST, interpolation="steps-post", line_width=1.5),
+             hv.Points(front[cols], cols, label="on the front").opts(
+                 color=_BEST, size=7),
+             hv.Points(ok[ok["run"] == best][cols], cols, label="best cost").opts(
+                 color=_BEST, marker="star", size=16, line_color="white"),
+             hv.Points(ok[ok["run"].isin(picked)][cols], cols, label="ticked").opts(
+                 color=_PICKED, fill_alpha=0, size=11, line_width=1.5)]
+    for c in constraints or []:
+        if c.metric == x:
+            parts.append(hv.VLine(c.bound, label=str(c)).opts(
+                color=_INFEASIBLE, line_dash="dashed"))
+        elif c.metric == y:
+            parts.append(hv.HLine(c.bound, label=str(c)).opts(
+                color=_INFEASIBLE, line_dash="dashed"))
+    return hv.Overlay(parts).opts(show_legend=False)
+
+
+def step_marks(traj: Trajectories, run: int = 0) -> dict[str, dict]:
+    """What one run's step responses are judged by, per step output.
+
+    For each output whose reference is a step (constant after ``t = 0`` and away from the
+    initial output): the reference ``r``, the settling band ``r +- 2 % |S|``
+    (:data:`udviz.metrics.SETTLING_BAND` of the step ``S = r - y0``), the peak (time and
+    value), the overshoot and the settling time (:mod:`udviz.metrics`).
+
+    Returns
+    -------
+    dict output -> dict
+        ``r``, ``band`` (low, high), ``t_peak``, ``y_peak``, ``overshoot`` (percent) and
+        ``settling_time`` (s; inf if not settled); outputs without a step are left out.
+    """
+    from udviz import metrics
+
+    out = {}
+    t = traj.t
+    for j, name in enumerate(traj.output_names):
+        y = traj.outputs[run, :, j]
+        ref = traj.references[run, :, j]
+        if not np.all(np.isfinite(y)) or np.ptp(ref) > 1e-12 * max(1.0, abs(ref[0])):
+            continue
+        r = float(ref[0])
+        step = r - float(y[0])
+        if abs(step) < 1e-12 * max(1.0, abs(r)):
+            continue
+        sign = np.sign(step)
+        k = int(np.argmax(sign * (y - r)))
+        half = metrics.SETTLING_BAND * abs(step)
+        out[name] = {"r": r, "band": (r - half, r + half), "t_peak": float(t[k]),
+                     "y_peak": float(y[k]),
+                     "overshoot": float(metrics.overshoot(t, y, r)),
+                     "settling_time": float(metrics.settling_time(t, y, r))}
+    return out
+
+
+def judged(layout: hv.Layout, traj: Trajectories, *, run: int = 0,
+           label: str = "best") -> hv.Layout:
+    """The response layout with one run judged against what its steps are scored by.
+
+    On each step output's panel: the settling band (green), the peak and overshoot (red
+    marker), the settling time (dashed line), and both figures in the title.
+    """
+    marks = step_marks(traj, run)
+    panels = list(layout)
+    for j, name in enumerate(traj.output_names):
+        if name not in marks or j >= len(panels):
+            continue
+        m = marks[name]
+        ts = m["settling_time"]
+        settle = (f"settles at {ts:.2f} s" if math.isfinite(ts) else "not settled")
+        note = f"{label}: overshoot {m['overshoot']:.1f} %, {settle}"
+        extra = hv.HSpan(*m["band"]).opts(color=_BAND, alpha=0.15) * hv.Points(
+            [(m["t_peak"], m["y_peak"])], label="peak").opts(color=_BEST, size=9,
+                                                               marker="triangle")
+        if math.isfinite(ts):
+            extra = extra * hv.VLine(ts).opts(color=_BAND, line_dash="dashed")
+        panel = panels[j] * extra
+        panels[j] = panel.opts(title=f"{name}: {note}")
+    return hv.Layout(panels).cols(layout._max_cols)

@@ -155,8 +155,8 @@ def influence(runs: pd.DataFrame, gains: Sequence[str], *, column: str = "cost",
         raise ValueError(f"method must be one of {', '.join(map(repr, INFLUENCE_METHODS))}, "
                          f"got {method!r}")
     log = check_bool("log", log)
-    X, z = _usable(runs, gains, column, log)
     gains = list(gains)
+    X, z = _usable(runs, gains, column, log)
     m, s = X.shape
     need = 3 if method == "main_effect" else s + 2
     if m < need:
@@ -225,14 +225,15 @@ def main_effects(runs: pd.DataFrame, gains: Sequence[str], *, column: str = "cos
         and ``count``. Empty frames when no row is usable.
     """
     log = check_bool("log", log)
+    gains = list(gains)
     X, z = _usable(runs, gains, column, log)
     m = len(z)
+    k = _check_bins(bins, max(m, 1))
     out = {}
     for j, g in enumerate(gains):
         if m == 0:
             out[g] = pd.DataFrame({"x": [], "mean": [], "count": []})
             continue
-        k = _check_bins(bins, m)
         b = _bin_index(X[:, j], k)
         count = np.bincount(b, minlength=k)
         used = count > 0
@@ -276,7 +277,8 @@ def pareto_front(x: object, y: object) -> np.ndarray:
                                or np.issubdtype(a.dtype, np.floating)):
             raise ValueError(f"{name} must be a 1-D array of real numbers, got shape "
                              f"{a.shape} and dtype {a.dtype}")
-        arrays.append(a.astype(float))
+        # integers stay integers: beyond 2**53 floats would make unequal ones equal
+        arrays.append(a if np.issubdtype(a.dtype, np.integer) else a.astype(float))
     x, y = arrays
     if len(x) != len(y):
         raise ValueError(f"x and y must have one length, got {len(x)} and {len(y)}")

@@ -165,15 +165,18 @@ class SearchResult:
             if not isinstance(col, str) or col not in self.runs.columns:
                 raise ValueError(f"{name} must be a column of runs, got {col!r}; the "
                                  f"metrics are {', '.join(self.metric_columns())}")
-        runs = self.runs
+        runs = self.runs[~self.runs["diverged"].to_numpy(dtype=bool)]
         if feasible_only:
             runs = runs[runs["feasible"].to_numpy(dtype=bool)]
         mask = pareto_front(runs[x].to_numpy(dtype=float), runs[y].to_numpy(dtype=float))
         return runs[mask].sort_values([x, y], kind="stable")
 
     def metric_columns(self) -> list[str]:
-        """The metric columns of :attr:`runs`: numbers, not the run's number, stage, levels,
-        gains, rank or a robust run's worst variant (an index)."""
+        """The metric columns of :attr:`runs`.
+
+        The numeric columns other than the run's number, stage, levels, gains, rank and a
+        robust run's worst variant (an index).
+        """
         skip = {"stage", "run", "rank", "diverged", "feasible", "worst_variant", *self.gains}
         return [c for c in self.runs.columns
                 if c not in skip and not c.startswith("level_")
