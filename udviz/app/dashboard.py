@@ -21,7 +21,11 @@ __all__ = ["TuneApp"]
 
 _POLL_MS = 300  # the status line and progress bar refresh this often while a search runs
 _FIGURE_S = 1.0  # the figures and the table at most this often (seconds)
-_TAB_NAMES = ("Design", "Results", "Responses", "Comparison", "3D", "Export")
+_TAB_NAMES = ("Design", "Gains", "Results", "Trade-offs", "Responses", "Comparison", "3D",
+              "Export")
+#: The tabs whose figures follow the runs (each has its pipe).
+_FIGURE_TABS = ("Design", "Gains", "Results", "Trade-offs")
+_NOTHING = object()  # a tab's pipe has sent nothing yet
 
 
 class TuneApp(pn.viewable.Viewer):
@@ -72,27 +76,55 @@ class TuneApp(pn.viewable.Viewer):
         # form's errors are its HTML, empty when the form is fine.
         self._errors = pn.pane.HTML("", sizing_mode="stretch_width",
                                     css_classes=["udviz-errors"])
-        # The figures are DynamicMaps fed by one Pipe: an update sends new data only, never
-        # new plots, so it is cheap enough to do while the search runs.
-        self._pipe = hv.streams.Pipe(data=None)
+        # The figures are DynamicMaps fed by a Pipe per tab: an update sends new data only,
+        # never new plots, and only to the tab on show (the others get it when opened).
+        self._pipes = {tab: hv.streams.Pipe(data=None) for tab in _FIGURE_TABS}
+        self._shown: dict = {}  # tab -> the runs its pipe last sent
+        self._latest = None  # the runs the figures should show
+        self._selection: dict = {}
         self._design_title = pn.pane.Markdown("", css_classes=["udviz-design-title"])
-        self._design = pn.pane.HoloViews(None, linked_axes=False)
-        self._costs = pn.pane.HoloViews(None, linked_axes=False)
-        self._design_streams: list[hv.streams.Selection1D] = []
-        self._bar_streams: list[hv.streams.Selection1D] = []
-        # The pair of gains the design view shows when there are too many for a matrix.
+        self._colour = pn.widgets.RadioButtonGroup.from_param(
+            s.param.colour_by, options={"colour by cost": "cost", "by stage": "stage"},
+            button_type="light", name="", width=320, sizing_mode="fixed")
+        self._design = pn.pane.HoloViews(None, linked_axes=False,
+                                         css_classes=["udviz-design"])
+        self._pair_view = pn.pane.HoloViews(None, linked_axes=False)
+        # The pair of gains shown large when there are too many gains for a readable matrix.
         self._setting_pair = False  # True while the problem's gains fill the pair selects
         self._pair = (pn.widgets.Select(label="x gain", width=140),
                       pn.widgets.Select(label="y gain", width=140))
         for w in self._pair:
             w.param.watch(self._build_design, "value")
+        self._influence_pick = pn.widgets.RadioButtonGroup.from_param(
+            s.param.influence_method, options={"main effect": "main_effect",
+                                               "regression": "src"},
+            button_type="light", name="", width=320, sizing_mode="fixed")
+        self._influence_note = pn.pane.Markdown("", css_classes=["udviz-influence-note"],
+                                                sizing_mode="stretch_width")
+        s.param.watch(self._explain_influence, "influence_method")
+        s.param.watch(self._build_pareto, ["pareto_x", "pareto_y"])
+        self._gains = pn.pane.HoloViews(None, linked_axes=False, css_classes=["udviz-gains"])
+        self._order = pn.widgets.RadioButtonGroup.from_param(
+            s.param.order_by, options={"sorted by value": "value", "in run order": "run"},
+            button_type="light", name="", width=320, sizing_mode="fixed")
+        self._costs = pn.pane.HoloViews(None, linked_axes=False, css_classes=["udviz-bars"])
+        self._pareto_x = pn.widgets.Select.from_param(s.param.pareto_x, name="x metric",
+                                                      width=180)
+        self._pareto_y = pn.widgets.Select.from_param(s.param.pareto_y, name="y metric",
+                                                      width=180)
+        self._pareto = pn.pane.HoloViews(None, linked_axes=False, css_classes=["udviz-pareto"])
+        self._best_note = pn.pane.Markdown("", css_classes=["udviz-best"],
+                                           sizing_mode="stretch_width")
         self._table = pn.widgets.Tabulator(None, pagination="remote", page_size=15,
                                            header_filters=True, selectable="checkbox",
                                            show_index=False, disabled=True,
                                            sizing_mode="stretch_width")
         self._table.param.watch(self._on_select, "selection")
+        s.param.watch(self._on_picked, "picked")
         self._caption = pn.pane.Markdown("", css_classes=["udviz-table-caption"])
-        self._responses = pn.pane.HoloViews(views.responses(None, []))
+        self._responses = pn.pane.HoloViews(views.responses(None, []),
+                                            css_classes=["udviz-responses"])
+        self._responses_of = None  # (result, rows) the response view shows
         self._download = pn.widgets.FileDownload(callback=self._report, filename="udviz.csv",
                                                  label="Download the CSV report",
                                                  disabled=True, color="success")
@@ -124,11 +156,13 @@ class TuneApp(pn.viewable.Viewer):
         self._compare_plot = pn.pane.HoloViews(views.best_so_far({}))
         s.param.watch(self._refresh_comparison, ["comparison", "comparing"])
         self._periodic = None
-        self._shown, self._shown_at = None, 0.0
+        self._built = None
+        self._shown_at = 0.0
         self._build_ranges()
         self._build_uncertainty()
         self._build_figures()
         s.param.watch(lambda e: (self._build_ranges(), self._build_figures()), "problem")
+        s.param.watch(lambda e: self._build_figures(), "index")
         s.param.watch(self._build_uncertainty, ["uncertain", "problem"])
         s.param.watch(self._show_errors, "errors")
         s.param.watch(self._refresh, ["runs", "status", "progress", "message", "elapsed"])
@@ -181,63 +215,138 @@ class TuneApp(pn.viewable.Viewer):
 
     @property
     def _streams(self) -> list[hv.streams.Selection1D]:
-        """The selection streams of the figures: the design's, then the bars'."""
-        return self._design_streams + self._bar_streams
+        """The selection streams of the figures, tab by tab (see :data:`_TAB_NAMES`)."""
+        return [st for tab in _TAB_NAMES for st in self._selection.get(tab, [])]
+
+    def _ranges_of_runs(self) -> dict:
+        """The ranges of the search the runs come from (the form's before the first run)."""
+        problem = getattr(self.state, "_problem", None)
+        if self.state.runs is not None and problem is not None:
+            return {f.name: (f.low, f.high) for f in problem.space.factors}
+        return {k: tuple(v) for k, v in self.state.ranges.items()}
 
     def _build_figures(self) -> None:
-        """Design, cost and overshoot figures of the current problem, fed by the pipe."""
-        gains = list(self.state.ranges)
+        """Every figure of the current problem, each tab's fed by that tab's pipe."""
+        s = self.state
+        gains = list(s.ranges)
         many = len(gains) > 6
         self._setting_pair = True  # one build below, not one per widget change
         for k, w in enumerate(self._pair):
             w.param.update(options=gains, value=gains[k], visible=many)
         self._setting_pair = False
+        self._selection = {tab: [] for tab in _TAB_NAMES}
         self._build_design()
-        self._bar_streams = []
-        bars = self._bar_streams
-        cost = self._dynamic(lambda data: views.run_bars(
-            data, title="Cost per run (best in red)"), bars) * hv.DynamicMap(
-            lambda data: views.best_bar(data), streams=[self._pipe])
-        overshoot = [self._dynamic(lambda data, c=f"overshoot_{o}": views.run_bars(
-            data, column=c, title=f"Overshoot {c[10:]} (%)", logy=False), bars) * hv.DynamicMap(
-            lambda data, c=f"overshoot_{o}": views.best_bar(data, column=c, logy=False),
-            streams=[self._pipe]) for o in self.state.step_outputs()]
-        # One pane and one layout for the bars: they share the run axis. (Two panes of
-        # DynamicMaps on one pipe in a hidden tab kept the page from reporting itself loaded,
-        # and shared_axes=False stops DynamicMap range updates in HoloViews 1.23.)
-        self._costs.object = hv.Layout([cost, *overshoot]).cols(1)
-        self._shown = None
-        self._pipe.send(None)
+        # Which gains matter: the ranking, and cost against each gain.
+        sel = self._selection["Gains"]
+        pipe = self._pipes["Gains"]
+        influence = hv.DynamicMap(
+            lambda data, influence_method: views.influence_bars(s.influence_table(),
+                                                                gains=gains),
+            streams=[pipe, hv.streams.Params(s, ["influence_method"])])
+        units = s.units()
+        width = 250  # three to a row within the main area at 1280 px (wider collapse)
+        # One pane for the ranking and the plots (a second pane beside a layout of
+        # DynamicMaps drew that layout empty).
+        self._gains.object = hv.Layout([influence] + [
+            self._dynamic("Gains", lambda data, g=g: views.gain_points(
+                data, g, unit=units.get(g, ""), width=width), sel)
+            * hv.DynamicMap(lambda data, picked, g=g: views.gain_marks(
+                data, g, picked, trend=s.trends().get(g)),
+                streams=[pipe, hv.streams.Params(s, ["picked"])])
+            for g in gains]).cols(3)
+        # Results: per metric, bars sorted by value (or in run order).
+        pipe = self._pipes["Results"]
+        sel = self._selection["Results"]
+        bars = []
+        for column, title, logy in s.metric_views():
+            order = hv.streams.Params(s, ["order_by"])
+            bars.append(self._dynamic("Results", lambda data, order_by, c=column, t=title,
+                                      lg=logy: views.metric_bars(
+                data, c, order=order_by, logy=lg, title=t, width=420), sel, [order])
+                * hv.DynamicMap(lambda data, picked, order_by, c=column, lg=logy:
+                                views.metric_marks(data, c, picked, order=order_by, logy=lg),
+                                streams=[pipe, hv.streams.Params(s, ["picked", "order_by"])]))
+        self._costs.object = hv.Layout(bars).cols(2)
+        self._build_pareto()
+        self._shown = {}
+        self._send(None)
+
+    def _build_pareto(self, *_) -> None:
+        """The trade-off of the two metrics picked, the front and the constraints.
+
+        Made again when the metrics change (an axis is log or linear by metric).
+        """
+        s = self.state
+        x, y = s.pareto_x, s.pareto_y
+        self._selection["Trade-offs"] = sel = []
+        pipe = self._pipes["Trade-offs"]
+        self._pareto.object = self._dynamic(
+            "Trade-offs", lambda data: views.pareto_points(data, x, y), sel) * \
+            hv.DynamicMap(lambda data, picked: views.pareto_marks(
+                data, x, y, picked, constraints=self._constraints_of_runs()),
+                streams=[pipe, hv.streams.Params(s, ["picked"])])
+        self._shown.pop("Trade-offs", None)
+        self._send(self._latest)
+
+    def _constraints_of_runs(self) -> list:
+        """The constraints of the search the runs come from (else the form's)."""
+        from udviz.search import parse_constraint
+
+        r = self.state.result
+        if r is not None:
+            return [parse_constraint(c) for c in r.info.get("constraints") or []]
+        return self.state.constraint_objects()
 
     def _build_design(self, *_) -> None:
-        """The design's scatter matrix: every pair up to 6 gains, else the chosen pair."""
+        """The design as a scatter matrix; for more than 6 gains, the chosen pair large too."""
         if self._setting_pair:
             return
-        gains = list(self.state.ranges)
+        s = self.state
+        gains = list(s.ranges)
+        pipe = self._pipes["Design"]
+        self._selection["Design"] = sel = []
+        colour = hv.streams.Params(s, ["colour_by"])
+        picked = hv.streams.Params(s, ["picked"])
+        size = 640 if len(gains) <= 6 else 560
+        matrix = self._dynamic("Design", lambda data, colour_by: views.design_matrix(
+            data, gains, self._ranges_of_runs(), colour=colour_by, size=size), sel,
+            [colour]) * hv.DynamicMap(lambda data, picked: views.design_matrix_marks(
+                data, gains, self._ranges_of_runs(), picked), streams=[pipe, picked])
         if len(gains) <= 6:
-            pairs = views.design_pairs(gains)
-        else:
-            x, y = (w.value for w in self._pair)
-            if y == x:  # a gain against itself says nothing: take the next one
-                y = gains[(gains.index(x) + 1) % len(gains)]
-            pairs = [(x, y)]
-        size = 170 if len(pairs) > 1 else 420
-        self._design_streams = []
-        self._design.object = hv.Layout([
-            self._dynamic(lambda data, p=p: views.design_points(data, p, size=size),
-                          self._design_streams) for p in pairs]).cols(5)
+            self._design.object = matrix
+            self._pair_view.object = None
+            return
+        x, y = (w.value for w in self._pair)
+        if y == x:  # a gain against itself says nothing: take the next one
+            y = gains[(gains.index(x) + 1) % len(gains)]
+        self._pair_view.object = self._dynamic(
+            "Design", lambda data, colour_by: views.pair_points(data, (x, y), colour=colour_by,
+                                                                size=440), sel, [colour]) * \
+            hv.DynamicMap(lambda data, picked: views.pair_marks(data, (x, y), picked),
+                          streams=[pipe, hv.streams.Params(s, ["picked"])])
+        self._design.object = matrix
 
-    def _dynamic(self, figure, streams: list) -> hv.DynamicMap:
-        """A DynamicMap of ``figure(runs)`` whose tap / box selection ticks runs in the table.
+    def _dynamic(self, tab: str, figure, streams: list, extra: list | None = None
+                 ) -> hv.DynamicMap:
+        """A DynamicMap of ``figure(runs, ...)`` whose tap / box selection ticks runs.
 
-        Its selection stream is appended to ``streams``.
+        Fed by ``tab``'s pipe (and the ``extra`` streams); its selection stream is appended
+        to ``streams``.
         """
-        dmap = hv.DynamicMap(figure, streams=[self._pipe])
+        dmap = hv.DynamicMap(figure, streams=[self._pipes[tab], *(extra or [])])
         stream = hv.streams.Selection1D(source=dmap)
         stream.add_subscriber(lambda index, d=dmap: self.select_runs(
             d.last.dframe()["run"].iloc[list(index)].tolist() if d.last is not None else []))
         streams.append(stream)
         return dmap
+
+    def _send(self, runs) -> None:
+        """Show ``runs`` in the open tab now; the other tabs get them when opened."""
+        self._latest = runs
+        tab = self._tab
+        if tab in self._pipes and self._shown.get(tab, _NOTHING) is not runs:
+            self._shown[tab] = runs
+            self._pipes[tab].send(runs)
 
     def _set_range(self, name: str, lo, hi) -> None:
         ranges = dict(self.state.ranges)
@@ -303,51 +412,116 @@ class TuneApp(pn.viewable.Viewer):
         self._show3d.disabled = s.result is None
         runs = s.runs
         now = time.monotonic()
-        if runs is None and self._shown is not None:  # a new search: clear the last one
-            self._shown = None
-            self._pipe.send(None)
+        if runs is None and self._latest is not None:  # a new search: clear the last one
             self._table.selection = []  # before the rows they point at go
             self._table.value = None
+            self._send(None)
+            self._best_note.object = ""
             self._replay = None
             self._export3d.disabled = True
         # Throttled: while running, the figures and table follow at most once a second.
-        if runs is not None and runs is not self._shown and (
+        if runs is not None and runs is not self._latest and (
                 not s.running or now - self._shown_at >= _FIGURE_S):
-            self._shown, self._shown_at = runs, now
-            self._pipe.send(runs)
+            self._shown_at = now
+            self._send(runs)
             cd2 = s.result.cd2 if s.result is not None else None
             self._design_title.object = (f"**Design: {len(runs)} runs**" + (
                 f", CD2 = {cd2:.4g}" if cd2 is not None else ""))
             self._table.value = runs[s.table_columns(runs)]
             self._caption.object = (f"**Every run: {len(runs)} runs.** Click a header to "
                                     "sort, type in the boxes to filter, tick rows (or tap "
-                                    "or box-select bars and points) to see their responses. "
-                                    "Design levels and every other metric are in the CSV "
-                                    "report (Export).")
+                                    "or box-select bars and points in any view) to mark "
+                                    "them everywhere and see their responses. Design "
+                                    "levels and every other metric are in the CSV report "
+                                    "(Export).")
+            self._explain_influence()
             if s.result is not None and len(runs):
-                self._show_responses([int(s.result.runs["rank"].idxmin())])
+                self._best_note.object = self._best_text()
+                if self._tab == "Responses":
+                    self._show_responses()
                 if self._tab == "3D":  # the 3D tab is open: replay the new best run now
                     self.show_3d()
 
+    def _best_text(self) -> str:
+        """The best run beside the views: its cost, gains, and bounds it sits on."""
+        r = self.state.result
+        best = r.best
+        gains = ", ".join(f"{g} = {v:.4g}" for g, v in r.best_gains.items())
+        note = r.bounds_note()
+        return (f"**Best: run {int(best['run'])}**, cost {best['cost']:.6g} "
+                f"({'feasible' if best['feasible'] else 'no run meets the constraints'}): "
+                f"{gains}." + (f"<br>**Note:** {note}." if note else ""))
+
+    def _explain_influence(self, *_) -> None:
+        from udviz.search import INFLUENCE_METHODS
+
+        table = self.state.influence_table()
+        head = INFLUENCE_METHODS[self.state.influence_method]
+        if table is None:
+            self._influence_note.object = ("Run a search: the gains are then ranked by "
+                                           + head)
+            return
+        top = table.iloc[0]
+        self._influence_note.object = (
+            f"Ranked by the {head} Over {table.attrs['runs_used']} runs with a finite cost"
+            + (f"; the fit's R^2 is {table.attrs['r2']:.2f}" if "r2" in table.attrs else "")
+            + f". Most influential: **{top['gain']}**. Below: cost against each gain, the "
+            "line the mean log cost over bins of the gain (the main effect), the best run "
+            "starred.")
+
     def select_runs(self, run_numbers: list[int]) -> None:
-        """Select runs by number: they are ticked in the table and shown in the responses."""
+        """Tick runs by number in every view.
+
+        They are ticked in the table, marked in each figure and drawn in the responses.
+        """
+        if self.state.runs is None:
+            return
+        # An empty selection (a tap beside the points) clears the ticks.
+        known = set(self.state.runs["run"].tolist())
+        self.state.picked = [int(r) for r in run_numbers if int(r) in known]
+
+    def _on_picked(self, *_) -> None:
+        rows = self.state.picked_rows()
+        if sorted(self._table.selection) != rows:
+            self._table.selection = rows
+        if self._tab == "Responses":
+            self._show_responses()
+
+    def _on_select(self, event) -> None:
         runs = self.state.runs
         if runs is None:
             return
-        # An empty selection (a tap beside the points) clears the ticks.
-        rows = np.flatnonzero(runs["run"].isin(run_numbers).to_numpy()).tolist()
-        self._table.selection = rows
+        picked = runs["run"].iloc[list(event.new)].astype(int).tolist()
+        if sorted(picked) != sorted(self.state.picked):
+            self.state.picked = picked
 
-    def _on_select(self, event) -> None:
-        rows = list(event.new)
-        if rows:
-            self._show_responses(rows[:6])
+    def _response_rows(self) -> list[int]:
+        """The best run first, then the ticked runs: six at most."""
+        best = self.state.best_row()
+        rows = [] if best is None else [best]
+        rows += [r for r in self.state.picked_rows() if r not in rows]
+        return rows[:6]
 
-    def _show_responses(self, rows: list[int]) -> None:
+    def _show_responses(self, rows: list[int] | None = None) -> None:
+        """Draw the responses of ``rows`` (default the best and the ticked runs).
+
+        The first one is judged: its settling band, overshoot and settling time.
+        """
+        rows = self._response_rows() if rows is None else list(rows)
+        key = (id(self.state.runs), tuple(rows))
+        if key == self._responses_of:
+            return
+        self._responses_of = key
+        if not rows:
+            self._responses.object = views.responses(None, [])
+            return
         traj = self.state.simulate_runs(rows)
-        labels = [int(self.state.runs.iloc[r]["run"]) for r in rows]
-        self._responses.object = views.responses(traj, labels,
-                                                 self.state.simulate_envelope(rows, traj))
+        runs = self.state.runs
+        labels = [int(runs.iloc[r]["run"]) for r in rows]
+        layout = views.responses(traj, labels, self.state.simulate_envelope(rows, traj))
+        best = self.state.best_row()
+        label = "best" if rows[0] == best else f"run {labels[0]}"
+        self._responses.object = views.judged(layout, traj, label=label)
 
     # ------------------------------------------------------------------ 3D
 
@@ -398,7 +572,11 @@ class TuneApp(pn.viewable.Viewer):
 
     def _on_tab(self, event) -> None:
         self._tab = _TAB_NAMES[event.new]
-        if self._tab == "3D" and self.state.result is not None and \
+        if self._tab in self._pipes:
+            self._send(self._latest)
+        elif self._tab == "Responses" and self.state.runs is not None:
+            self._show_responses()
+        elif self._tab == "3D" and self.state.result is not None and \
                 self.state.result is not self._replay_of:
             self.show_3d()
 
@@ -426,21 +604,31 @@ class TuneApp(pn.viewable.Viewer):
 
     # ------------------------------------------------------------------ layout
 
-    def __panel__(self) -> pn.viewable.Viewable:
-        controls = pn.Column(
-            "## udviz: tune",
+    def _parts(self) -> tuple[pn.Column, pn.Column]:
+        """The form (the sidebar) and the views (the main area), built once."""
+        if self._built is not None:
+            return self._built
+        form = pn.Column(
             self._problem, self._method, self._n, self._budget, self._stage, self._index,
             self._horizon, self._constraints, "### Gain ranges", self._ranges,
             "### Uncertainty", self._uncertain, self._uncertain_ranges, self._samples,
             self._aggregate, self._uncertainty_note,
             pn.Row(self._run, self._cancel), self._bar, self._status, self._errors,
-            width=300)
-        results = pn.Column(self._costs, self._caption, self._table,
-                            sizing_mode="stretch_width")
-        views_ = [
-            pn.Column(self._design_title, pn.Row(*self._pair), self._design),
-            results,
-            self._responses,
+            sizing_mode="stretch_width")
+        tabs_ = [
+            pn.Column(self._design_title, self._colour, pn.Row(*self._pair),
+                      self._pair_view, self._design),
+            pn.Column(self._influence_pick, self._influence_note, self._gains,
+                      sizing_mode="stretch_width"),
+            pn.Column(self._order, self._costs, self._caption, self._table,
+                      sizing_mode="stretch_width"),
+            pn.Column(pn.Row(self._pareto_x, self._pareto_y),
+                      "Runs no other feasible run beats on both metrics (the Pareto front) "
+                      "in red; infeasible runs orange; the constraints on either metric "
+                      "dashed.", self._pareto, sizing_mode="stretch_width"),
+            pn.Column("The best run (then the ticked ones) against the reference; the best "
+                      "run's 2 % settling band, peak and settling time are marked.",
+                      self._responses, sizing_mode="stretch_width"),
             pn.Column("Every method on the same problem and budget (UD with n = budget):",
                       self._compare_pick, self._compare, self._compare_table,
                       self._compare_plot),
@@ -449,9 +637,33 @@ class TuneApp(pn.viewable.Viewer):
                       sizing_mode="stretch_width"),
             pn.Column(self._download),
         ]
-        tabs = pn.Tabs(*zip(_TAB_NAMES, views_, strict=True), dynamic=True)
+        tabs = pn.Tabs(*zip(_TAB_NAMES, tabs_, strict=True), dynamic=True,
+                       sizing_mode="stretch_width")
         tabs.param.watch(self._on_tab, "active")
-        return pn.Row(controls, tabs, sizing_mode="stretch_width")
+        main = pn.Column(self._best_note, tabs, sizing_mode="stretch_width")
+        self._built = form, main
+        return self._built
+
+    def __panel__(self) -> pn.viewable.Viewable:
+        form, main = self._parts()
+        return pn.Row(pn.Column("## udviz: tune", form, width=300), main,
+                      sizing_mode="stretch_width")
+
+    def page(self) -> pn.template.FastListTemplate:
+        """The dashboard as a page (what ``apps/tune.py`` serves).
+
+        A header with the name and version, the form in the sidebar, the views in the
+        main area, and a light / dark theme switch (``?theme=dark``).
+        """
+        from udviz import __version__
+
+        form, main = self._parts()
+        return pn.template.FastListTemplate(
+            title="udviz: tune controller gains by simulation",
+            header=[pn.pane.HTML(f'<span class="udviz-version" style="color:white">udviz '
+                                 f"{__version__}</span>", align="center")],
+            sidebar=[form], main=[main], sidebar_width=320, theme_toggle=True,
+            accent="#1f77b4", main_layout=None)
 
 
 hv.extension("bokeh", logo=False)

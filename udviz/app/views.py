@@ -266,12 +266,18 @@ def matrix_points(runs: pd.DataFrame | None, gains: list[str], ranges: dict, *,
 
 
 def _cost_colours(data: pd.DataFrame) -> dict:
-    """Colour by cost on a log scale (a placeholder range while there are no runs)."""
-    style = {"color": "cost", "cmap": "viridis", "logz": True, "colorbar": True,
-             "clabel": "cost (log scale)"}
-    if data.empty:  # a log colour bar needs a range
-        style["clim"] = (1.0, 10.0)
-    return style
+    """Colour by cost on a log scale."""
+    return {"color": "cost", "cmap": "viridis", "logz": True, "colorbar": True,
+            "clabel": "cost (log scale)"}
+
+
+def _cost_dim(data: pd.DataFrame) -> hv.Dimension:
+    """The cost dimension with the data's range (a log colour bar needs one, runs or not)."""
+    cost = data["cost"].to_numpy(dtype=float)
+    rng = (float(cost.min()), float(cost.max())) if len(cost) else (1.0, 10.0)
+    if rng[0] == rng[1]:
+        rng = (rng[0] / 2, rng[0] * 2)
+    return hv.Dimension("cost", range=rng)
 
 
 def design_matrix(runs: pd.DataFrame | None, gains: list[str], ranges: dict, *,
@@ -301,7 +307,8 @@ def design_matrix(runs: pd.DataFrame | None, gains: list[str], ranges: dict, *,
         data = data[data["cost"] > 0]
         style = _cost_colours(data)
     s = len(gains)
-    return hv.Points(data, kdims=["X", "Y"], vdims=_MATRIX_COLS[2:]).opts(
+    vdims = [_cost_dim(data) if c == "cost" else c for c in _MATRIX_COLS[2:]]
+    return hv.Points(data, kdims=["X", "Y"], vdims=vdims).opts(
         size=4 if s <= 6 else 2, alpha=0.85, tools=_SELECT_TOOLS, width=size + 110,
         height=size, xaxis=None, yaxis=None, xlim=(0, s), ylim=(0, s),
         show_grid=False, framewise=True,
@@ -322,11 +329,11 @@ def design_matrix_marks(runs: pd.DataFrame | None, gains: list[str], ranges: dic
     points = matrix_points(runs, gains, ranges)
     best = _best_run(runs)
     parts = [grid, names,
-             hv.Points(matrix_points(runs, gains, ranges, diverged=True), ["X", "Y"],
-                       label="diverged").opts(color=_DIVERGED, marker="x", size=5),
-             hv.Points(points[points["run"] == best], ["X", "Y"], label="best").opts(
+             hv.Points(matrix_points(runs, gains, ranges, diverged=True), ["X", "Y"]).opts(
+                 color=_DIVERGED, marker="x", size=5),
+             hv.Points(points[points["run"] == best], ["X", "Y"]).opts(
                  color=_BEST, marker="star", size=12, line_color="white"),
-             hv.Points(points[points["run"].isin(picked)], ["X", "Y"], label="ticked").opts(
+             hv.Points(points[points["run"].isin(picked)], ["X", "Y"]).opts(
                  color=_PICKED, fill_alpha=0, marker="circle", size=9, line_width=1.5)]
     return hv.Overlay(parts).opts(show_legend=False)
 
@@ -342,7 +349,7 @@ def pair_points(runs: pd.DataFrame | None, pair: tuple[str, str], *, colour: str
     else:
         data = data[data["cost"] > 0]
         style = _cost_colours(data)
-    return hv.Points(data, kdims=list(pair), vdims=["run", "cost", "stage"]).opts(
+    return hv.Points(data, kdims=list(pair), vdims=["run", _cost_dim(data), "stage"]).opts(
         size=5, alpha=0.85, tools=_SELECT_TOOLS, width=size + 110, height=size,
         framewise=True, title=f"{pair[0]} against {pair[1]}", **style)
 
@@ -356,11 +363,11 @@ def pair_marks(runs: pd.DataFrame | None, pair: tuple[str, str],
     best = _best_run(runs)
     finite = _finite(runs, "cost") if len(runs) else np.zeros(0, dtype=bool)
     return hv.Overlay([
-        hv.Points(runs[~finite][cols], cols, label="diverged").opts(
+        hv.Points(runs[~finite][cols], cols).opts(
             color=_DIVERGED, marker="x", size=6),
-        hv.Points(runs[runs["run"] == best][cols], cols, label="best").opts(
+        hv.Points(runs[runs["run"] == best][cols], cols).opts(
             color=_BEST, marker="star", size=16, line_color="white"),
-        hv.Points(runs[runs["run"].isin(picked)][cols], cols, label="ticked").opts(
+        hv.Points(runs[runs["run"].isin(picked)][cols], cols).opts(
             color=_PICKED, fill_alpha=0, size=11, line_width=1.5)]).opts(show_legend=False)
 
 
@@ -372,10 +379,11 @@ def gain_points(runs: pd.DataFrame | None, gain: str, *, unit: str = "",
         data = _empty(cols)
     else:
         data = runs[_finite(runs, "cost") & (runs["cost"] > 0)][cols]
-    xdim = hv.Dimension(gain, label=f"{gain} ({unit})" if unit else gain)
-    return hv.Points(data, kdims=[xdim, "cost"], vdims=["run"]).opts(
+    # one dimension name per axis in the base and its marks, or their ranges part
+    return hv.Points(data, kdims=[gain, _cost_dim(data)], vdims=["run"]).opts(
         size=3, color=_RUN, alpha=0.5, tools=_SELECT_TOOLS, logy=True, width=width,
-        height=height, framewise=True, title=f"cost against {gain}")
+        height=height, framewise=True, title=f"cost against {gain}",
+        xlabel=f"{gain} ({unit})" if unit else gain)
 
 
 def gain_marks(runs: pd.DataFrame | None, gain: str, picked: list[int], *,
@@ -392,33 +400,37 @@ def gain_marks(runs: pd.DataFrame | None, gain: str, picked: list[int], *,
     best = _best_run(runs)
     line = (trend["x"], 10 ** trend["mean"]) if trend is not None and len(trend) else ([], [])
     return hv.Overlay([
-        hv.Curve(line, gain, "cost", label="trend").opts(color="#444444", line_width=2),
-        hv.Points(ok[ok["run"] == best][cols], cols, label="best").opts(
+        hv.Curve(line, gain, "cost").opts(color="#444444", line_width=2),
+        hv.Points(ok[ok["run"] == best][cols], cols).opts(
             color=_BEST, marker="star", size=13, line_color="white"),
-        hv.Points(ok[ok["run"].isin(picked)][cols], cols, label="ticked").opts(
+        hv.Points(ok[ok["run"].isin(picked)][cols], cols).opts(
             color=_PICKED, fill_alpha=0, size=9, line_width=1.5)]).opts(show_legend=False)
 
 
-def influence_bars(table: pd.DataFrame | None, *, width: int = 420) -> hv.Bars:
-    """The gains ranked by influence (from :func:`udviz.search.influence`), most at the top.
+def influence_bars(table: pd.DataFrame | None, *, gains: list[str] | None = None,
+                   width: int = 250) -> hv.Bars:
+    """The gains ranked by influence (from :func:`udviz.search.influence`), most first.
 
-    Bars are red where the cost rises with the gain and blue where it falls.
+    Bars are red where the cost rises with the gain and blue where it falls. Without a
+    table, the ``gains`` are drawn with no bar (the axis stays categorical, as a
+    DynamicMap that later gets a table needs).
     """
     if table is None or table.empty:
-        data = pd.DataFrame({"gain": [], "influence": [], "cost rises with it": []})
+        names = list(gains or [])
+        data = pd.DataFrame({"gain": names, "influence": np.zeros(len(names)),
+                             "cost rises with it": ["no"] * len(names)})
         title = "Which gains matter: no runs yet"
     else:
         data = pd.DataFrame({"gain": table["gain"], "influence": table["influence"],
                              "cost rises with it": np.where(table["direction"] > 0, "yes",
-                                                            "no")})[::-1]
+                                                            "no")})
         attrs = table.attrs
-        name = "main effect" if attrs.get("method") == "main_effect" else \
-            "standardised regression coefficient"
         extra = f", R^2 = {attrs['r2']:.2f}" if "r2" in attrs else ""
-        title = f"Which gains matter: {name} of log cost ({attrs.get('runs_used')} runs{extra})"
+        title = f"{'main effect' if attrs.get('method') == 'main_effect' else 'SRC'}" \
+            f" of log cost{extra}"
     return hv.Bars(data, kdims=["gain"], vdims=["influence", "cost rises with it"]).opts(
-        invert_axes=True, color="cost rises with it", cmap={"yes": _BEST, "no": _RUN},
-        width=width, height=max(160, 28 * len(data) + 60), title=title, tools=["hover"],
+        color="cost rises with it", cmap={"yes": _BEST, "no": _RUN}, width=width,
+        height=200, title=title, tools=["hover"], xrotation=45,
         show_legend=False, framewise=True)
 
 
@@ -446,8 +458,9 @@ def _rects(data: pd.DataFrame, column: str, logy: bool) -> pd.DataFrame:
     value = data[column].to_numpy(dtype=float)
     base = (value.min() / 2 if len(value) else 1.0) if logy else 0.0
     pos = data["position"].to_numpy(dtype=float)
-    return pd.DataFrame({"x0": pos - 0.4, "y0": np.full_like(value, base), "x1": pos + 0.4,
-                         column: value, "run": data["run"].to_numpy()})
+    # the y names differ per column, so the figures of one layout share the run axis only
+    return pd.DataFrame({"x0": pos - 0.4, f"{column}_from": np.full_like(value, base),
+                         "x1": pos + 0.4, column: value, "run": data["run"].to_numpy()})
 
 
 def metric_bars(runs: pd.DataFrame | None, column: str, *, order: str = "value",
@@ -462,10 +475,14 @@ def metric_bars(runs: pd.DataFrame | None, column: str, *, order: str = "value",
     bars = _rects(data, column, logy)
     left = (0 if runs is None else len(runs)) - len(bars)
     xlabel = f"runs by {column}, lowest first" if order == "value" else "run"
-    x0 = hv.Dimension("x0", label=xlabel)
     head = title or column
-    return hv.Rectangles(bars, kdims=[x0, hv.Dimension("y0", label=column), "x1",
-                                      column], vdims=["run"]).opts(
+    # An explicit range: a log axis first drawn without data keeps a broken one.
+    value = bars[column].to_numpy(dtype=float)
+    low = float(bars[f"{column}_from"].min()) if len(bars) else (0.1 if logy else 0.0)
+    high = float(value.max()) if len(value) else 1.0
+    ydim = hv.Dimension(column, range=(low, high if high > low else low + 1.0))
+    return hv.Rectangles(bars, kdims=["x0", f"{column}_from", "x1", ydim],
+                         vdims=["run"]).opts(
         color=_RUN, line_alpha=0, width=width, height=height, tools=_SELECT_TOOLS[:3],
         title=head + (f" ({left} runs left out)" if left and runs is not None else ""),
         logy=logy, framewise=True, xlabel=xlabel, ylabel=column)
@@ -476,37 +493,49 @@ def metric_marks(runs: pd.DataFrame | None, column: str, picked: list[int], *,
     """Over :func:`metric_bars`: the best run's bar in red, the ticked runs' outlined."""
     data = _rects(ordered(runs, column, order=order), column, logy)
     best = _best_run(runs)
-    kd = ["x0", "y0", "x1", column]
+    kd = ["x0", f"{column}_from", "x1", column]
     return hv.Overlay([
-        hv.Rectangles(data[data["run"] == best], kdims=kd, label="best").opts(
+        hv.Rectangles(data[data["run"] == best], kdims=kd).opts(
             color=_BEST, line_alpha=0),
-        hv.Rectangles(data[data["run"].isin(picked)], kdims=kd, label="ticked").opts(
+        hv.Rectangles(data[data["run"].isin(picked)], kdims=kd).opts(
             fill_alpha=0, line_color=_PICKED, line_width=1.5)]).opts(show_legend=False)
 
 
-def _log_axis(values: np.ndarray) -> bool:
-    v = values[np.isfinite(values)]
-    return bool(len(v) and v.min() > 0 and v.max() / v.min() > 100)
+#: Metrics drawn on a log axis: the cost and the integral indices (they span decades and
+#: are positive); the others (overshoot, times, errors) can be 0 or negative.
+_LOG_PREFIXES = ("cost", "ise_", "iae_", "itae_", "itse_")
+
+
+def log_metric(name: str) -> bool:
+    """Whether a metric is drawn on a log axis (the cost and the integral indices)."""
+    return name.startswith(_LOG_PREFIXES)
 
 
 def pareto_points(runs: pd.DataFrame | None, x: str, y: str, *, width: int = 640,
                   height: int = 420) -> hv.Points:
     """Every run with finite ``x`` and ``y``: feasible ones blue, infeasible orange.
 
-    An axis is logarithmic when its values are positive and span more than two decades.
+    The cost and the integral indices are drawn on log axes (:func:`log_metric`), where
+    runs with a value <= 0 are left out.
     """
     cols = [x, y, "run", "feasible"]
     if runs is None or runs.empty or x not in runs or y not in runs:
         data = _empty(cols)
     else:
-        data = runs[_finite(runs, x) & _finite(runs, y)][cols]
-        data = data.assign(feasible=np.where(data["feasible"].to_numpy(dtype=bool), "yes",
-                                             "no"))
-    return hv.Points(data, kdims=[x, y], vdims=["run", "feasible"]).opts(
-        color="feasible", cmap={"yes": _RUN, "no": _INFEASIBLE}, size=5, alpha=0.6,
+        keep = _finite(runs, x) & _finite(runs, y)
+        for c in (x, y):
+            if log_metric(c):
+                keep &= runs[c].to_numpy(dtype=float) > 0
+        data = runs[keep][cols]
+        ok = data["feasible"].to_numpy(dtype=bool)
+        data = data.assign(feasible=np.where(ok, "yes", "no"),
+                           colour=np.where(ok, _RUN, _INFEASIBLE))
+    if "colour" not in data:
+        data = data.assign(colour=pd.Series(dtype=str))
+    return hv.Points(data, kdims=[x, y], vdims=["run", "feasible", "colour"]).opts(
+        color="colour", size=5, alpha=0.6,
         tools=_SELECT_TOOLS, width=width, height=height, framewise=True,
-        logx=_log_axis(data[x].to_numpy(dtype=float)),
-        logy=_log_axis(data[y].to_numpy(dtype=float)), show_legend=False,
+        logx=log_metric(x), logy=log_metric(y), show_legend=False,
         title=f"Trade-off: {y} against {x} (both lower is better)")
 
 
@@ -598,13 +627,15 @@ def judged(layout: hv.Layout, traj: Trajectories, *, run: int = 0,
             continue
         m = marks[name]
         ts = m["settling_time"]
-        settle = (f"settles at {ts:.2f} s" if math.isfinite(ts) else "not settled")
-        note = f"{label}: overshoot {m['overshoot']:.1f} %, {settle}"
-        extra = hv.HSpan(*m["band"]).opts(color=_BAND, alpha=0.15) * hv.Points(
-            [(m["t_peak"], m["y_peak"])], label="peak").opts(color=_BEST, size=9,
-                                                               marker="triangle")
+        # the panel's own axes: marks on default x / y would link every panel's y range
+        curve = next(iter(panels[j].traverse(lambda e: e, [hv.Curve])))
+        dims = [curve.kdims[0], curve.vdims[0]]
+        settle = f"settled {ts:.2f} s" if math.isfinite(ts) else "not settled"
+        extra = hv.HSpan(*m["band"], kdims=dims).opts(color=_BAND, alpha=0.2) * hv.Points(
+            [(m["t_peak"], m["y_peak"])], kdims=dims, label="peak").opts(
+            color=_BEST, size=9, marker="triangle")
         if math.isfinite(ts):
-            extra = extra * hv.VLine(ts).opts(color=_BAND, line_dash="dashed")
-        panel = panels[j] * extra
-        panels[j] = panel.opts(title=f"{name}: {note}")
+            extra = extra * hv.VLine(ts, kdims=dims).opts(color=_BAND, line_dash="dashed")
+        panels[j] = (panels[j] * extra).opts(
+            title=f"{name}, {label}: {m['overshoot']:.1f} % over, {settle}")
     return hv.Layout(panels).cols(layout._max_cols)
