@@ -8,6 +8,7 @@ from pathlib import Path
 import holoviews as hv
 import numpy as np
 import pandas as pd
+import panel as pn
 import pytest
 
 from udviz.app.dashboard import TuneApp
@@ -107,43 +108,274 @@ def test_dashboard_views_and_export_are_the_report():
     assert app.__panel__() is not None
 
 
-def test_selecting_runs_in_a_figure_ticks_them_in_the_table_and_plots_them():
-    app = TuneApp(state=TuneState(method="ud", n=31))
+def _searched(**params):
+    app = TuneApp(state=TuneState(**params))
     app.run()
     app.state.wait(120)
     app._refresh()
+    return app
+
+
+def _render_all(app):
+    """Open every figure tab and render each figure once, as the page does."""
+    for k, tab in enumerate(("Design", "Gains", "Results", "Trade-offs")):
+        app._on_tab(type("Event", (), {"new": k})())
+        for stream in app._selection[tab]:
+            stream.source[()]
+
+
+def _now(dmap):
+    """What a DynamicMap draws with its streams as they are now (the pipe's runs, the
+    state's parameters), as a plot on the page redraws it."""
+    kwargs = {k: v for stream in dmap.streams for k, v in stream.contents.items()}
+    return dmap.callback.callable(**kwargs)
+
+
+def _marks(app, tab):
+    """The runs each figure of a tab marks as ticked (its marks' element with a run column)."""
+    out = []
+    for marks in app._marks[tab]:
+        ticked = [e for e in _now(marks)
+                  if [d.name for d in e.vdims] == ["run"]][-1]  # the ticked layer is last
+        out.append(sorted(set(ticked.dframe()["run"].astype(int).tolist())))
+    return out
+
+
+def test_selecting_runs_in_any_figure_ticks_them_in_every_view():
+    app = _searched(method="ud", n=31)
     runs = app.state.runs
-    # One stream per selectable figure: the design pairs (15 for 6 gains), cost, overshoots.
-    assert len(app._streams) == 15 + 1 + 2
-    for stream in app._streams:  # render each figure once, as the page does
-        stream.source[()]
-    cost_stream = app._streams[15]
-    bars = cost_stream.source.last.dframe()
-    assert len(bars) == int((~runs["diverged"]).sum())  # the pipe delivered every run
-    pick = [2, 5]  # positions in the bar data (diverged runs are not drawn)
-    cost_stream.event(index=pick)
-    wanted = bars["run"].iloc[pick].tolist()
-    assert sorted(runs.iloc[app._table.selection]["run"]) == sorted(wanted)
+    _render_all(app)
+    # One selection stream per figure: the matrix, the cost against each gain, one bar
+    # figure per metric view (cost, ITAE of each output, overshoot of each), the trade-off.
+    assert [len(app._selection[t]) for t in ("Design", "Gains", "Results", "Trade-offs")] \
+        == [1, 6, 5, 1]
+    finite = int((~runs["diverged"]).sum())
+    for tab in ("Design", "Gains", "Results", "Trade-offs"):
+        for stream in app._selection[tab]:
+            shown = stream.source.last.dframe()
+            assert len(shown) >= 1
+            pick = [0, 3]  # positions in that figure's own data
+            stream.event(index=pick)
+            wanted = sorted(shown["run"].iloc[pick].astype(int).tolist())
+            assert sorted(app.state.picked) == wanted
+            # the table ticks the rows of those runs, every figure marks them
+            assert sorted(runs.iloc[app._table.selection]["run"]) == wanted
+            for t in ("Design", "Gains", "Results", "Trade-offs"):
+                assert all(m == wanted for m in _marks(app, t)), (tab, t)
+    # the bars hold every run that did not diverge, sorted by value (lowest first)
+    bars = app._selection["Results"][0].source.last.dframe()
+    assert len(bars) == finite
+    assert np.all(np.diff(bars["cost"].to_numpy()) >= 0)
+    # the responses: the best run first (judged), then the ticked ones
+    app._on_tab(type("Event", (), {"new": 4})())
     labels = {c.label for c in app._responses.object.traverse(lambda e: e, [hv.Curve])}
-    assert {f"run {r}" for r in wanted} <= labels
-    # A box over the design scatter: its positions are rows of the runs table.
-    app._streams[0].event(index=[0, 1, 2])
-    assert sorted(app._table.selection) == [0, 1, 2]
+    best = int(app.state.result.best["run"])
+    assert {f"run {r}" for r in [best, *app.state.picked]} <= labels
+    # a tap beside every point clears the ticks everywhere
+    app._selection["Design"][0].event(index=[])
+    assert app.state.picked == [] and app._table.selection == []
+    assert all(m == [] for m in _marks(app, "Results"))
+    # ticking rows in the table marks them in the figures
+    app._table.selection = [1, 4]
+    assert sorted(app.state.picked) == sorted(runs["run"].iloc[[1, 4]].tolist())
 
 
-def test_twelve_gains_show_the_chosen_pair_of_the_design():
+def test_the_design_matrix_places_every_run_in_every_cell_by_its_gains():
+    from udviz.app import views
+
+    app = _searched(method="ud", n=31)
+    runs, gains = app.state.runs, list(app.state.ranges)
+    ranges = {g: tuple(v) for g, v in app.state.ranges.items()}
+    pts = views.matrix_points(runs, gains, ranges)
+    finite = runs[np.isfinite(runs["cost"])]
+    s = len(gains)
+    assert len(pts) == len(finite) * s * (s - 1) // 2
+    for i in range(1, s):
+        for j in range(i):
+            cell = pts[pts["pair"] == f"{gains[j]} / {gains[i]}"]
+            assert len(cell) == len(finite)
+            # inside the cell, and back to the gains by the cell's own affine map
+            assert cell["X"].between(j, j + 1).all() and cell["Y"].between(s - 1 - i, s - i).all()
+            for axis, g, origin in (("X", gains[j], j), ("Y", gains[i], s - 1 - i)):
+                lo, hi = ranges[g]
+                back = lo + (cell[axis] - origin - 0.08) / 0.84 * (hi - lo)
+                np.testing.assert_allclose(back, finite[g].to_numpy(), atol=1e-9 * hi)
+    diverged = views.matrix_points(runs, gains, ranges, diverged=True)
+    assert set(diverged["run"]) == set(runs.loc[~np.isfinite(runs["cost"]), "run"])
+    # the best run is starred in every cell
+    marks = views.design_matrix_marks(runs, gains, ranges, [])
+    star = next(e for e in marks if e.opts.get().kwargs.get("marker") == "star")
+    assert len(star) == s * (s - 1) // 2
+    assert set(pts.loc[pts["run"] == int(app.state.result.best["run"]), "X"]) == \
+        set(star.dframe()["X"])
+    # colour: log cost, or the stage on request
+    el = views.design_matrix(runs, gains, ranges)
+    assert el.opts.get().kwargs["color"] == "cost" and el.opts.get("plot").kwargs["logz"]
+    el = views.design_matrix(runs, gains, ranges, colour="stage")
+    assert el.opts.get().kwargs["color"] == "stage"
+    # the diagonal names each gain and its range
+    cells = views.matrix_cells(gains, ranges)
+    diag = cells[cells["diagonal"]]
+    assert list(diag["gain"]) == gains
+    assert diag["label"].iloc[0] == "k_ele_p\n0 to 60"
+
+
+def test_twelve_gains_show_the_chosen_pair_large_and_a_compact_matrix():
     app = TuneApp(state=TuneState(problem="quadrotor", method="ud", n=31))
-    assert all(w.visible for w in app._pair) and len(app._design_streams) == 1
+    assert all(w.visible for w in app._pair)
+    assert app._pair_view.object is not None and app._design.object is not None
+
     def shown():
-        (dmap,) = app._design.object.values()
-        return [d.name for d in dmap[()].kdims]  # the element the view draws now
+        dmap = app._selection["Design"][0].source  # the pair's base figure (then the matrix)
+        return [d.name for d in dmap[()].kdims]
 
     app._pair[0].value, app._pair[1].value = "k5", "k9"
     assert shown() == ["k5", "k9"]
     app._pair[1].value = "k5"  # the same gain twice: the next one is paired with it
     assert shown() == ["k5", "k6"]
-    app.state.problem = "helicopter"  # six gains: the whole matrix again, no pair widgets
-    assert not any(w.visible for w in app._pair) and len(app._design_streams) == 15
+    app.state.problem = "helicopter"  # six gains: the matrix alone, no pair widgets
+    assert not any(w.visible for w in app._pair) and app._pair_view.object is None
+    assert len(app._selection["Design"]) == 1
+
+
+def test_metric_views_sort_by_value_or_keep_run_order():
+    from udviz.app import views
+
+    app = _searched(method="ud", n=31)
+    runs = app.state.runs
+    assert [c for c, _, _ in app.state.metric_views()] == [
+        "cost", "itae_ele", "itae_pit", "overshoot_ele", "overshoot_pit"]
+    app.state.index = "ise"
+    assert [c for c, _, _ in app.state.metric_views()][1:3] == ["ise_ele", "ise_pit"]
+    finite = runs[np.isfinite(runs["overshoot_ele"])]
+    by_value = views.ordered(runs, "overshoot_ele", order="value")
+    np.testing.assert_array_equal(by_value["overshoot_ele"], np.sort(finite["overshoot_ele"]))
+    np.testing.assert_array_equal(by_value["position"], np.arange(1, len(finite) + 1))
+    by_run = views.ordered(runs, "overshoot_ele", order="run")
+    np.testing.assert_array_equal(by_run["position"], finite["run"])
+    # the view's order follows the state
+    _render_all(app)
+    app.state.order_by = "run"
+    bars = _now(app._selection["Results"][0].source).dframe()
+    np.testing.assert_array_equal(bars["x0"] + 0.4, runs.loc[np.isfinite(runs["cost"]), "run"])
+
+
+def test_the_trade_off_view_draws_the_front_and_the_constraints():
+    from udviz.app import views
+    from udviz.search import parse_constraint
+
+    s = TuneState(method="ud", n=61, constraints="overshoot_ele<=5")
+    assert (s.pareto_x, s.pareto_y) == ("itae_ele", "overshoot_ele")
+    s.run()
+    s.wait(120)
+    runs = s.runs
+    marks = views.pareto_marks(runs, "itae_ele", "overshoot_ele", [],
+                               constraints=[parse_constraint("overshoot_ele<=5")])
+    front = next(e for e in marks if e.label == "on the front").dframe()
+    # against a brute-force dominance check over the feasible runs
+    ok = runs[runs["feasible"] & np.isfinite(runs["itae_ele"])
+              & np.isfinite(runs["overshoot_ele"])]
+    x, y = ok["itae_ele"].to_numpy(), ok["overshoot_ele"].to_numpy()
+    keep = [not any((x <= x[i]) & (y <= y[i]) & ((x < x[i]) | (y < y[i])))
+            for i in range(len(x))]
+    assert sorted(map(tuple, front[["itae_ele", "overshoot_ele"]].to_numpy())) == \
+        sorted(map(tuple, np.column_stack([x, y])[keep]))
+    lines = [e for e in marks if isinstance(e, hv.HLine)]
+    assert len(lines) == 1 and lines[0].data == 5
+    base = views.pareto_points(runs, "itae_ele", "overshoot_ele")
+    colours = base.dframe().groupby("feasible")["colour"].unique()
+    assert set(colours.index) == {"yes", "no"} and colours["yes"][0] != colours["no"][0]
+    # the defaults follow the index and the problem
+    s.index = "ise"
+    assert s.pareto_x == "ise_ele"
+    s.problem = "quadrotor"
+    assert (s.pareto_x, s.pareto_y) == ("ise_phi", "max_error_phi")  # no step: its max error
+
+
+def test_step_marks_match_an_independent_reading_of_the_response():
+    from udviz.app import views
+
+    app = _searched(method="ud", n=31)
+    row = app.state.best_row()
+    traj = app.state.simulate_runs([row])
+    marks = views.step_marks(traj)
+    assert set(marks) == {"ele", "pit"}
+    for j, name in enumerate(traj.output_names):
+        t, y, r = traj.t, traj.outputs[0, :, j], traj.references[0, 0, j]
+        step = r - y[0]
+        m = marks[name]
+        # overshoot: the largest excursion past r in the step's direction, % of the step
+        over = max(0.0, np.max(np.sign(step) * (y - r))) / abs(step) * 100
+        assert m["overshoot"] == pytest.approx(over, rel=1e-9, abs=1e-12)
+        assert np.sign(step) * (m["y_peak"] - r) == pytest.approx(over / 100 * abs(step))
+        # settling: after the last sample outside the 2 % band (interpolated in between)
+        band = 0.02 * abs(step)
+        assert m["band"] == pytest.approx((r - band, r + band))
+        outside = np.flatnonzero(np.abs(y - r) > band)
+        k = outside[-1]
+        assert t[k] <= m["settling_time"] <= t[k + 1]
+        # and the run's own metrics say the same
+        runs = app.state.runs
+        assert m["overshoot"] == pytest.approx(runs.iloc[row][f"overshoot_{name}"])
+        assert m["settling_time"] == pytest.approx(runs.iloc[row][f"settling_time_{name}"])
+    layout = views.judged(traj.plot(), traj)
+    assert len(layout.traverse(lambda e: e, [hv.HSpan])) == 2
+    assert len(layout.traverse(lambda e: e, [hv.VLine])) == 2
+    assert "over" in layout[0].opts.get().kwargs["title"]
+
+
+def test_which_gains_matter_ranks_by_the_chosen_measure():
+    from udviz.search import influence
+
+    app = _searched(method="ud", n=61)
+    table = app.state.influence_table()
+    assert table.attrs["method"] == "main_effect" and len(table) == 6
+    assert "main effect" in app._influence_note.object
+    assert f"**{table['gain'].iloc[0]}**" in app._influence_note.object
+    app.state.influence_method = "src"
+    src = app.state.influence_table()
+    assert src.attrs["method"] == "src" and "R^2" in app._influence_note.object
+    pd.testing.assert_frame_equal(src, influence(app.state.runs, list(app.state.ranges),
+                                                 method="src"))
+    trends = app.state.trends()
+    assert set(trends) == set(app.state.ranges)
+    assert all(t["count"].sum() == int(np.isfinite(app.state.runs["cost"]).sum())
+               for t in trends.values())
+
+
+def test_the_best_run_and_its_bounds_are_said_beside_the_views():
+    # a narrow range of k_ele_p: sequential UD's best sits on bounds
+    s = TuneState(method="sequd", budget=61)
+    s.ranges = {**s.ranges, "k_ele_p": [0.0, 2.0]}
+    app = TuneApp(state=s)
+    app.run()
+    app.state.wait(120)
+    app._refresh()
+    r = app.state.result
+    on = r.best_on_bounds()
+    assert on  # this search does end on bounds (else the test says nothing)
+    text = app._best_note.object
+    assert text.startswith(f"**Best: run {int(r.best['run'])}**")
+    for g, side in on.items():
+        bound = r.info["ranges"][g][0 if side == "low" else 1]
+        said = f"{g} = {bound:g} ({'lower' if side == 'low' else 'upper'} bound)"
+        assert said in text and said in app.state.message  # the status says it too
+    assert "outside the ranges" in text
+    # every gain of the best run is given, to 4 digits
+    for g, v in r.best_gains.items():
+        assert f"{g} = {v:.4g}" in text
+
+
+def test_the_page_is_a_template_with_the_form_in_the_sidebar():
+    from udviz import __version__
+
+    app = TuneApp()
+    page = app.page()
+    assert isinstance(page, pn.template.FastListTemplate)
+    assert page.theme_toggle
+    form, main = app._parts()
+    assert form in page.sidebar.objects and main in page.main.objects
+    assert any(__version__ in str(getattr(h, "object", "")) for h in page.header.objects)
 
 
 def test_range_widgets_follow_the_problem():

@@ -85,7 +85,7 @@ class TuneApp(pn.viewable.Viewer):
         self._design_title = pn.pane.Markdown("", css_classes=["udviz-design-title"])
         self._colour = pn.widgets.RadioButtonGroup.from_param(
             s.param.colour_by, options={"colour by cost": "cost", "by stage": "stage"},
-            button_type="light", name="", width=320, sizing_mode="fixed")
+            color="primary", variant="outline", name="", width=320, sizing_mode="fixed")
         self._design = pn.pane.HoloViews(None, linked_axes=False,
                                          css_classes=["udviz-design"])
         self._pair_view = pn.pane.HoloViews(None, linked_axes=False)
@@ -98,7 +98,7 @@ class TuneApp(pn.viewable.Viewer):
         self._influence_pick = pn.widgets.RadioButtonGroup.from_param(
             s.param.influence_method, options={"main effect": "main_effect",
                                                "regression": "src"},
-            button_type="light", name="", width=320, sizing_mode="fixed")
+            color="primary", variant="outline", name="", width=320, sizing_mode="fixed")
         self._influence_note = pn.pane.Markdown("", css_classes=["udviz-influence-note"],
                                                 sizing_mode="stretch_width")
         s.param.watch(self._explain_influence, "influence_method")
@@ -106,7 +106,7 @@ class TuneApp(pn.viewable.Viewer):
         self._gains = pn.pane.HoloViews(None, linked_axes=False, css_classes=["udviz-gains"])
         self._order = pn.widgets.RadioButtonGroup.from_param(
             s.param.order_by, options={"sorted by value": "value", "in run order": "run"},
-            button_type="light", name="", width=320, sizing_mode="fixed")
+            color="primary", variant="outline", name="", width=320, sizing_mode="fixed")
         self._costs = pn.pane.HoloViews(None, linked_axes=False, css_classes=["udviz-bars"])
         self._pareto_x = pn.widgets.Select.from_param(s.param.pareto_x, name="x metric",
                                                       width=180)
@@ -216,7 +216,7 @@ class TuneApp(pn.viewable.Viewer):
     @property
     def _streams(self) -> list[hv.streams.Selection1D]:
         """The selection streams of the figures, tab by tab (see :data:`_TAB_NAMES`)."""
-        return [st for tab in _TAB_NAMES for st in self._selection.get(tab, [])]
+        return [st for tab in _FIGURE_TABS for st in self._selection.get(tab, [])]
 
     def _ranges_of_runs(self) -> dict:
         """The ranges of the search the runs come from (the form's before the first run)."""
@@ -234,42 +234,33 @@ class TuneApp(pn.viewable.Viewer):
         for k, w in enumerate(self._pair):
             w.param.update(options=gains, value=gains[k], visible=many)
         self._setting_pair = False
-        self._selection = {tab: [] for tab in _TAB_NAMES}
+        self._selection = {tab: [] for tab in _FIGURE_TABS}
+        self._marks = {tab: [] for tab in _FIGURE_TABS}
         self._build_design()
         # Which gains matter: the ranking, and cost against each gain.
-        sel = self._selection["Gains"]
-        pipe = self._pipes["Gains"]
         influence = hv.DynamicMap(
             lambda data, influence_method: views.influence_bars(s.influence_table(),
                                                                 gains=gains),
-            streams=[pipe, hv.streams.Params(s, ["influence_method"])])
+            streams=[self._pipes["Gains"], hv.streams.Params(s, ["influence_method"])])
         units = s.units()
-        width = 250  # three to a row within the main area at 1280 px (wider collapse)
-        # One pane for the ranking and the plots (a second pane beside a layout of
-        # DynamicMaps drew that layout empty).
-        self._gains.object = hv.Layout([influence] + [
-            self._dynamic("Gains", lambda data, g=g: views.gain_points(
-                data, g, unit=units.get(g, ""), width=width), sel)
-            * hv.DynamicMap(lambda data, picked, g=g: views.gain_marks(
-                data, g, picked, trend=s.trends().get(g)),
-                streams=[pipe, hv.streams.Params(s, ["picked"])])
+        # One pane for the ranking and the plots (a second HoloViews pane beside a layout
+        # of DynamicMaps drew that layout empty); three to a row fit the page at 1280 px.
+        self._gains.object = hv.Layout([influence] + [self._figure(
+            "Gains", lambda data, g=g: views.gain_points(data, g, unit=units.get(g, ""),
+                                                         width=250),
+            lambda data, picked, g=g: views.gain_marks(data, g, picked,
+                                                       trend=s.trends().get(g)))
             for g in gains]).cols(3)
         # Results: per metric, bars sorted by value (or in run order).
-        pipe = self._pipes["Results"]
-        sel = self._selection["Results"]
-        bars = []
-        for column, title, logy in s.metric_views():
-            order = hv.streams.Params(s, ["order_by"])
-            bars.append(self._dynamic("Results", lambda data, order_by, c=column, t=title,
-                                      lg=logy: views.metric_bars(
-                data, c, order=order_by, logy=lg, title=t, width=420), sel, [order])
-                * hv.DynamicMap(lambda data, picked, order_by, c=column, lg=logy:
-                                views.metric_marks(data, c, picked, order=order_by, logy=lg),
-                                streams=[pipe, hv.streams.Params(s, ["picked", "order_by"])]))
-        self._costs.object = hv.Layout(bars).cols(2)
+        self._costs.object = hv.Layout([self._figure(
+            "Results", lambda data, order_by, c=column, t=title, lg=logy: views.metric_bars(
+                data, c, order=order_by, logy=lg, title=t, width=420),
+            lambda data, picked, order_by, c=column, lg=logy: views.metric_marks(
+                data, c, picked, order=order_by, logy=lg), params=["order_by"])
+            for column, title, logy in s.metric_views()]).cols(2)
         self._build_pareto()
         self._shown = {}
-        self._send(None)
+        self._send(self._latest)  # None after a change of problem (its runs went)
 
     def _build_pareto(self, *_) -> None:
         """The trade-off of the two metrics picked, the front and the constraints.
@@ -278,13 +269,11 @@ class TuneApp(pn.viewable.Viewer):
         """
         s = self.state
         x, y = s.pareto_x, s.pareto_y
-        self._selection["Trade-offs"] = sel = []
-        pipe = self._pipes["Trade-offs"]
-        self._pareto.object = self._dynamic(
-            "Trade-offs", lambda data: views.pareto_points(data, x, y), sel) * \
-            hv.DynamicMap(lambda data, picked: views.pareto_marks(
-                data, x, y, picked, constraints=self._constraints_of_runs()),
-                streams=[pipe, hv.streams.Params(s, ["picked"])])
+        self._selection["Trade-offs"], self._marks["Trade-offs"] = [], []
+        self._pareto.object = self._figure(
+            "Trade-offs", lambda data: views.pareto_points(data, x, y),
+            lambda data, picked: views.pareto_marks(
+                data, x, y, picked, constraints=self._constraints_of_runs()))
         self._shown.pop("Trade-offs", None)
         self._send(self._latest)
 
@@ -303,42 +292,44 @@ class TuneApp(pn.viewable.Viewer):
             return
         s = self.state
         gains = list(s.ranges)
-        pipe = self._pipes["Design"]
-        self._selection["Design"] = sel = []
-        colour = hv.streams.Params(s, ["colour_by"])
-        picked = hv.streams.Params(s, ["picked"])
+        self._selection["Design"], self._marks["Design"] = [], []
         size = 640 if len(gains) <= 6 else 560
-        matrix = self._dynamic("Design", lambda data, colour_by: views.design_matrix(
-            data, gains, self._ranges_of_runs(), colour=colour_by, size=size), sel,
-            [colour]) * hv.DynamicMap(lambda data, picked: views.design_matrix_marks(
-                data, gains, self._ranges_of_runs(), picked), streams=[pipe, picked])
-        if len(gains) <= 6:
-            self._design.object = matrix
+        if len(gains) > 6:
+            x, y = (w.value for w in self._pair)
+            if y == x:  # a gain against itself says nothing: take the next one
+                y = gains[(gains.index(x) + 1) % len(gains)]
+            self._pair_view.object = self._figure(
+                "Design", lambda data, colour_by: views.pair_points(
+                    data, (x, y), colour=colour_by, size=440),
+                lambda data, picked, **_: views.pair_marks(data, (x, y), picked),
+                params=["colour_by"])
+        else:
             self._pair_view.object = None
-            return
-        x, y = (w.value for w in self._pair)
-        if y == x:  # a gain against itself says nothing: take the next one
-            y = gains[(gains.index(x) + 1) % len(gains)]
-        self._pair_view.object = self._dynamic(
-            "Design", lambda data, colour_by: views.pair_points(data, (x, y), colour=colour_by,
-                                                                size=440), sel, [colour]) * \
-            hv.DynamicMap(lambda data, picked: views.pair_marks(data, (x, y), picked),
-                          streams=[pipe, hv.streams.Params(s, ["picked"])])
-        self._design.object = matrix
+        self._design.object = self._figure(
+            "Design", lambda data, colour_by: views.design_matrix(
+                data, gains, self._ranges_of_runs(), colour=colour_by, size=size),
+            lambda data, picked, **_: views.design_matrix_marks(
+                data, gains, self._ranges_of_runs(), picked), params=["colour_by"])
 
-    def _dynamic(self, tab: str, figure, streams: list, extra: list | None = None
-                 ) -> hv.DynamicMap:
-        """A DynamicMap of ``figure(runs, ...)`` whose tap / box selection ticks runs.
+    def _figure(self, tab: str, base, marks, *, params: list[str] | None = None
+                ) -> hv.DynamicMap:
+        """One figure of ``tab``: ``base(runs, ...) * marks(runs, picked, ...)``.
 
-        Fed by ``tab``'s pipe (and the ``extra`` streams); its selection stream is appended
-        to ``streams``.
+        Both are DynamicMaps fed by the tab's pipe and by the state's ``params`` (marks
+        also by :attr:`TuneState.picked`). A tap or box selection on the base ticks its
+        runs (its stream goes to ``_selection[tab]``, the marks to ``_marks[tab]``).
         """
-        dmap = hv.DynamicMap(figure, streams=[self._pipes[tab], *(extra or [])])
+        s = self.state
+        extra = [hv.streams.Params(s, list(params))] if params else []
+        dmap = hv.DynamicMap(base, streams=[self._pipes[tab], *extra])
         stream = hv.streams.Selection1D(source=dmap)
         stream.add_subscriber(lambda index, d=dmap: self.select_runs(
             d.last.dframe()["run"].iloc[list(index)].tolist() if d.last is not None else []))
-        streams.append(stream)
-        return dmap
+        mark = hv.DynamicMap(marks, streams=[self._pipes[tab], hv.streams.Params(
+            s, ["picked", *(params or [])])])
+        self._selection[tab].append(stream)
+        self._marks[tab].append(mark)
+        return dmap * mark
 
     def _send(self, runs) -> None:
         """Show ``runs`` in the open tab now; the other tabs get them when opened."""

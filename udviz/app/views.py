@@ -210,7 +210,7 @@ def matrix_cells(gains: list[str], ranges: dict) -> pd.DataFrame:
 
     Cell ``(i, j)`` (row ``i``, column ``j``, ``i >= j``) spans ``[j, j + 1]`` in x and
     ``[s - 1 - i, s - i]`` in y; below the diagonal it plots gain ``j`` (x) against gain
-    ``i`` (y), on the diagonal it names gain ``i`` and its range.
+    ``i`` (y), on the diagonal it names gain ``i`` (and its range, up to 6 gains).
     """
     s = len(gains)
     rows = []
@@ -219,7 +219,8 @@ def matrix_cells(gains: list[str], ranges: dict) -> pd.DataFrame:
             lo, hi = ranges[gains[i]]
             rows.append({"i": i, "j": j, "x0": j, "y0": s - 1 - i, "x1": j + 1,
                          "y1": s - i, "diagonal": i == j, "gain": gains[i],
-                         "label": f"{gains[i]}\n{lo:g} to {hi:g}" if i == j else ""})
+                         "label": (f"{gains[i]}\n{lo:g} to {hi:g}" if s <= 6 else gains[i])
+                         if i == j else ""})
     return pd.DataFrame(rows)
 
 
@@ -333,7 +334,7 @@ def design_matrix_marks(runs: pd.DataFrame | None, gains: list[str], ranges: dic
                  color=_DIVERGED, marker="x", size=5),
              hv.Points(points[points["run"] == best], ["X", "Y"]).opts(
                  color=_BEST, marker="star", size=12, line_color="white"),
-             hv.Points(points[points["run"].isin(picked)], ["X", "Y"]).opts(
+             hv.Points(points[points["run"].isin(picked)], ["X", "Y"], ["run"]).opts(
                  color=_PICKED, fill_alpha=0, marker="circle", size=9, line_width=1.5)]
     return hv.Overlay(parts).opts(show_legend=False)
 
@@ -367,7 +368,7 @@ def pair_marks(runs: pd.DataFrame | None, pair: tuple[str, str],
             color=_DIVERGED, marker="x", size=6),
         hv.Points(runs[runs["run"] == best][cols], cols).opts(
             color=_BEST, marker="star", size=16, line_color="white"),
-        hv.Points(runs[runs["run"].isin(picked)][cols], cols).opts(
+        hv.Points(runs[runs["run"].isin(picked)][[*cols, "run"]], cols, ["run"]).opts(
             color=_PICKED, fill_alpha=0, size=11, line_width=1.5)]).opts(show_legend=False)
 
 
@@ -403,7 +404,7 @@ def gain_marks(runs: pd.DataFrame | None, gain: str, picked: list[int], *,
         hv.Curve(line, gain, "cost").opts(color="#444444", line_width=2),
         hv.Points(ok[ok["run"] == best][cols], cols).opts(
             color=_BEST, marker="star", size=13, line_color="white"),
-        hv.Points(ok[ok["run"].isin(picked)][cols], cols).opts(
+        hv.Points(ok[ok["run"].isin(picked)][[*cols, "run"]], cols, ["run"]).opts(
             color=_PICKED, fill_alpha=0, size=9, line_width=1.5)]).opts(show_legend=False)
 
 
@@ -484,7 +485,8 @@ def metric_bars(runs: pd.DataFrame | None, column: str, *, order: str = "value",
     return hv.Rectangles(bars, kdims=["x0", f"{column}_from", "x1", ydim],
                          vdims=["run"]).opts(
         color=_RUN, line_alpha=0, width=width, height=height, tools=_SELECT_TOOLS[:3],
-        title=head + (f" ({left} runs left out)" if left and runs is not None else ""),
+        title=head + (f" ({left} runs left out: diverged" + (" or <= 0" if logy else "")
+                      + ")" if left and runs is not None else ""),
         logy=logy, framewise=True, xlabel=xlabel, ylabel=column)
 
 
@@ -497,7 +499,7 @@ def metric_marks(runs: pd.DataFrame | None, column: str, picked: list[int], *,
     return hv.Overlay([
         hv.Rectangles(data[data["run"] == best], kdims=kd).opts(
             color=_BEST, line_alpha=0),
-        hv.Rectangles(data[data["run"].isin(picked)], kdims=kd).opts(
+        hv.Rectangles(data[data["run"].isin(picked)], kdims=kd, vdims=["run"]).opts(
             fill_alpha=0, line_color=_PICKED, line_width=1.5)]).opts(show_legend=False)
 
 
@@ -564,7 +566,8 @@ def pareto_marks(runs: pd.DataFrame | None, x: str, y: str, picked: list[int], *
                  color=_BEST, size=7),
              hv.Points(ok[ok["run"] == best][cols], cols, label="best cost").opts(
                  color=_BEST, marker="star", size=16, line_color="white"),
-             hv.Points(ok[ok["run"].isin(picked)][cols], cols, label="ticked").opts(
+             hv.Points(ok[ok["run"].isin(picked)][[*cols, "run"]], cols, ["run"],
+                       label="ticked").opts(
                  color=_PICKED, fill_alpha=0, size=11, line_width=1.5)]
     for c in constraints or []:
         if c.metric == x:
