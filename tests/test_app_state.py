@@ -135,9 +135,10 @@ def _marks(app, tab):
     """The runs each figure of a tab marks as ticked (its marks' element with a run column)."""
     out = []
     for marks in app._marks[tab]:
-        ticked = [e for e in _now(marks)
-                  if [d.name for d in e.vdims] == ["run"]][-1]  # the ticked layer is last
-        out.append(sorted(set(ticked.dframe()["run"].astype(int).tolist())))
+        drawn = _now(marks)
+        rows = pd.concat([e.dframe() for e in (drawn if isinstance(drawn, hv.Overlay)
+                                               else [drawn]) if "mark" in e.dframe()])
+        out.append(sorted(set(rows.loc[rows["mark"] == "ticked", "run"].astype(int))))
     return out
 
 
@@ -203,11 +204,15 @@ def test_the_design_matrix_places_every_run_in_every_cell_by_its_gains():
     diverged = views.matrix_points(runs, gains, ranges, diverged=True)
     assert set(diverged["run"]) == set(runs.loc[~np.isfinite(runs["cost"]), "run"])
     # the best run is starred in every cell
-    marks = views.design_matrix_marks(runs, gains, ranges, [])
-    star = next(e for e in marks if e.opts.get().kwargs.get("marker") == "star")
-    assert len(star) == s * (s - 1) // 2
+    marks = views.design_matrix_marks(runs, gains, ranges, []).dframe()
+    star = marks[marks["mark"] == "best"]
+    assert len(star) == s * (s - 1) // 2 and set(star["marker"]) == {"star"}
     assert set(pts.loc[pts["run"] == int(app.state.result.best["run"]), "X"]) == \
-        set(star.dframe()["X"])
+        set(star["X"])
+    # the diverged runs are marked apart, in every cell
+    gone = marks[marks["mark"] == "diverged"]
+    assert set(gone["run"]) == set(diverged["run"]) and set(gone["marker"]) == {"x"}
+    assert len(gone) == len(diverged)
     # colour: log cost, or the stage on request
     el = views.design_matrix(runs, gains, ranges)
     assert el.opts.get().kwargs["color"] == "cost" and el.opts.get("plot").kwargs["logz"]
@@ -271,7 +276,8 @@ def test_the_trade_off_view_draws_the_front_and_the_constraints():
     runs = s.runs
     marks = views.pareto_marks(runs, "itae_ele", "overshoot_ele", [],
                                constraints=[parse_constraint("overshoot_ele<=5")])
-    front = next(e for e in marks if e.label == "on the front").dframe()
+    drawn = pd.concat([e.dframe() for e in marks if "mark" in e.dframe()])
+    front = drawn[drawn["mark"] == "front"]
     # against a brute-force dominance check over the feasible runs
     ok = runs[runs["feasible"] & np.isfinite(runs["itae_ele"])
               & np.isfinite(runs["overshoot_ele"])]

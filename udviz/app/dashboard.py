@@ -7,6 +7,7 @@ import io
 import math
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 import holoviews as hv
@@ -305,7 +306,9 @@ class TuneApp(pn.viewable.Viewer):
                 params=["colour_by"])
         else:
             self._pair_view.object = None
-        self._design.object = self._figure(
+        frame = hv.DynamicMap(lambda data: views.matrix_frame(gains, self._ranges_of_runs()),
+                              streams=[self._pipes["Design"]])
+        self._design.object = frame * self._figure(
             "Design", lambda data, colour_by: views.design_matrix(
                 data, gains, self._ranges_of_runs(), colour=colour_by, size=size),
             lambda data, picked, **_: views.design_matrix_marks(
@@ -356,7 +359,14 @@ class TuneApp(pn.viewable.Viewer):
 
     def run(self) -> None:
         """Start the search (the Run button)."""
-        if not self.state.run():
+        doc = pn.state.curdoc
+        wake = None
+        if doc is not None and doc.session_context is not None:
+            # the search's thread asks the session's event loop to show the result now
+            # (add_next_tick_callback is the one thread-safe Document method)
+            def wake(_run) -> None:
+                doc.add_next_tick_callback(partial(self._wake, doc))
+        if not self.state.run(on_done=wake):
             self._refresh()
             return
         self._run.disabled = True
@@ -378,6 +388,12 @@ class TuneApp(pn.viewable.Viewer):
         labels = {names[m]: r for m, r in self.state.comparison.items()}
         self._compare_plot.object = views.best_so_far(labels)
         self._compare.disabled = self.state.comparing
+
+    def _wake(self, doc) -> None:
+        from panel.io.state import set_curdoc
+
+        with set_curdoc(doc):
+            self._tick()
 
     def _tick(self) -> None:
         self.state.poll()

@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
 
@@ -461,8 +462,12 @@ class TuneState(param.Parameterized):
         """Whether a search is going on."""
         return self._run is not None and not self._run.done()
 
-    def run(self) -> bool:
-        """Start the search the form describes; False (with a message) if refused."""
+    def run(self, *, on_done: Callable[[SearchRun], None] | None = None) -> bool:
+        """Start the search the form describes; False (with a message) if refused.
+
+        ``on_done(run)`` is called in the search's thread when it ends (the dashboard
+        uses it to show the result at once instead of at its next poll).
+        """
         if self.running:
             self.message = "a search is already running: cancel it first"
             return False
@@ -488,7 +493,7 @@ class TuneState(param.Parameterized):
         self._problem = problem
         self._run = start(problem, self.method, size, seed=self.seed,
                           constraints=self._constraint_texts() or None,
-                          **self._method_options())
+                          on_done=on_done, **self._method_options())
         return True
 
     def cancel(self) -> None:

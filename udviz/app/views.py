@@ -6,7 +6,6 @@ Functions of data only (DataFrames, trajectories); the dashboard places them.
 from __future__ import annotations
 
 import math
-from itertools import combinations
 from typing import TYPE_CHECKING
 
 import holoviews as hv
@@ -17,8 +16,11 @@ if TYPE_CHECKING:
     from udviz.app.state import Envelope
     from udviz.sim import Trajectories
 
-__all__ = ["best_bar", "best_so_far", "design_pairs", "design_points", "responses",
-           "robust_responses", "run_bars"]
+__all__ = ["best_so_far", "design_matrix", "design_matrix_marks", "gain_marks", "gain_points",
+           "influence_bars", "judged", "log_metric", "matrix_cells", "matrix_frame",
+           "matrix_points", "metric_bars", "metric_marks", "ordered", "pair_marks",
+           "pair_points", "pareto_marks", "pareto_points", "responses", "robust_responses",
+           "step_marks"]
 
 _BEST = "#d62728"
 _RUN = "#1f77b4"
@@ -26,62 +28,6 @@ _RUN = "#1f77b4"
 _CYCLE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2")
 #: Tools of the figures whose points or bars select runs (see :func:`selectable`).
 _SELECT_TOOLS = ["hover", "tap", "box_select", "lasso_select"]
-
-
-def design_points(runs: pd.DataFrame | None, pair: tuple[str, str], *,
-                  size: int = 170) -> hv.Points:
-    """One pair of gains of the design as a scatter (hover shows the run number)."""
-    cols = [*pair, "run"]
-    data = runs[cols] if runs is not None and not runs.empty else pd.DataFrame(
-        {c: pd.Series(dtype=float) for c in cols})
-    return hv.Points(data, kdims=list(pair), vdims=["run"]).opts(
-        size=3, width=size, height=size, color=_RUN, alpha=0.6, tools=_SELECT_TOOLS,
-        framewise=True)
-
-
-def design_pairs(gains: list[str], *, max_pairs: int = 15) -> list[tuple[str, str]]:
-    """The pairs of gains a scatter matrix shows: every pair, at most ``max_pairs``."""
-    return list(combinations(gains, 2))[:max_pairs]
-
-
-def _bar_data(runs: pd.DataFrame | None, column: str, logy: bool) -> pd.DataFrame:
-    """Bars as rectangles on a numeric run axis (it stays numeric while data streams in)."""
-    cols = [*_rect_dims(column), "run", column]
-    if runs is None or runs.empty or column not in runs:
-        return pd.DataFrame({c: pd.Series(dtype=float) for c in cols})
-    data = runs[["run", column]].replace([np.inf, -np.inf], np.nan).dropna()
-    if logy:
-        data = data[data[column] > 0]
-    run = data["run"].to_numpy(dtype=float)
-    value = data[column].to_numpy(dtype=float)
-    # A log axis has no zero: the bars start at half the smallest value.
-    base = (value.min() / 2 if len(value) else 1.0) if logy else 0.0
-    x0, y0, x1, y1 = _rect_dims(column)
-    return pd.DataFrame({x0: run - 0.4, y0: np.full_like(value, base), x1: run + 0.4,
-                         y1: value, "run": data["run"].to_numpy(), column: value})
-
-
-def _rect_dims(column: str) -> list[str]:
-    # The y names differ per column, so figures of one layout share the run axis only.
-    return ["run_from", f"{column}_from", "run_to", f"{column}_to"]
-
-
-def run_bars(runs: pd.DataFrame | None, *, column: str = "cost", title: str = "Cost per run",
-             logy: bool = True) -> hv.Rectangles:
-    """One bar per run (diverged runs, and for a log scale non-positive values, left out)."""
-    data = _bar_data(runs, column, logy)
-    return hv.Rectangles(data, kdims=_rect_dims(column), vdims=["run", column]).opts(
-        color=_RUN, line_alpha=0, width=760, height=260, tools=_SELECT_TOOLS[:3],
-        title=title, logy=logy, framewise=True, xlabel="run", ylabel=column)
-
-
-def best_bar(runs: pd.DataFrame | None, *, column: str = "cost",
-             logy: bool = True) -> hv.Rectangles:
-    """The best run's bar (lowest value), in red; empty when there is none."""
-    data = _bar_data(runs, column, logy)
-    best = data.loc[[data[column].idxmin()]] if len(data) else data
-    return hv.Rectangles(best, kdims=_rect_dims(column), vdims=["run", column]).opts(
-        color=_BEST, line_alpha=0)
 
 
 def responses(traj, runs: list[int], envelope: Envelope | None = None) -> hv.Layout:
@@ -175,8 +121,9 @@ def best_so_far(results: dict) -> hv.Overlay:
 #
 # Each view is a pair: a base element holding every run that can be selected (its
 # Selection1D stream ticks runs, the row order being the element's data order, with a
-# ``run`` column), and an overlay of marks (the best run, diverged runs, the runs ticked
-# elsewhere, bounds and lines) drawn over it.
+# ``run`` column), and its marks drawn over it: one element whose rows are the diverged
+# runs, the runs ticked anywhere and the best run, each styled by its own columns (one
+# glyph to update, not one per kind), plus the few lines a view needs.
 
 #: Colours of what the marks mean, the same in every view.
 _PICKED = "#000000"
@@ -203,6 +150,36 @@ def _best_run(runs: pd.DataFrame | None) -> int | None:
         return int(runs.loc[runs["rank"].idxmin(), "run"])
     cost = runs["cost"].replace([np.inf, -np.inf], np.nan)
     return None if cost.isna().all() else int(runs.loc[cost.idxmin(), "run"])
+
+
+def _point_marks(frame: pd.DataFrame, cols: list[str], best: int | None, picked: list[int],
+                 *, diverged: pd.DataFrame | None = None, big: int = 12) -> hv.Points:
+    """One Points element of marks, each row styled by its own columns.
+
+    The diverged runs (grey x), the ticked runs (black rings) and the best run (red star,
+    drawn last, on top).
+    """
+    parts = []
+    if diverged is not None and len(diverged):
+        parts.append(diverged[[*cols, "run"]].assign(
+            mark="diverged", colour=_DIVERGED, line=_DIVERGED, marker="x", size=5.0,
+            fill=1.0))
+    ticked = frame[frame["run"].isin(picked)]
+    if len(ticked):
+        parts.append(ticked[[*cols, "run"]].assign(
+            mark="ticked", colour=_PICKED, line=_PICKED, marker="circle", size=big * 0.75,
+            fill=0.0))
+    top = frame[frame["run"] == best] if best is not None else frame.iloc[:0]
+    if len(top):
+        parts.append(top[[*cols, "run"]].assign(
+            mark="best", colour=_BEST, line="white", marker="star", size=float(big),
+            fill=1.0))
+    data = pd.concat(parts, ignore_index=True) if parts else _empty(
+        [*cols, "run", "mark", "colour", "line", "marker", "size", "fill"])
+    return hv.Points(data, kdims=cols, vdims=["run", "mark", "colour", "line", "marker",
+                                              "size", "fill"]).opts(
+        color=hv.dim("colour"), line_color=hv.dim("line"), marker=hv.dim("marker"),
+        size=hv.dim("size"), fill_alpha=hv.dim("fill"), line_width=1.5)
 
 
 def matrix_cells(gains: list[str], ranges: dict) -> pd.DataFrame:
@@ -317,26 +294,26 @@ def design_matrix(runs: pd.DataFrame | None, gains: list[str], ranges: dict, *,
               + ("stage" if colour == "stage" else "cost, log scale") + ")", **style)
 
 
-def design_matrix_marks(runs: pd.DataFrame | None, gains: list[str], ranges: dict,
-                        picked: list[int]) -> hv.Overlay:
-    """Cells, gain names, diverged runs (grey x), the best run (red star), ticked runs."""
+def matrix_frame(gains: list[str], ranges: dict) -> hv.Overlay:
+    """The design matrix's cells and the gain names on its diagonal (they do not change)."""
     cells = matrix_cells(gains, ranges)
-    grid = hv.Rectangles(cells[["x0", "y0", "x1", "y1"]]).opts(
+    grid = hv.Rectangles(cells[["x0", "y0", "x1", "y1"]].to_numpy(dtype=float),
+                         kdims=["X", "Y", "X1", "Y1"]).opts(
         fill_alpha=0, line_color="#999999", line_width=0.5)
     diag = cells[cells["diagonal"]]
     names = hv.Labels((diag["x0"] + 0.5, diag["y0"] + 0.5, diag["label"]),
                       ["X", "Y"], "label").opts(text_font_size="8pt" if len(gains) > 6
-                                                else "10pt", text_color="#555555")
+                                                else "10pt", text_color="#777777")
+    return grid * names
+
+
+def design_matrix_marks(runs: pd.DataFrame | None, gains: list[str], ranges: dict,
+                        picked: list[int]) -> hv.Points:
+    """Diverged runs (grey x), ticked runs (rings) and the best run (star) in every cell."""
     points = matrix_points(runs, gains, ranges)
-    best = _best_run(runs)
-    parts = [grid, names,
-             hv.Points(matrix_points(runs, gains, ranges, diverged=True), ["X", "Y"]).opts(
-                 color=_DIVERGED, marker="x", size=5),
-             hv.Points(points[points["run"] == best], ["X", "Y"]).opts(
-                 color=_BEST, marker="star", size=12, line_color="white"),
-             hv.Points(points[points["run"].isin(picked)], ["X", "Y"], ["run"]).opts(
-                 color=_PICKED, fill_alpha=0, marker="circle", size=9, line_width=1.5)]
-    return hv.Overlay(parts).opts(show_legend=False)
+    return _point_marks(points, ["X", "Y"], _best_run(runs), picked,
+                        diverged=matrix_points(runs, gains, ranges, diverged=True),
+                        big=12 if len(gains) <= 6 else 8)
 
 
 def pair_points(runs: pd.DataFrame | None, pair: tuple[str, str], *, colour: str = "cost",
@@ -356,20 +333,14 @@ def pair_points(runs: pd.DataFrame | None, pair: tuple[str, str], *, colour: str
 
 
 def pair_marks(runs: pd.DataFrame | None, pair: tuple[str, str],
-               picked: list[int]) -> hv.Overlay:
+               picked: list[int]) -> hv.Points:
     """The best run, the diverged runs and the ticked runs over :func:`pair_points`."""
     cols = list(pair)
     if runs is None or runs.empty:
         runs = _empty([*cols, "run", "cost"])
-    best = _best_run(runs)
     finite = _finite(runs, "cost") if len(runs) else np.zeros(0, dtype=bool)
-    return hv.Overlay([
-        hv.Points(runs[~finite][cols], cols).opts(
-            color=_DIVERGED, marker="x", size=6),
-        hv.Points(runs[runs["run"] == best][cols], cols).opts(
-            color=_BEST, marker="star", size=16, line_color="white"),
-        hv.Points(runs[runs["run"].isin(picked)][[*cols, "run"]], cols, ["run"]).opts(
-            color=_PICKED, fill_alpha=0, size=11, line_width=1.5)]).opts(show_legend=False)
+    return _point_marks(runs, cols, _best_run(runs), picked, diverged=runs[~finite],
+                        big=16)
 
 
 def gain_points(runs: pd.DataFrame | None, gain: str, *, unit: str = "",
@@ -392,20 +363,15 @@ def gain_marks(runs: pd.DataFrame | None, gain: str, picked: list[int], *,
     """Marks over :func:`gain_points`.
 
     The main-effect trend (the mean log cost over bins of the gain, ``trend`` from
-    :func:`udviz.search.main_effects`), the best run (red star) and the ticked runs.
+    :func:`udviz.search.main_effects`), the ticked runs and the best run (red star).
     """
     cols = [gain, "cost"]
     if runs is None or runs.empty:
         runs = _empty([*cols, "run"])
     ok = runs[_finite(runs, "cost") & (runs["cost"] > 0)] if len(runs) else runs
-    best = _best_run(runs)
     line = (trend["x"], 10 ** trend["mean"]) if trend is not None and len(trend) else ([], [])
-    return hv.Overlay([
-        hv.Curve(line, gain, "cost").opts(color="#444444", line_width=2),
-        hv.Points(ok[ok["run"] == best][cols], cols).opts(
-            color=_BEST, marker="star", size=13, line_color="white"),
-        hv.Points(ok[ok["run"].isin(picked)][[*cols, "run"]], cols, ["run"]).opts(
-            color=_PICKED, fill_alpha=0, size=9, line_width=1.5)]).opts(show_legend=False)
+    return hv.Curve(line, gain, "cost").opts(color="#444444", line_width=2) * \
+        _point_marks(ok, cols, _best_run(runs), picked)
 
 
 def influence_bars(table: pd.DataFrame | None, *, gains: list[str] | None = None,
@@ -491,16 +457,20 @@ def metric_bars(runs: pd.DataFrame | None, column: str, *, order: str = "value",
 
 
 def metric_marks(runs: pd.DataFrame | None, column: str, picked: list[int], *,
-                 order: str = "value", logy: bool = True) -> hv.Overlay:
+                 order: str = "value", logy: bool = True) -> hv.Rectangles:
     """Over :func:`metric_bars`: the best run's bar in red, the ticked runs' outlined."""
     data = _rects(ordered(runs, column, order=order), column, logy)
     best = _best_run(runs)
+    ticked = data[data["run"].isin(picked)].assign(mark="ticked", fill=_PICKED, alpha=0.0,
+                                                   line=_PICKED, width=1.5)
+    top = data[data["run"] == best].assign(mark="best", fill=_BEST, alpha=1.0,
+                                           line=_BEST, width=0.0)
+    rows = pd.concat([top, ticked], ignore_index=True)
     kd = ["x0", f"{column}_from", "x1", column]
-    return hv.Overlay([
-        hv.Rectangles(data[data["run"] == best], kdims=kd).opts(
-            color=_BEST, line_alpha=0),
-        hv.Rectangles(data[data["run"].isin(picked)], kdims=kd, vdims=["run"]).opts(
-            fill_alpha=0, line_color=_PICKED, line_width=1.5)]).opts(show_legend=False)
+    return hv.Rectangles(rows, kdims=kd, vdims=["run", "mark", "fill", "alpha", "line",
+                                                "width"]).opts(
+        fill_color=hv.dim("fill"), fill_alpha=hv.dim("alpha"), line_color=hv.dim("line"),
+        line_width=hv.dim("width"))
 
 
 #: Metrics drawn on a log axis: the cost and the integral indices (they span decades and
@@ -553,22 +523,23 @@ def pareto_marks(runs: pd.DataFrame | None, x: str, y: str, picked: list[int], *
     cols = [x, y]
     if runs is None or runs.empty or x not in runs or y not in runs:
         runs = _empty([*cols, "run", "feasible"])
-    ok = runs[_finite(runs, x) & _finite(runs, y)] if len(runs) else runs
+    keep = _finite(runs, x) & _finite(runs, y) if len(runs) else np.zeros(0, dtype=bool)
+    for c in cols:  # as in pareto_points: a log axis has no room for values <= 0
+        if log_metric(c) and len(runs):
+            keep &= runs[c].to_numpy(dtype=float) > 0
+    ok = runs[keep]
     feasible = ok[ok["feasible"].to_numpy(dtype=bool)] if len(ok) else ok
     front = feasible[pareto_front(feasible[x].to_numpy(dtype=float),
                                   feasible[y].to_numpy(dtype=float))] \
         if len(feasible) else feasible
     front = front.sort_values([x, y])
     best = _best_run(runs)
+    on_front = front[[*cols, "run"]].assign(mark="front", colour=_BEST, line=_BEST,
+                                            marker="circle", size=7.0, fill=1.0)
+    marks = _point_marks(ok, cols, best, picked, big=16)
+    marks = marks.clone(pd.concat([on_front, marks.dframe()], ignore_index=True))
     parts = [hv.Curve(front[cols], x, y, label="Pareto front").opts(
-                 color=_BEST, interpolation="steps-post", line_width=1.5),
-             hv.Points(front[cols], cols, label="on the front").opts(
-                 color=_BEST, size=7),
-             hv.Points(ok[ok["run"] == best][cols], cols, label="best cost").opts(
-                 color=_BEST, marker="star", size=16, line_color="white"),
-             hv.Points(ok[ok["run"].isin(picked)][[*cols, "run"]], cols, ["run"],
-                       label="ticked").opts(
-                 color=_PICKED, fill_alpha=0, size=11, line_width=1.5)]
+                 color=_BEST, interpolation="steps-post", line_width=1.5), marks]
     for c in constraints or []:
         if c.metric == x:
             parts.append(hv.VLine(c.bound, label=str(c)).opts(
