@@ -8,9 +8,12 @@ dashboard (checked out in a temporary git worktree and served from it), then on 
 one, so "before" and "after" come from one run on one machine.
 
 1. **Run to results.** For the helicopter at n = 301 and 601 and the quadrotor at n = 301,
-   on the Results tab: the time from clicking Run until the status says done, the table
-   caption counts all n runs and the table shows its rows. The search's own time (from the
-   status line) is printed beside it, so the page's overhead is the difference.
+   with a tab open (Results, Design, and on this revision the new Gains, Trade-offs and
+   Responses): the time from clicking Run until the status says done, the runs have
+   reached that tab's figures (a data source of the page holds a ``run`` column of every
+   run with a finite cost; on Responses, a drawn response) and, on Results, the table
+   caption counts all n runs. The search's own time (from the status line) is printed
+   beside it, so the page's overhead is the difference.
 2. **Widget latency.** The time from typing a bad horizon (Enter) until the inline message
    shows, and from typing a good one back until it is gone: in the session that runs a long search
    (the quadrotor, sequential UD, budget 3000), in a second session at the same time, and
@@ -121,7 +124,32 @@ def set_number(page, label: str, value) -> float:
     return t0
 
 
-def run_to_results(browser, url, problem: str, n: int) -> tuple[float, float]:
+# The runs have reached the figures: some data source in the page's Bokeh documents holds
+# a ``run`` column of at least k entries (k: the runs with a finite cost).
+# On the Responses tab: a response (a ``t`` column of many samples) is drawn.
+DRAWN = """([column, k]) => {
+  for (const d of Bokeh.documents) for (const m of d.all_models) {
+    const r = m.data && m.data[column];
+    if (r && r.length >= k) return true;
+  }
+  return false;
+}"""
+
+
+def finite_runs(problem: str, n: int) -> int:
+    """How many runs of the UD search the page runs have a finite cost (what is drawn)."""
+    import numpy as np
+
+    from udviz.problems import problem_spec
+    from udviz.search import search
+
+    r = search(problem_spec(problem).make(), "ud", n, seed=0)
+    return int(np.isfinite(r.runs["cost"]).sum())
+
+
+def run_to_results(browser, url, problem: str, n: int, tab: str = "Results"
+                   ) -> tuple[float, float]:
+    """Seconds from clicking Run to the results shown on ``tab``, and the search's own."""
     page = open_page(browser, url)
     if problem != "helicopter":
         page.get_by_label("Problem", exact=True).select_option(problem)
@@ -130,16 +158,21 @@ def run_to_results(browser, url, problem: str, n: int) -> tuple[float, float]:
     # The one-shot UD search: its run count is n (the form opens on sequential UD).
     page.get_by_label("Method", exact=True).select_option(label="UD (the paper)")
     set_number(page, "n (UD runs)", n)
-    page.locator(".bk-tab", has_text="Results").click()
-    # the form has taken n (the Run button is enabled) and the Results tab is drawn
+    page.locator(".bk-tab", has_text=tab).click()
+    # the form has taken n (the Run button is enabled) and the tab's figures are drawn
     page.wait_for_function(f"""() => {{
       const b = ({FIND})('button.bk-btn-primary');
-      return b && !b.disabled && ({FIND})('.udviz-table-caption') !== null;
+      return b && !b.disabled && ({FIND})('.bk-Canvas') !== null;
     }}""")
+    k = finite_runs(problem, n)
     t0 = time.perf_counter()
     page.get_by_role("button", name="Run").click()
-    t1 = wait_js(page, RESULTS_SHOWN, [n])
-    page.get_by_text(f"Every run: {n} runs.").wait_for()
+    wait_js(page, STATUS_IS, ["done", n])
+    if tab == "Results":
+        wait_js(page, RESULTS_SHOWN, [n])
+    drawn = ["t", 100] if tab == "Responses" else ["run", k]
+    page.wait_for_function(DRAWN, arg=drawn, polling=20, timeout=120_000)
+    t1 = time.perf_counter()
     status = text(page, ".udviz-status")
     search_s = float(status.split(" runs in ")[1].split(" s")[0])
     page.close()
@@ -161,15 +194,22 @@ def problem_gains(problem: str) -> list[str]:
     return list(problem_spec(problem).space.names)
 
 
-def measure(browser, url: str, repeats: int) -> tuple[list, list]:
-    """Run-to-results rows and widget-latency rows of one served dashboard."""
+def measure(browser, url: str, repeats: int, tabs: list[str]) -> tuple[list, list]:
+    """Run-to-results rows and widget-latency rows of one served dashboard.
+
+    ``tabs``: the views only this dashboard has, measured too (at n = 301 and 601).
+    """
     run_to_results(browser, url, "helicopter", 61)  # warm the server's imports
     rows = []
-    for problem, n in [("helicopter", 301), ("helicopter", 601), ("quadrotor", 301)]:
-        times = [run_to_results(browser, url, problem, n) for _ in range(repeats)]
+    cases = [("helicopter", 301, "Results"), ("helicopter", 601, "Results"),
+             ("quadrotor", 301, "Results"), ("helicopter", 301, "Design"),
+             ("helicopter", 601, "Design")]
+    cases += [("helicopter", n, tab) for tab in tabs for n in (301, 601)]
+    for problem, n, tab in cases:
+        times = [run_to_results(browser, url, problem, n, tab) for _ in range(repeats)]
         total = statistics.median(t for t, _ in times)
         search = statistics.median(s for _, s in times)
-        rows.append((f"{problem}, n = {n}", total, search))
+        rows.append((f"{problem}, n = {n}, {tab} tab", total, search))
     a, b = open_page(browser, url), open_page(browser, url)
     idle = [widget_latency(b, 20) for _ in range(5)]
     a.get_by_label("Problem", exact=True).select_option("quadrotor")
@@ -198,6 +238,7 @@ def main() -> None:
     args = ap.parse_args()
     from playwright.sync_api import sync_playwright
 
+    new_tabs = ["Gains", "Trade-offs", "Responses"]
     roots = [("this revision", ROOT)]
     tmp = None
     if args.before:
@@ -212,7 +253,8 @@ def main() -> None:
             for name, root in roots:
                 proc, url = serve(root)
                 try:
-                    results[name] = measure(browser, url, args.repeats)
+                    results[name] = measure(browser, url, args.repeats,
+                                            new_tabs if root == ROOT else [])
                 finally:
                     proc.terminate()
                     proc.wait(timeout=20)
@@ -221,7 +263,7 @@ def main() -> None:
         if tmp is not None:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
                             str(tmp)], check=False)
-    print(f"## Run to final results (median of {args.repeats} runs; UD search, Results tab)\n")
+    print(f"## Run to final results (median of {args.repeats} runs; UD search, the tab open)\n")
     print("| dashboard | case | click Run -> results shown | the search itself | "
           "page overhead |")
     print("|---|---|---|---|---|")

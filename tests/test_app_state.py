@@ -423,11 +423,19 @@ def test_the_run_table_shows_gains_and_key_metrics_and_the_report_keeps_all():
     s.run()
     s.wait(120)
     cols = s.table_columns(s.runs)
-    assert cols[:4] == ["stage", "run", "rank", "cost"]
+    assert cols[:4] == ["run", "rank", "cost", "feasible"]  # one stage: no stage column
     assert [f"k{i}" for i in range(1, 13)] == [c for c in cols if c.startswith("k")]
-    assert {"itae_x", "max_error_z"} <= set(cols)
+    # 16 columns at most: the first outputs' index fills the room the gains leave
+    assert len(cols) == 16 and cols[-1] == "itae_theta"
     assert not any(c.startswith(("level_", "ise_", "final_error_")) for c in cols)
     assert {"level_k1", "ise_x", "final_error_z"} <= set(s.result.runs.columns)
+    # the helicopter's table: each output's index and overshoot; sequential UD's stages
+    h = TuneState(method="sequd", budget=61)
+    h.run()
+    h.wait(120)
+    assert h.table_columns(h.runs) == [
+        "stage", "run", "rank", "cost", "feasible", *h.ranges, "itae_ele", "itae_pit",
+        "overshoot_ele", "overshoot_pit"]
 
 
 def test_closing_the_session_stops_its_comparison_too():

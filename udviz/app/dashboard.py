@@ -12,8 +12,10 @@ from pathlib import Path
 
 import holoviews as hv
 import numpy as np
+import pandas as pd
 import panel as pn
 import param
+from bokeh.models.widgets.tables import NumberFormatter, ScientificFormatter
 
 from udviz.app import views
 from udviz.app.state import TuneState, method_labels
@@ -27,6 +29,16 @@ _TAB_NAMES = ("Design", "Gains", "Results", "Trade-offs", "Responses", "Comparis
 #: The tabs whose figures follow the runs (each has its pipe).
 _FIGURE_TABS = ("Design", "Gains", "Results", "Trade-offs")
 _NOTHING = object()  # a tab's pipe has sent nothing yet
+#: Column titles wrap (at underscores too) instead of being cut when the columns are narrow.
+_TABLE_CSS = """
+.tabulator-col-title { white-space: normal !important; overflow-wrap: anywhere;
+                       text-overflow: clip !important; }
+"""
+#: How the run table writes numbers: metrics to 3 decimals (powers of ten below 1e-2 and
+#: from 1e4), gains to at most 3 decimals; the columns of small integers narrow.
+_NUMBER = ScientificFormatter(precision=3, power_limit_low=-2, power_limit_high=4)
+_GAIN = NumberFormatter(format="0.[000]")
+_NARROW = {"stage": 48, "run": 48, "rank": 52, "feasible": 64, "diverged_variants": 70}
 
 
 class TuneApp(pn.viewable.Viewer):
@@ -116,10 +128,14 @@ class TuneApp(pn.viewable.Viewer):
         self._pareto = pn.pane.HoloViews(None, linked_axes=False, css_classes=["udviz-pareto"])
         self._best_note = pn.pane.Markdown("", css_classes=["udviz-best"],
                                            sizing_mode="stretch_width")
+        # fit_columns: the columns share the width (no sideways scrolling); numbers to
+        # four significant digits (the CSV report has them whole)
         self._table = pn.widgets.Tabulator(None, pagination="remote", page_size=15,
                                            header_filters=True, selectable="checkbox",
                                            show_index=False, disabled=True,
-                                           sizing_mode="stretch_width")
+                                           layout="fit_columns",
+                                           sizing_mode="stretch_width",
+                                           stylesheets=[_TABLE_CSS])
         self._table.param.watch(self._on_select, "selection")
         s.param.watch(self._on_picked, "picked")
         self._caption = pn.pane.Markdown("", css_classes=["udviz-table-caption"])
@@ -434,7 +450,13 @@ class TuneApp(pn.viewable.Viewer):
             cd2 = s.result.cd2 if s.result is not None else None
             self._design_title.object = (f"**Design: {len(runs)} runs**" + (
                 f", CD2 = {cd2:.4g}" if cd2 is not None else ""))
-            self._table.value = runs[s.table_columns(runs)]
+            shown = runs[s.table_columns(runs)]
+            gains = set(s.ranges)
+            self._table.formatters = {c: _GAIN if c in gains else _NUMBER
+                                      for c in shown.columns
+                                      if pd.api.types.is_float_dtype(shown[c])}
+            self._table.widths = {c: w for c, w in _NARROW.items() if c in shown}
+            self._table.value = shown
             self._caption.object = (f"**Every run: {len(runs)} runs.** Click a header to "
                                     "sort, type in the boxes to filter, tick rows (or tap "
                                     "or box-select bars and points in any view) to mark "

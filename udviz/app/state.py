@@ -52,6 +52,8 @@ MAX_DASHBOARD_RUNS = 1001
 #: stored; more take seconds to build at every change of the form, and multiply each
 #: run's cost).
 MAX_DASHBOARD_SAMPLES = 100
+#: Most columns of the run table (it then fits the page at 1280 px).
+MAX_TABLE_COLUMNS = 16
 #: Default range of an uncertain plant parameter, factors of its nominal value.
 DEFAULT_FACTORS = (0.8, 1.2)
 
@@ -512,7 +514,10 @@ class TuneState(param.Parameterized):
         if run is None:
             return
         finished = run.done()  # read before the progress, so the progress is final
-        update: dict[str, Any] = {"progress": run.progress, "elapsed": run.elapsed}
+        done, total, best = run.progress
+        if total == 0:  # the search has not reported yet: keep the size it was started with
+            total = self.progress[1]
+        update: dict[str, Any] = {"progress": (done, total, best), "elapsed": run.elapsed}
         chunks = run.chunks()
         if len(chunks) > self._seen_chunks:
             self._seen_chunks = len(chunks)
@@ -668,17 +673,24 @@ class TuneState(param.Parameterized):
         return _stack(problem.simulate(K), picked), worst
 
     def table_columns(self, runs: pd.DataFrame) -> list[str]:
-        """The columns the run table shows: run, rank, cost, gains and the key metrics.
+        """The columns the run table shows, so that it fits the page without scrolling.
 
-        Design levels and the other metrics are left to the CSV report (a table of 60-odd
-        columns is slow to draw and hard to read).
+        The stage (of a search with more than one), run, rank, cost, feasible, a robust
+        search's nominal and worst cost and diverged variants, the gains, then the chosen
+        index and the overshoot of each output while the table stays within
+        :data:`MAX_TABLE_COLUMNS` columns. Design levels and the other metrics are left to
+        the CSV report (a table of 60-odd columns is slow to draw and hard to read), as
+        are the metrics of problems with many gains and outputs (the Results bars show
+        each output's index).
         """
-        gains = list(self.ranges)
-        keep_prefix = (f"{self.index}_", "overshoot_", "max_error_")
-        head = [c for c in ("stage", "run", "rank", "cost", "diverged", "feasible",
-                            *ROBUST_COLUMNS) if c in runs]
-        metrics = [c for c in runs.columns if c.startswith(keep_prefix) and c not in head]
-        return head + [g for g in gains if g in runs] + metrics
+        gains = [g for g in self.ranges if g in runs]
+        head = [c for c in ("run", "rank", "cost", "feasible", *ROBUST_COLUMNS)
+                if c in runs and c != "worst_variant"]
+        if "stage" in runs and runs["stage"].nunique() > 1:
+            head.insert(0, "stage")
+        metrics = [c for c, _, _ in self.metric_views()[1:] if c in runs and c not in head]
+        room = max(0, MAX_TABLE_COLUMNS - len(head) - len(gains))
+        return head + gains + metrics[:room]
 
     def simulate_runs(self, rows: list[int]) -> Any:
         """Trajectories of the given 0-based rows of :attr:`runs` (for the response view)."""

@@ -179,7 +179,8 @@ def _point_marks(frame: pd.DataFrame, cols: list[str], best: int | None, picked:
     return hv.Points(data, kdims=cols, vdims=["run", "mark", "colour", "line", "marker",
                                               "size", "fill"]).opts(
         color=hv.dim("colour"), line_color=hv.dim("line"), marker=hv.dim("marker"),
-        size=hv.dim("size"), fill_alpha=hv.dim("fill"), line_width=1.5)
+        size=hv.dim("size"), fill_alpha=hv.dim("fill"), line_width=1.5,
+        tools=["hover"], hover_tooltips=[("run", "@run"), ("", "@mark")])
 
 
 def matrix_cells(gains: list[str], ranges: dict) -> pd.DataFrame:
@@ -470,7 +471,8 @@ def metric_marks(runs: pd.DataFrame | None, column: str, picked: list[int], *,
     return hv.Rectangles(rows, kdims=kd, vdims=["run", "mark", "fill", "alpha", "line",
                                                 "width"]).opts(
         fill_color=hv.dim("fill"), fill_alpha=hv.dim("alpha"), line_color=hv.dim("line"),
-        line_width=hv.dim("width"))
+        line_width=hv.dim("width"), tools=["hover"],
+        hover_tooltips=[("run", "@run"), ("", "@mark")])
 
 
 #: Metrics drawn on a log axis: the cost and the integral indices (they span decades and
