@@ -425,8 +425,8 @@ def test_the_run_table_shows_gains_and_key_metrics_and_the_report_keeps_all():
     cols = s.table_columns(s.runs)
     assert cols[:4] == ["run", "rank", "cost", "feasible"]  # one stage: no stage column
     assert [f"k{i}" for i in range(1, 13)] == [c for c in cols if c.startswith("k")]
-    # 16 columns at most: the first outputs' index fills the room the gains leave
-    assert len(cols) == 16 and cols[-1] == "itae_theta"
+    # 16 columns at most: twelve gains leave no room for the outputs' metrics
+    assert len(cols) == 16 and cols[-1] == "k12"
     assert not any(c.startswith(("level_", "ise_", "final_error_")) for c in cols)
     assert {"level_k1", "ise_x", "final_error_z"} <= set(s.result.runs.columns)
     # the helicopter's table: each output's index and overshoot; sequential UD's stages

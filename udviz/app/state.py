@@ -676,7 +676,8 @@ class TuneState(param.Parameterized):
         """The columns the run table shows, so that it fits the page without scrolling.
 
         The stage (of a search with more than one), run, rank, cost, feasible, a robust
-        search's nominal and worst cost and diverged variants, the gains, then the chosen
+        search's nominal and worst cost, worst variant and diverged variants, the gains,
+        then the chosen
         index and the overshoot of each output while the table stays within
         :data:`MAX_TABLE_COLUMNS` columns. Design levels and the other metrics are left to
         the CSV report (a table of 60-odd columns is slow to draw and hard to read), as
@@ -684,8 +685,7 @@ class TuneState(param.Parameterized):
         each output's index).
         """
         gains = [g for g in self.ranges if g in runs]
-        head = [c for c in ("run", "rank", "cost", "feasible", *ROBUST_COLUMNS)
-                if c in runs and c != "worst_variant"]
+        head = [c for c in ("run", "rank", "cost", "feasible", *ROBUST_COLUMNS) if c in runs]
         if "stage" in runs and runs["stage"].nunique() > 1:
             head.insert(0, "stage")
         metrics = [c for c, _, _ in self.metric_views()[1:] if c in runs and c not in head]
