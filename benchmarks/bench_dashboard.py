@@ -188,6 +188,20 @@ def widget_latency(page, horizon_ok: float) -> float:
     return ((t1 - t0) + (t3 - t2)) / 2
 
 
+def latencies(page, horizon_ok: float, count: int = 5) -> list[float]:
+    """``count`` widget latencies; one that takes over 10 s counts as inf (and ends it)."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    out = []
+    for _ in range(count):
+        try:
+            out.append(widget_latency(page, horizon_ok))
+        except PlaywrightTimeout:
+            out.append(float("inf"))
+            break
+    return out
+
+
 def problem_gains(problem: str) -> list[str]:
     from udviz.problems import problem_spec
 
@@ -220,8 +234,7 @@ def measure(browser, url: str, repeats: int, tabs: list[str]) -> tuple[list, lis
     wait_js(a, STATUS_IS, ["running", None])
     # well into the run: some runs are in
     a.wait_for_function(f"""() => /running - [1-9]/.test(({DEEP_TEXT})(['.udviz-status']))""")
-    same = [widget_latency(a, 50) for _ in range(5)]
-    other = [widget_latency(b, 20) for _ in range(5)]
+    same, other = latencies(a, 50), latencies(b, 20)
     still = text(a, ".udviz-status")
     a.get_by_role("button", name="Cancel").click()
     a.close()

@@ -204,15 +204,17 @@ def test_the_design_matrix_places_every_run_in_every_cell_by_its_gains():
     diverged = views.matrix_points(runs, gains, ranges, diverged=True)
     assert set(diverged["run"]) == set(runs.loc[~np.isfinite(runs["cost"]), "run"])
     # the best run is starred in every cell
-    marks = views.design_matrix_marks(runs, gains, ranges, []).dframe()
+    gone, few = views.design_matrix_marks(runs, gains, ranges, [])
+    marks = pd.concat([gone.dframe().assign(mark="diverged"), few.dframe()])
     star = marks[marks["mark"] == "best"]
     assert len(star) == s * (s - 1) // 2 and set(star["marker"]) == {"star"}
     assert set(pts.loc[pts["run"] == int(app.state.result.best["run"]), "X"]) == \
         set(star["X"])
     # the diverged runs are marked apart, in every cell
     gone = marks[marks["mark"] == "diverged"]
-    assert set(gone["run"]) == set(diverged["run"]) and set(gone["marker"]) == {"x"}
-    assert len(gone) == len(diverged)
+    assert set(gone["run"]) == set(diverged["run"]) and len(gone) == len(diverged)
+    assert gone.shape[0] and hv.Store.lookup_options("bokeh", views.design_matrix_marks(
+        runs, gains, ranges, []).get(0), "style").kwargs["marker"] == "x"
     # colour: log cost, or the stage on request
     el = views.design_matrix(runs, gains, ranges)
     assert el.opts.get().kwargs["color"] == "cost" and el.opts.get("plot").kwargs["logz"]

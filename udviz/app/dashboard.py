@@ -175,6 +175,7 @@ class TuneApp(pn.viewable.Viewer):
         self._periodic = None
         self._built = None
         self._shown_at = 0.0
+        self._cost = 0.0  # seconds the last update of the figures and table took
         self._build_ranges()
         self._build_uncertainty()
         self._build_figures()
@@ -442,9 +443,11 @@ class TuneApp(pn.viewable.Viewer):
             self._best_note.object = ""
             self._replay = None
             self._export3d.disabled = True
-        # Throttled: while running, the figures and table follow at most once a second.
+        # Throttled: while running, the figures and table follow at most once a second,
+        # and at most a fifth of the time (a large design's update can take a second:
+        # the page must stay responsive meanwhile).
         if runs is not None and runs is not self._latest and (
-                not s.running or now - self._shown_at >= _FIGURE_S):
+                not s.running or now - self._shown_at >= max(_FIGURE_S, 4 * self._cost)):
             self._shown_at = now
             self._send(runs)
             cd2 = s.result.cd2 if s.result is not None else None
@@ -464,6 +467,7 @@ class TuneApp(pn.viewable.Viewer):
                                     "levels and every other metric are in the CSV report "
                                     "(Export).")
             self._explain_influence()
+            self._cost = time.monotonic() - now  # what this update took
             if s.result is not None and len(runs):
                 self._best_note.object = self._best_text()
                 if self._tab == "Responses":

@@ -153,17 +153,17 @@ def _best_run(runs: pd.DataFrame | None) -> int | None:
 
 
 def _point_marks(frame: pd.DataFrame, cols: list[str], best: int | None, picked: list[int],
-                 *, diverged: pd.DataFrame | None = None, big: int = 12) -> hv.Points:
-    """One Points element of marks, each row styled by its own columns.
+                 *, diverged: pd.DataFrame | None = None,
+                 big: int = 12) -> hv.Overlay | hv.Points:
+    """The marks of a scatter: diverged runs, then the ticked runs and the best run.
 
-    The diverged runs (grey x), the ticked runs (black rings) and the best run (red star,
-    drawn last, on top).
+    The diverged runs (grey x, one style for all: there can be thousands), then one
+    element of the few ticked runs (black rings) and the best run (red star, drawn last,
+    on top), each row styled by its own columns.
     """
+    gone = diverged[[*cols, "run"]] if diverged is not None and len(diverged) else \
+        _empty([*cols, "run"])
     parts = []
-    if diverged is not None and len(diverged):
-        parts.append(diverged[[*cols, "run"]].assign(
-            mark="diverged", colour=_DIVERGED, line=_DIVERGED, marker="x", size=5.0,
-            fill=1.0))
     ticked = frame[frame["run"].isin(picked)]
     if len(ticked):
         parts.append(ticked[[*cols, "run"]].assign(
@@ -176,11 +176,15 @@ def _point_marks(frame: pd.DataFrame, cols: list[str], best: int | None, picked:
             fill=1.0))
     data = pd.concat(parts, ignore_index=True) if parts else _empty(
         [*cols, "run", "mark", "colour", "line", "marker", "size", "fill"])
-    return hv.Points(data, kdims=cols, vdims=["run", "mark", "colour", "line", "marker",
-                                              "size", "fill"]).opts(
+    few = hv.Points(data, kdims=cols, vdims=["run", "mark", "colour", "line", "marker",
+                                             "size", "fill"]).opts(
         color=hv.dim("colour"), line_color=hv.dim("line"), marker=hv.dim("marker"),
         size=hv.dim("size"), fill_alpha=hv.dim("fill"), line_width=1.5,
         tools=["hover"], hover_tooltips=[("run", "@run"), ("", "@mark")])
+    if diverged is None:  # a view without diverged runs: the few marks alone
+        return few
+    return hv.Points(gone, kdims=cols, vdims=["run"]).opts(
+        color=_DIVERGED, marker="x", size=5) * few
 
 
 def matrix_cells(gains: list[str], ranges: dict) -> pd.DataFrame:
@@ -309,7 +313,7 @@ def matrix_frame(gains: list[str], ranges: dict) -> hv.Overlay:
 
 
 def design_matrix_marks(runs: pd.DataFrame | None, gains: list[str], ranges: dict,
-                        picked: list[int]) -> hv.Points:
+                        picked: list[int]) -> hv.Overlay:
     """Diverged runs (grey x), ticked runs (rings) and the best run (star) in every cell."""
     points = matrix_points(runs, gains, ranges)
     return _point_marks(points, ["X", "Y"], _best_run(runs), picked,
@@ -334,7 +338,7 @@ def pair_points(runs: pd.DataFrame | None, pair: tuple[str, str], *, colour: str
 
 
 def pair_marks(runs: pd.DataFrame | None, pair: tuple[str, str],
-               picked: list[int]) -> hv.Points:
+               picked: list[int]) -> hv.Overlay:
     """The best run, the diverged runs and the ticked runs over :func:`pair_points`."""
     cols = list(pair)
     if runs is None or runs.empty:
@@ -538,10 +542,10 @@ def pareto_marks(runs: pd.DataFrame | None, x: str, y: str, picked: list[int], *
     best = _best_run(runs)
     on_front = front[[*cols, "run"]].assign(mark="front", colour=_BEST, line=_BEST,
                                             marker="circle", size=7.0, fill=1.0)
-    marks = _point_marks(ok, cols, best, picked, big=16)
-    marks = marks.clone(pd.concat([on_front, marks.dframe()], ignore_index=True))
+    few = _point_marks(ok, cols, best, picked, big=16)
+    few = few.clone(pd.concat([on_front, few.dframe()], ignore_index=True))
     parts = [hv.Curve(front[cols], x, y, label="Pareto front").opts(
-                 color=_BEST, interpolation="steps-post", line_width=1.5), marks]
+                 color=_BEST, interpolation="steps-post", line_width=1.5), few]
     for c in constraints or []:
         if c.metric == x:
             parts.append(hv.VLine(c.bound, label=str(c)).opts(
