@@ -159,14 +159,12 @@ def run_to_results(browser, url, problem: str, n: int, tab: str = "Results"
     page.get_by_label("Method", exact=True).select_option(label="UD (the paper)")
     set_number(page, "n (UD runs)", n)
     page.locator(".bk-tab", has_text=tab).click()
-    # the form has taken n (the Run button is enabled) and the tab's figures are drawn
-    page.wait_for_function(f"""() => {{
-      const b = ({FIND})('button.bk-btn-primary');
-      return b && !b.disabled && ({FIND})('.bk-Canvas') !== null;
-    }}""")
+    # The server has drawn the tab: it answers events in order, so once a bad horizon's
+    # message has come and gone, the tab (asked for before) is drawn too.
+    widget_latency(page, problem_horizon(problem))
     k = finite_runs(problem, n)
     t0 = time.perf_counter()
-    page.get_by_role("button", name="Run").click()
+    page.get_by_role("button", name="Run", exact=True).click()
     wait_js(page, STATUS_IS, ["done", n])
     if tab == "Results":
         wait_js(page, RESULTS_SHOWN, [n])
@@ -202,6 +200,12 @@ def latencies(page, horizon_ok: float, count: int = 5) -> list[float]:
     return out
 
 
+def problem_horizon(problem: str) -> float:
+    from udviz.problems import problem_spec
+
+    return problem_spec(problem).horizon
+
+
 def problem_gains(problem: str) -> list[str]:
     from udviz.problems import problem_spec
 
@@ -230,7 +234,7 @@ def measure(browser, url: str, repeats: int, tabs: list[str]) -> tuple[list, lis
     a.get_by_label("k12 min", exact=True).wait_for()
     a.get_by_label("Method", exact=True).select_option(label="Sequential UD")
     set_number(a, "Budget (runs)", 3000)
-    a.get_by_role("button", name="Run").click()
+    a.get_by_role("button", name="Run", exact=True).click()
     wait_js(a, STATUS_IS, ["running", None])
     # well into the run: some runs are in
     a.wait_for_function(f"""() => /running - [1-9]/.test(({DEEP_TEXT})(['.udviz-status']))""")

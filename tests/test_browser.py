@@ -168,7 +168,7 @@ def set_number(page, label, value):
 
 
 def wait_enabled(page, name="Run", timeout=10):
-    button = page.get_by_role("button", name=name)
+    button = page.get_by_role("button", name=name, exact=True)
     wait_until(button.is_enabled, timeout=timeout, interval=0.1,
                message=f"the {name} button stayed disabled")
     return button
@@ -319,7 +319,7 @@ def test_bad_input_shows_a_message_and_blocks_run(page):
     use_ud(page)
     set_number(page, "n (UD runs)", 3)
     page.locator(".udviz-errors", has_text="n must be >= 7").wait_for(timeout=10_000)
-    assert page.get_by_role("button", name="Run").is_disabled()
+    assert page.get_by_role("button", name="Run", exact=True).is_disabled()
 
 
 def test_comparison_view(page):
@@ -443,7 +443,7 @@ def test_a_robust_search_shows_bands_and_ghosts_the_worst_variant(page):
     set_number(page, "Plant variants (samples)", 1)  # bad input: a message, Run refused
     page.locator(".udviz-errors", has_text="samples must be >= 2, got 1").wait_for(
         timeout=10_000)
-    assert page.get_by_role("button", name="Run").is_disabled()
+    assert page.get_by_role("button", name="Run", exact=True).is_disabled()
     set_number(page, "Plant variants (samples)", 8)
     wait_enabled(page).click()
     text = wait_status(page, "done")

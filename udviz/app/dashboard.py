@@ -95,7 +95,10 @@ class TuneApp(pn.viewable.Viewer):
         self._shown: dict = {}  # tab -> the runs its pipe last sent
         self._latest = None  # the runs the figures should show
         self._selection: dict = {}
-        self._design_title = pn.pane.Markdown("", css_classes=["udviz-design-title"])
+        # Text panes keep their height when their text changes: a pane that grows re-lays
+        # out every figure below it in the browser.
+        self._design_title = pn.pane.Markdown("", css_classes=["udviz-design-title"],
+                                              height=40)
         self._colour = pn.widgets.RadioButtonGroup.from_param(
             s.param.colour_by, options={"colour by cost": "cost", "by stage": "stage"},
             color="primary", variant="outline", name="", width=320, sizing_mode="fixed")
@@ -113,6 +116,7 @@ class TuneApp(pn.viewable.Viewer):
                                                "regression": "src"},
             color="primary", variant="outline", name="", width=320, sizing_mode="fixed")
         self._influence_note = pn.pane.Markdown("", css_classes=["udviz-influence-note"],
+                                                height=100,
                                                 sizing_mode="stretch_width")
         s.param.watch(self._explain_influence, "influence_method")
         s.param.watch(self._build_pareto, ["pareto_x", "pareto_y"])
@@ -126,7 +130,7 @@ class TuneApp(pn.viewable.Viewer):
         self._pareto_y = pn.widgets.Select.from_param(s.param.pareto_y, name="y metric",
                                                       width=180)
         self._pareto = pn.pane.HoloViews(None, linked_axes=False, css_classes=["udviz-pareto"])
-        self._best_note = pn.pane.Markdown("", css_classes=["udviz-best"],
+        self._best_note = pn.pane.Markdown("", css_classes=["udviz-best"], height=64,
                                            sizing_mode="stretch_width")
         # fit_columns: the columns share the width (no sideways scrolling); numbers to
         # four significant digits (the CSV report has them whole)
@@ -138,7 +142,8 @@ class TuneApp(pn.viewable.Viewer):
                                            stylesheets=[_TABLE_CSS])
         self._table.param.watch(self._on_select, "selection")
         s.param.watch(self._on_picked, "picked")
-        self._caption = pn.pane.Markdown("", css_classes=["udviz-table-caption"])
+        self._caption = pn.pane.Markdown("", css_classes=["udviz-table-caption"],
+                                         sizing_mode="stretch_width", height=64)
         self._responses = pn.pane.HoloViews(views.responses(None, []),
                                             css_classes=["udviz-responses"])
         self._responses_of = None  # (result, rows) the response view shows
@@ -413,8 +418,11 @@ class TuneApp(pn.viewable.Viewer):
             self._tick()
 
     def _tick(self) -> None:
-        self.state.poll()
-        self.state.poll_comparison()
+        # One message for every change of this update (figures, table, status): sent one
+        # by one they cost more than the update itself.
+        with pn.io.hold():
+            self.state.poll()
+            self.state.poll_comparison()
         # Stop only once poll() has seen the end (the run may end between the two lines).
         if self.state.status != "running" and not self.state.comparing and \
                 self._periodic is not None:
@@ -460,7 +468,12 @@ class TuneApp(pn.viewable.Viewer):
                                       if pd.api.types.is_float_dtype(shown[c])}
             self._table.widths = {c: w for c, w in _NARROW.items() if c in shown}
             self._table.value = shown
-            self._caption.object = (f"**Every run: {len(runs)} runs.** Click a header to "
+            out = [f"{title} {n}" for c, title, lg in s.metric_views()
+                   if (n := views.left_out(runs, c, logy=lg))]
+            self._caption.object = (
+                (f"Left out of the bars (diverged, or <= 0 on a log axis): "
+                 f"{', '.join(out)}.<br>" if out else "")
+                + f"**Every run: {len(runs)} runs.** Click a header to "
                                     "sort, type in the boxes to filter, tick rows (or tap "
                                     "or box-select bars and points in any view) to mark "
                                     "them everywhere and see their responses. Design "

@@ -17,7 +17,7 @@ if TYPE_CHECKING:
     from udviz.sim import Trajectories
 
 __all__ = ["best_so_far", "design_matrix", "design_matrix_marks", "gain_marks", "gain_points",
-           "influence_bars", "judged", "log_metric", "matrix_cells", "matrix_frame",
+           "influence_bars", "judged", "left_out", "log_metric", "matrix_cells", "matrix_frame",
            "matrix_points", "metric_bars", "metric_marks", "ordered", "pair_marks",
            "pair_points", "pareto_marks", "pareto_points", "responses", "robust_responses",
            "step_marks"]
@@ -441,13 +441,12 @@ def metric_bars(runs: pd.DataFrame | None, column: str, *, order: str = "value",
     """One bar per run of one metric, sorted by value (default) or in run order.
 
     Runs with a non-finite value (diverged) are left out, and on a log axis runs with a
-    value <= 0 (the title counts them).
+    value <= 0 (:func:`left_out` counts them). The title stays the same from one update
+    to the next (a new title re-lays the figure out in the browser).
     """
     data = ordered(runs, column, order=order)
     bars = _rects(data, column, logy)
-    left = (0 if runs is None else len(runs)) - len(bars)
     xlabel = f"runs by {column}, lowest first" if order == "value" else "run"
-    head = title or column
     # An explicit range: a log axis first drawn without data keeps a broken one.
     value = bars[column].to_numpy(dtype=float)
     low = float(bars[f"{column}_from"].min()) if len(bars) else (0.1 if logy else 0.0)
@@ -456,9 +455,17 @@ def metric_bars(runs: pd.DataFrame | None, column: str, *, order: str = "value",
     return hv.Rectangles(bars, kdims=["x0", f"{column}_from", "x1", ydim],
                          vdims=["run"]).opts(
         color=_RUN, line_alpha=0, width=width, height=height, tools=_SELECT_TOOLS[:3],
-        title=head + (f" ({left} runs left out: diverged" + (" or <= 0" if logy else "")
-                      + ")" if left and runs is not None else ""),
+        title=title or column,
         logy=logy, framewise=True, xlabel=xlabel, ylabel=column)
+
+
+def left_out(runs: pd.DataFrame | None, column: str, *, logy: bool = True) -> int:
+    """How many runs :func:`metric_bars` leaves out (non-finite, or <= 0 on a log axis)."""
+    if runs is None or runs.empty or column not in runs:
+        return 0
+    value = pd.to_numeric(runs[column], errors="coerce").to_numpy(dtype=float)
+    keep = np.isfinite(value) & (value > 0) if logy else np.isfinite(value)
+    return int((~keep).sum())
 
 
 def metric_marks(runs: pd.DataFrame | None, column: str, picked: list[int], *,
