@@ -212,13 +212,17 @@ def problem_gains(problem: str) -> list[str]:
     return list(problem_spec(problem).space.names)
 
 
-def measure(browser, url: str, repeats: int, tabs: list[str]) -> tuple[list, list]:
+def measure(browser, url: str, repeats: int, tabs: list[str],
+            only: str | None = None) -> tuple[list, list]:
     """Run-to-results rows and widget-latency rows of one served dashboard.
 
     ``tabs``: the views only this dashboard has, measured too (at n = 301 and 601).
+    ``only``: "results" or "latency" to measure one of the two.
     """
     run_to_results(browser, url, "helicopter", 61)  # warm the server's imports
     rows = []
+    if only == "latency":
+        return rows, latency_rows(browser, url)
     cases = [("helicopter", 301, "Results"), ("helicopter", 601, "Results"),
              ("quadrotor", 301, "Results"), ("helicopter", 301, "Design"),
              ("helicopter", 601, "Design")]
@@ -228,6 +232,13 @@ def measure(browser, url: str, repeats: int, tabs: list[str]) -> tuple[list, lis
         total = statistics.median(t for t, _ in times)
         search = statistics.median(s for _, s in times)
         rows.append((f"{problem}, n = {n}, {tab} tab", total, search))
+    if only == "results":
+        return rows, [("idle (nothing running)", [1.0]), ("status", "")]
+    return rows, latency_rows(browser, url)
+
+
+def latency_rows(browser, url: str) -> list:
+    """Widget latency idle, in the session running a long search, in another session."""
     a, b = open_page(browser, url), open_page(browser, url)
     idle = [widget_latency(b, 20) for _ in range(5)]
     a.get_by_label("Problem", exact=True).select_option("quadrotor")
@@ -243,8 +254,8 @@ def measure(browser, url: str, repeats: int, tabs: list[str]) -> tuple[list, lis
     a.get_by_role("button", name="Cancel").click()
     a.close()
     b.close()
-    return rows, [("idle (nothing running)", idle), ("the session running the search", same),
-                  ("another session, during the search", other), ("status", still)]
+    return [("idle (nothing running)", idle), ("the session running the search", same),
+            ("another session, during the search", other), ("status", still)]
 
 
 def main() -> None:
@@ -252,6 +263,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--before", default=None,
                     help="a git revision whose dashboard is measured first")
+    ap.add_argument("--only", choices=["results", "latency"], default=None,
+                    help="measure only the run-to-results times or the widget latency")
     args = ap.parse_args()
     from playwright.sync_api import sync_playwright
 
@@ -271,7 +284,7 @@ def main() -> None:
                 proc, url = serve(root)
                 try:
                     results[name] = measure(browser, url, args.repeats,
-                                            new_tabs if root == ROOT else [])
+                                            new_tabs if root == ROOT else [], args.only)
                 finally:
                     proc.terminate()
                     proc.wait(timeout=20)
@@ -280,14 +293,18 @@ def main() -> None:
         if tmp is not None:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
                             str(tmp)], check=False)
-    print(f"## Run to final results (median of {args.repeats} runs; UD search, the tab open)\n")
-    print("| dashboard | case | click Run -> results shown | the search itself | "
-          "page overhead |")
-    print("|---|---|---|---|---|")
-    for name, (rows, _) in results.items():
-        for case, total, search in rows:
-            print(f"| {name} | {case} | {total:.2f} s | {search:.2f} s | "
-                  f"{total - search:.2f} s |")
+    if args.only != "latency":
+        print(f"## Run to final results (median of {args.repeats} runs; UD search, "
+              "the tab open)\n")
+        print("| dashboard | case | click Run -> results shown | the search itself | "
+              "page overhead |")
+        print("|---|---|---|---|---|")
+        for name, (rows, _) in results.items():
+            for case, total, search in rows:
+                print(f"| {name} | {case} | {total:.2f} s | {search:.2f} s | "
+                      f"{total - search:.2f} s |")
+    if args.only == "results":
+        return
     print("\n## Widget latency: bad horizon -> inline message and back\n")
     print("| dashboard | where | median | max | vs idle |")
     print("|---|---|---|---|---|")

@@ -227,6 +227,28 @@ def test_the_design_matrix_places_every_run_in_every_cell_by_its_gains():
     assert diag["label"].iloc[0] == "k_ele_p\n0 to 60"
 
 
+def test_the_compact_matrix_draws_the_best_runs_and_an_even_sample_of_the_others():
+    from udviz.app import views
+
+    rng = np.random.default_rng(1)
+    gains = [f"k{i}" for i in range(1, 13)]
+    runs = pd.DataFrame(rng.uniform(0, 1, (2000, 12)), columns=gains)
+    runs["cost"], runs["run"] = rng.lognormal(size=2000), np.arange(1, 2001)
+    runs["stage"] = 1
+    shown = views.compact_runs(runs, gains)
+    assert len(shown) == views.MAX_COMPACT_RUNS
+    best = runs.nsmallest(views.MAX_COMPACT_RUNS // 5, "cost")["run"]
+    assert set(best) <= set(shown["run"])
+    others = np.sort(np.setdiff1d(shown["run"], best))
+    gaps = np.diff(others)  # the rest evenly over the others, in run order
+    assert gaps.max() <= 2 * gaps.min() + 2 and others[0] <= 5 and others[-1] >= 1990
+    assert views.compact_runs(runs, gains[:6]) is runs  # six gains: every run
+    assert len(views.compact_runs(runs.iloc[:300], gains)) == 300
+    title = views.design_matrix(runs, gains, {g: (0, 1) for g in gains}).opts.get(
+        "plot").kwargs["title"]
+    assert f"{views.MAX_COMPACT_RUNS} of 2000 runs" in title
+
+
 def test_twelve_gains_show_the_chosen_pair_large_and_a_compact_matrix():
     app = TuneApp(state=TuneState(problem="quadrotor", method="ud", n=31))
     assert all(w.visible for w in app._pair)

@@ -181,6 +181,7 @@ class TuneApp(pn.viewable.Viewer):
         self._built = None
         self._shown_at = 0.0
         self._cost = 0.0  # seconds the last update of the figures and table took
+        self._updated = False  # whether this tick updated them
         self._build_ranges()
         self._build_uncertainty()
         self._build_figures()
@@ -420,9 +421,13 @@ class TuneApp(pn.viewable.Viewer):
     def _tick(self) -> None:
         # One message for every change of this update (figures, table, status): sent one
         # by one they cost more than the update itself.
+        t0 = time.monotonic()
+        self._updated = False
         with pn.io.hold():
             self.state.poll()
             self.state.poll_comparison()
+        if self._updated:  # what the figures' update took, its message to the page included
+            self._cost = time.monotonic() - t0
         # Stop only once poll() has seen the end (the run may end between the two lines).
         if self.state.status != "running" and not self.state.comparing and \
                 self._periodic is not None:
@@ -480,7 +485,8 @@ class TuneApp(pn.viewable.Viewer):
                                     "levels and every other metric are in the CSV report "
                                     "(Export).")
             self._explain_influence()
-            self._cost = time.monotonic() - now  # what this update took
+            self._updated = True
+            self._cost = time.monotonic() - now  # at least this (_tick adds the sending)
             if s.result is not None and len(runs):
                 self._best_note.object = self._best_text()
                 if self._tab == "Responses":

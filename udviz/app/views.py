@@ -16,11 +16,31 @@ if TYPE_CHECKING:
     from udviz.app.state import Envelope
     from udviz.sim import Trajectories
 
-__all__ = ["best_so_far", "design_matrix", "design_matrix_marks", "gain_marks", "gain_points",
-           "influence_bars", "judged", "left_out", "log_metric", "matrix_cells", "matrix_frame",
-           "matrix_points", "metric_bars", "metric_marks", "ordered", "pair_marks",
-           "pair_points", "pareto_marks", "pareto_points", "responses", "robust_responses",
-           "step_marks"]
+__all__ = [
+    "best_so_far",
+    "compact_runs",
+    "design_matrix",
+    "design_matrix_marks",
+    "gain_marks",
+    "gain_points",
+    "influence_bars",
+    "judged",
+    "left_out",
+    "log_metric",
+    "matrix_cells",
+    "matrix_frame",
+    "matrix_points",
+    "metric_bars",
+    "metric_marks",
+    "ordered",
+    "pair_marks",
+    "pair_points",
+    "pareto_marks",
+    "pareto_points",
+    "responses",
+    "robust_responses",
+    "step_marks",
+]
 
 _BEST = "#d62728"
 _RUN = "#1f77b4"
@@ -209,6 +229,27 @@ def matrix_cells(gains: list[str], ranges: dict) -> pd.DataFrame:
 _MATRIX_COLS = ["X", "Y", "run", "cost", "stage", "pair", "x", "y"]
 
 
+#: Most runs the compact matrix of more than six gains draws (66 cells of 12 gains hold
+#: every run each; beyond this its updates block the page for seconds).
+MAX_COMPACT_RUNS = 500
+
+
+def compact_runs(runs: pd.DataFrame | None, gains: list[str]) -> pd.DataFrame | None:
+    """The runs the design matrix draws.
+
+    All of them for up to six gains; else at most :data:`MAX_COMPACT_RUNS`: the best
+    fifth of those by cost, then every k-th other run (the pair view above the compact
+    matrix draws every run).
+    """
+    if runs is None or len(gains) <= 6 or len(runs) <= MAX_COMPACT_RUNS:
+        return runs
+    best = runs["cost"].to_numpy(dtype=float).argsort(kind="stable")[:MAX_COMPACT_RUNS // 5]
+    rest = np.setdiff1d(np.arange(len(runs)), best)
+    step = len(rest) / (MAX_COMPACT_RUNS - len(best))
+    picked = rest[(np.arange(MAX_COMPACT_RUNS - len(best)) * step).astype(int)]
+    return runs.iloc[np.sort(np.concatenate([best, picked]))]
+
+
 def matrix_points(runs: pd.DataFrame | None, gains: list[str], ranges: dict, *,
                   diverged: bool = False) -> pd.DataFrame:
     """Every run in every cell below the diagonal of the design matrix.
@@ -248,10 +289,13 @@ def matrix_points(runs: pd.DataFrame | None, gains: list[str], ranges: dict, *,
     return pd.concat(parts, ignore_index=True) if parts else _empty(_MATRIX_COLS)
 
 
-def _cost_colours(data: pd.DataFrame) -> dict:
-    """Colour by cost on a log scale."""
-    return {"color": "cost", "cmap": "viridis", "logz": True, "colorbar": True,
-            "clabel": "cost (log scale)"}
+def _coloured(data: pd.DataFrame, colour: str) -> tuple[pd.DataFrame, dict]:
+    """The points to draw and their colour: by stage, or by cost on a log scale (> 0)."""
+    if colour == "stage":
+        return data.assign(stage=data["stage"].astype(str)), {"color": "stage",
+                                                               "cmap": "Category10"}
+    return data[data["cost"] > 0], {"color": "cost", "cmap": "viridis", "logz": True,
+                                    "colorbar": True, "clabel": "cost (log scale)"}
 
 
 def _cost_dim(data: pd.DataFrame) -> hv.Dimension:
@@ -281,22 +325,19 @@ def design_matrix(runs: pd.DataFrame | None, gains: list[str], ranges: dict, *,
     size : int
         Width and height of the figure, pixels.
     """
-    data = matrix_points(runs, gains, ranges)
-    if colour == "stage":
-        data = data.assign(stage=data["stage"].astype(str))
-        style = {"color": "stage", "cmap": "Category10"}
-    else:
-        # the log colour scale needs positive costs
-        data = data[data["cost"] > 0]
-        style = _cost_colours(data)
+    shown = compact_runs(runs, gains)
+    data, style = _coloured(matrix_points(shown, gains, ranges), colour)
     s = len(gains)
-    vdims = [_cost_dim(data) if c == "cost" else c for c in _MATRIX_COLS[2:]]
+    of = f", {len(shown)} of {len(runs)} runs" if shown is not runs else ""
+    # numbers only go to the page: a string per point (the pair's names) made the
+    # message of a 12-gain matrix of a thousand runs take seconds
+    vdims = [_cost_dim(data) if c == "cost" else c for c in _MATRIX_COLS[2:] if c != "pair"]
     return hv.Points(data, kdims=["X", "Y"], vdims=vdims).opts(
         size=4 if s <= 6 else 2, alpha=0.85, tools=_SELECT_TOOLS, width=size + 110,
         height=size, xaxis=None, yaxis=None, xlim=(0, s), ylim=(0, s),
         show_grid=False, framewise=True,
         title="Design: each gain against each other gain (colour: "
-              + ("stage" if colour == "stage" else "cost, log scale") + ")", **style)
+              + ("stage" if colour == "stage" else "cost, log scale") + of + ")", **style)
 
 
 def matrix_frame(gains: list[str], ranges: dict) -> hv.Overlay:
@@ -315,9 +356,10 @@ def matrix_frame(gains: list[str], ranges: dict) -> hv.Overlay:
 def design_matrix_marks(runs: pd.DataFrame | None, gains: list[str], ranges: dict,
                         picked: list[int]) -> hv.Overlay:
     """Diverged runs (grey x), ticked runs (rings) and the best run (star) in every cell."""
-    points = matrix_points(runs, gains, ranges)
+    shown = compact_runs(runs, gains)
+    points = matrix_points(runs, gains, ranges)  # the best and ticked runs are always there
     return _point_marks(points, ["X", "Y"], _best_run(runs), picked,
-                        diverged=matrix_points(runs, gains, ranges, diverged=True),
+                        diverged=matrix_points(shown, gains, ranges, diverged=True),
                         big=12 if len(gains) <= 6 else 8)
 
 
@@ -326,12 +368,7 @@ def pair_points(runs: pd.DataFrame | None, pair: tuple[str, str], *, colour: str
     """One pair of gains at full size, on their own axes, coloured like the matrix."""
     cols = [*pair, "run", "cost", "stage"]
     data = _empty(cols) if runs is None or runs.empty else runs[_finite(runs, "cost")][cols]
-    if colour == "stage":
-        data = data.assign(stage=data["stage"].astype(str))
-        style = {"color": "stage", "cmap": "Category10"}
-    else:
-        data = data[data["cost"] > 0]
-        style = _cost_colours(data)
+    data, style = _coloured(data, colour)
     return hv.Points(data, kdims=list(pair), vdims=["run", _cost_dim(data), "stage"]).opts(
         size=5, alpha=0.85, tools=_SELECT_TOOLS, width=size + 110, height=size,
         framewise=True, title=f"{pair[0]} against {pair[1]}", **style)
