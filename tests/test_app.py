@@ -30,7 +30,7 @@ def test_dashboard_page_is_served_with_the_helicopter_loaded():
             except OSError:
                 time.sleep(0.5)
         assert html is not None, "panel serve did not answer within 60 s"
-        assert "<title>udviz: tune</title>" in html
+        assert "<title>udviz: tune controller gains by simulation</title>" in html
         # The content travels over the websocket: pull the session's document.
         import html as html_lib
 
@@ -44,6 +44,9 @@ def test_dashboard_page_is_served_with_the_helicopter_loaded():
                             if isinstance(t := getattr(m, "text", None), str))
             values = {getattr(m, "title", None): getattr(m, "value", None) for m in models}
         assert "Gain ranges" in text and "ready" in text
+        from udviz import __version__
+
+        assert f"udviz {__version__}" in text  # the header
         assert "Uncertainty" in text and "Tick plant parameters" in text
         assert values.get("Plant variants (samples)") == 16
         assert values.get("Aggregate over the variants") == "worst"
