@@ -25,7 +25,8 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 
 run: $(VENV)/.installed
 	$(BIN)/panel serve apps/tune.py --address $(HOST) --port $(PORT) \
-		--allow-websocket-origin=$(HOST):$(PORT) --allow-websocket-origin=localhost:$(PORT)
+		--allow-websocket-origin=$(HOST):$(PORT) --allow-websocket-origin=localhost:$(PORT) \
+		--check-unused-sessions 1000 --unused-session-lifetime 1000
 
 # The browser tests drive Debian's Chromium; install it when it is missing and we may.
 CHROMIUM ?= /usr/bin/chromium

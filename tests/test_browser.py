@@ -75,7 +75,10 @@ def server():
     app = str(ROOT / "apps" / "tune.py")
     proc = subprocess.Popen([sys.executable, "-m", "panel", "serve", app,
                              "--address", "127.0.0.1", "--port", str(port),
-                             f"--allow-websocket-origin=127.0.0.1:{port}"],
+                             f"--allow-websocket-origin=127.0.0.1:{port}",
+                             # a closed page's session (and its search) ends within 2 s
+                             "--check-unused-sessions", "1000",
+                             "--unused-session-lifetime", "1000"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     url = f"http://127.0.0.1:{port}/tune"
     try:

@@ -520,8 +520,11 @@ class TuneState(param.Parameterized):
         update: dict[str, Any] = {"progress": (done, total, best), "elapsed": run.elapsed}
         chunks = run.chunks()
         if len(chunks) > self._seen_chunks:
+            # only the new chunks are joined to the rows so far (not every chunk each poll)
+            new = chunks[self._seen_chunks:]
             self._seen_chunks = len(chunks)
-            update["runs"] = pd.concat(chunks, ignore_index=True)
+            head = [] if self.runs is None else [self.runs]
+            update["runs"] = pd.concat([*head, *new], ignore_index=True)
         if finished and self.status == "running":
             if run.status == "failed":
                 update["status"] = "failed"
