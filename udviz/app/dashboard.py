@@ -237,11 +237,6 @@ class TuneApp(pn.viewable.Viewer):
         ranges[name] = [lo.value, hi.value]
         self.state.uncertain_ranges = ranges
 
-    @property
-    def _streams(self) -> list[hv.streams.Selection1D]:
-        """The selection streams of the figures, tab by tab (see :data:`_TAB_NAMES`)."""
-        return [st for tab in _FIGURE_TABS for st in self._selection.get(tab, [])]
-
     def _ranges_of_runs(self) -> dict:
         """The ranges of the search the runs come from (the form's before the first run)."""
         problem = getattr(self.state, "_problem", None)
@@ -467,11 +462,12 @@ class TuneApp(pn.viewable.Viewer):
             self._design_title.object = (f"**Design: {len(runs)} runs**" + (
                 f", CD2 = {cd2:.4g}" if cd2 is not None else ""))
             shown = runs[s.table_columns(runs)]
-            gains = set(s.ranges)
-            self._table.formatters = {c: _GAIN if c in gains else _NUMBER
-                                      for c in shown.columns
-                                      if pd.api.types.is_float_dtype(shown[c])}
-            self._table.widths = {c: w for c, w in _NARROW.items() if c in shown}
+            if self._table.value is None or list(self._table.value.columns) != list(shown):
+                gains = set(s.ranges)  # new columns: their formats and widths (else kept)
+                self._table.formatters = {c: _GAIN if c in gains else _NUMBER
+                                          for c in shown.columns
+                                          if pd.api.types.is_float_dtype(shown[c])}
+                self._table.widths = {c: w for c, w in _NARROW.items() if c in shown}
             self._table.value = shown
             out = [f"{title} {n}" for c, title, lg in s.metric_views()
                    if (n := views.left_out(runs, c, logy=lg))]
@@ -485,8 +481,7 @@ class TuneApp(pn.viewable.Viewer):
                                     "levels and every other metric are in the CSV report "
                                     "(Export).")
             self._explain_influence()
-            self._updated = True
-            self._cost = time.monotonic() - now  # at least this (_tick adds the sending)
+            self._updated = True  # _tick times it, its message to the page included
             if s.result is not None and len(runs):
                 self._best_note.object = self._best_text()
                 if self._tab == "Responses":

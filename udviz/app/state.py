@@ -223,6 +223,7 @@ class TuneState(param.Parameterized):
         self._compare_queue: list[str] = []
         self._seen_chunks = 0
         self._robust_note = ""  # what the status says of a robust search's variants
+        self._cache: dict[str, tuple] = {}  # name -> (runs, key, value), see _of_runs
         if not self.ranges:
             self._reset_ranges()
         if not self.uncertain_ranges:
@@ -316,6 +317,15 @@ class TuneState(param.Parameterized):
                   for o in self.step_outputs()]
         return views
 
+    def _of_runs(self, name: str, compute: Callable[[], Any], *key: Any) -> Any:
+        """``compute()`` once per rows table (and ``key``): the views ask more than once."""
+        cached = self._cache.get(name)
+        if cached is not None and cached[0] is self.runs and cached[1] == key:
+            return cached[2]
+        value = compute()
+        self._cache[name] = (self.runs, key, value)
+        return value
+
     def influence_table(self) -> pd.DataFrame | None:
         """The gains ranked by :attr:`influence_method` over the runs so far.
 
@@ -324,22 +334,23 @@ class TuneState(param.Parameterized):
         runs = self.runs
         if runs is None or runs.empty:
             return None
-        try:
-            return influence(runs, list(self._problem.space.names),
-                             method=self.influence_method)
-        except ValueError:  # too few usable runs yet
-            return None
+
+        def compute() -> pd.DataFrame | None:
+            try:
+                return influence(runs, list(self._problem.space.names),
+                                 method=self.influence_method)
+            except ValueError:  # too few usable runs yet
+                return None
+
+        return self._of_runs("influence", compute, self.influence_method)
 
     def trends(self) -> dict[str, pd.DataFrame]:
         """The main-effect trend of log cost for each gain, over the runs so far."""
         runs = self.runs
         if runs is None or runs.empty:
             return {}
-        key = (id(runs), len(runs))
-        if getattr(self, "_trends_key", None) != key:
-            self._trends = main_effects(runs, list(self._problem.space.names))
-            self._trends_key = key
-        return self._trends
+        return self._of_runs("trends", lambda: main_effects(
+            runs, list(self._problem.space.names)))
 
     def picked_rows(self) -> list[int]:
         """0-based rows of :attr:`runs` of the :attr:`picked` run numbers, in table order."""

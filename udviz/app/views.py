@@ -533,6 +533,17 @@ def log_metric(name: str) -> bool:
     return name.startswith(_LOG_PREFIXES)
 
 
+def _plottable(runs: pd.DataFrame | None, x: str, y: str) -> pd.DataFrame:
+    """The runs a trade-off view draws: finite ``x`` and ``y``, and > 0 on a log axis."""
+    if runs is None or runs.empty or x not in runs or y not in runs:
+        return _empty([x, y, "run", "feasible"])
+    keep = _finite(runs, x) & _finite(runs, y)
+    for c in (x, y):
+        if log_metric(c):
+            keep &= runs[c].to_numpy(dtype=float) > 0
+    return runs[keep]
+
+
 def pareto_points(runs: pd.DataFrame | None, x: str, y: str, *, width: int = 640,
                   height: int = 420) -> hv.Points:
     """Every run with finite ``x`` and ``y``: feasible ones blue, infeasible orange.
@@ -541,19 +552,10 @@ def pareto_points(runs: pd.DataFrame | None, x: str, y: str, *, width: int = 640
     runs with a value <= 0 are left out.
     """
     cols = [x, y, "run", "feasible"]
-    if runs is None or runs.empty or x not in runs or y not in runs:
-        data = _empty(cols)
-    else:
-        keep = _finite(runs, x) & _finite(runs, y)
-        for c in (x, y):
-            if log_metric(c):
-                keep &= runs[c].to_numpy(dtype=float) > 0
-        data = runs[keep][cols]
-        ok = data["feasible"].to_numpy(dtype=bool)
-        data = data.assign(feasible=np.where(ok, "yes", "no"),
-                           colour=np.where(ok, _RUN, _INFEASIBLE))
-    if "colour" not in data:
-        data = data.assign(colour=pd.Series(dtype=str))
+    data = _plottable(runs, x, y)[cols]
+    ok = data["feasible"].to_numpy(dtype=bool)
+    data = data.assign(feasible=np.where(ok, "yes", "no"),
+                       colour=np.where(ok, _RUN, _INFEASIBLE))
     return hv.Points(data, kdims=[x, y], vdims=["run", "feasible", "colour"]).opts(
         color="colour", size=5, alpha=0.6,
         tools=_SELECT_TOOLS, width=width, height=height, framewise=True,
@@ -571,13 +573,7 @@ def pareto_marks(runs: pd.DataFrame | None, x: str, y: str, picked: list[int], *
     from udviz.search.analysis import pareto_front
 
     cols = [x, y]
-    if runs is None or runs.empty or x not in runs or y not in runs:
-        runs = _empty([*cols, "run", "feasible"])
-    keep = _finite(runs, x) & _finite(runs, y) if len(runs) else np.zeros(0, dtype=bool)
-    for c in cols:  # as in pareto_points: a log axis has no room for values <= 0
-        if log_metric(c) and len(runs):
-            keep &= runs[c].to_numpy(dtype=float) > 0
-    ok = runs[keep]
+    ok = _plottable(runs, x, y)
     feasible = ok[ok["feasible"].to_numpy(dtype=bool)] if len(ok) else ok
     front = feasible[pareto_front(feasible[x].to_numpy(dtype=float),
                                   feasible[y].to_numpy(dtype=float))] \

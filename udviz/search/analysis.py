@@ -81,6 +81,16 @@ def _bin_index(x: np.ndarray, bins: int) -> np.ndarray:
     return np.minimum((mean_pos[inv] * bins / len(x)).astype(int), bins - 1)
 
 
+def _bins(x: np.ndarray, z: np.ndarray, bins: int) -> tuple[np.ndarray, ...]:
+    """Per non-empty equal-count bin of ``x``: its row count, mean ``x`` and mean ``z``."""
+    b = _bin_index(x, bins)
+    count = np.bincount(b, minlength=bins)
+    used = count > 0
+    n = count[used]
+    return (n, np.bincount(b, weights=x, minlength=bins)[used] / n,
+            np.bincount(b, weights=z, minlength=bins)[used] / n)
+
+
 def _default_bins(m: int) -> int:
     return int(min(10, max(2, round(np.sqrt(m)))))
 
@@ -191,12 +201,9 @@ def influence(runs: pd.DataFrame, gains: Sequence[str], *, column: str = "cost",
         for j in range(s):
             if sx[j] == 0 or total == 0:
                 continue
-            b = _bin_index(X[:, j], k)
-            count = np.bincount(b, minlength=k)
-            used = count > 0
-            means = np.bincount(b, weights=z, minlength=k)[used] / count[used]
-            between = float((count[used] * (means - z.mean()) ** 2).sum())
-            groups = int(used.sum())
+            count, _, means = _bins(X[:, j], z, k)
+            between = float((count * (means - z.mean()) ** 2).sum())
+            groups = len(count)
             within = (total - between) / max(m - groups, 1)
             value[j] = (between - (groups - 1) * within) / total
         key = value
@@ -234,13 +241,8 @@ def main_effects(runs: pd.DataFrame, gains: Sequence[str], *, column: str = "cos
         if m == 0:
             out[g] = pd.DataFrame({"x": [], "mean": [], "count": []})
             continue
-        b = _bin_index(X[:, j], k)
-        count = np.bincount(b, minlength=k)
-        used = count > 0
-        out[g] = pd.DataFrame({
-            "x": np.bincount(b, weights=X[:, j], minlength=k)[used] / count[used],
-            "mean": np.bincount(b, weights=z, minlength=k)[used] / count[used],
-            "count": count[used]})
+        count, x, mean = _bins(X[:, j], z, k)
+        out[g] = pd.DataFrame({"x": x, "mean": mean, "count": count})
     return out
 
 
