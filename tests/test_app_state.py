@@ -712,3 +712,72 @@ def test_uncertainty_widgets_follow_the_ticks_and_the_problem():
     app.state.problem = "quadrotor"
     assert list(app._uncertain.options) == ["m", "l", "Ix", "Iy", "Iz", "g"]
     assert app._uncertain_ranges.objects == [] and not app._run.disabled
+
+
+# ---------------------------------------------------------------------- 3D, per session
+
+HELICOPTER_NODES = {"/main/pivot/body/rotor_front", "/main/pivot/arm"}
+QUADROTOR_NODES = {"/main/body/hub", "/main/body/rotor_1"}
+
+
+def test_each_session_records_its_own_machine_and_starts_no_viewer_server():
+    import udviz.viz.server as viewer
+    from helpers import recorded_scene
+
+    viewer.stop_server()
+    heli = _searched(method="ud", n=31)
+    quad = _searched(method="ud", n=31, problem="quadrotor")
+    assert heli.show_3d() and quad.show_3d()
+    (hn, h_span), (qn, q_span) = (recorded_scene(a._viewer.object) for a in (heli, quad))
+    assert HELICOPTER_NODES <= set(hn) and not QUADROTOR_NODES & set(hn)
+    assert QUADROTOR_NODES <= set(qn) and not HELICOPTER_NODES & set(qn)
+    # the whole run is in the recording: its last frame at the horizon
+    assert h_span == pytest.approx(heli.state.horizon, abs=0.1)
+    assert q_span == pytest.approx(quad.state.horizon, abs=0.1)
+    assert 'title="udviz 3D viewer"' in heli._viewer.object
+    assert "3D replay (helicopter): run" in heli._viewer_note.object
+    assert "3D replay (quadrotor): run" in quad._viewer_note.object
+    assert viewer._server is None  # nothing was put on a viser server
+    assert heli._main3d.options == {heli._replay.labels[0]: 0}
+
+
+def test_the_3d_pickers_choose_the_run_and_the_ghost(tmp_path):
+    from helpers import recorded_scene
+
+    app = _searched(method="ud", n=31)
+    app.select_runs([3, 7])
+    assert app.show_3d()
+    labels = app._replay.labels
+    assert len(labels) == 3 and labels[0].endswith("(best)")
+    assert app._ghost3d.value == -1 and "/ghost" not in recorded_scene(app._viewer.object)[0]
+    app._ghost3d.value = 2
+    nodes, _ = recorded_scene(app._viewer.object)
+    assert "/ghost/pivot/arm" in nodes and app._recording[:2] == (0, 2)
+    assert f"ghost: {labels[2]}" in app._viewer_note.object
+    app._main3d.value = 1
+    assert app._recording[:2] == (1, 2)
+    assert f"**3D replay (helicopter): {labels[1]}**" in app._viewer_note.object
+    app._ghost3d.value = 1  # the run itself: no ghost
+    assert app._recording[:2] == (1, None)
+    # Export 3D is the recording on show, byte for byte
+    assert app._export_3d().getvalue().decode() == app._recording[2]
+
+
+def test_a_failed_recording_is_a_note_and_a_stale_one_is_dropped(monkeypatch):
+    from udviz.viz import Replay
+
+    app = _searched(method="ud", n=31)
+    assert app.show_3d()
+    shown = app._viewer.object
+    app._recorded(app._job - 1, 0, None, "<html>older</html>")  # asked for before the last
+    assert app._viewer.object == shown
+
+    def fail(self, *a, **k):
+        raise OSError("no room")
+
+    monkeypatch.setattr(Replay, "to_html", fail)
+    app._ghost3d.value = 0
+    assert app._viewer_note.object == "The 3D view failed: OSError: no room"
+    assert app._viewer.object == shown  # the last good recording stays
+    app.close()
+    assert app._replay is None and app._recording is None

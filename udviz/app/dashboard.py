@@ -6,7 +6,9 @@ import html
 import io
 import math
 import tempfile
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 from pathlib import Path
 
@@ -22,6 +24,18 @@ from udviz.app.state import TuneState, method_labels
 
 __all__ = ["TuneApp"]
 
+_RECORDER: ThreadPoolExecutor | None = None
+_RECORDER_LOCK = threading.Lock()
+
+
+def _recorder() -> ThreadPoolExecutor:
+    """The process's one thread that records 3D replays, started on first use."""
+    global _RECORDER
+    with _RECORDER_LOCK:
+        if _RECORDER is None:
+            _RECORDER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="udviz-3d")
+        return _RECORDER
+
 _POLL_MS = 300  # the status line and progress bar refresh this often while a search runs
 _FIGURE_S = 1.0  # the figures and the table at most this often (seconds)
 _TAB_NAMES = ("Design", "Gains", "Results", "Trade-offs", "Responses", "Comparison", "3D",
@@ -29,6 +43,7 @@ _TAB_NAMES = ("Design", "Gains", "Results", "Trade-offs", "Responses", "Comparis
 #: The tabs whose figures follow the runs (each has its pipe).
 _FIGURE_TABS = ("Design", "Gains", "Results", "Trade-offs")
 _NOTHING = object()  # a tab's pipe has sent nothing yet
+_NO_GHOST = -1  # the ghost picker's "none"
 #: Column titles wrap (at underscores too) instead of being cut when the columns are narrow.
 _TABLE_CSS = """
 .tabulator-col-title { white-space: normal !important; overflow-wrap: anywhere;
@@ -39,6 +54,14 @@ _TABLE_CSS = """
 _NUMBER = ScientificFormatter(precision=3, power_limit_low=-2, power_limit_high=4)
 _GAIN = NumberFormatter(format="0.[000]")
 _NARROW = {"stage": 48, "run": 48, "rank": 52, "feasible": 64, "diverged_variants": 70}
+
+
+def _machine_key(machine) -> str:
+    """The key :data:`udviz.viz.MACHINES` names ``machine``'s class by (else its class)."""
+    from udviz.viz import MACHINES
+
+    return next((k for k, cls in MACHINES.items() if type(machine) is cls),
+                type(machine).__name__)
 
 
 class TuneApp(pn.viewable.Viewer):
@@ -158,6 +181,13 @@ class TuneApp(pn.viewable.Viewer):
         self._show3d = pn.widgets.Button(label="Show the best and ticked runs in 3D",
                                          color="primary", disabled=True)
         self._show3d.on_click(lambda _: self.show_3d())
+        self._main3d = pn.widgets.Select(label="Run shown", options={}, disabled=True,
+                                         css_classes=["udviz-3d-main"])
+        self._ghost3d = pn.widgets.Select(label="Ghost (a second run, faint)",
+                                          options={"none": _NO_GHOST}, disabled=True,
+                                          css_classes=["udviz-3d-ghost"])
+        for pick in (self._main3d, self._ghost3d):
+            pick.param.watch(self._on_3d_pick, "value")
         self._ghost_worst = pn.widgets.Checkbox.from_param(
             s.param.ghost_worst, name="ghost: worst plant variant (robust searches)",
             css_classes=["udviz-ghost-worst"])
@@ -166,8 +196,12 @@ class TuneApp(pn.viewable.Viewer):
                                                  filename="udviz-replay.html",
                                                  label="Export 3D (standalone HTML)",
                                                  disabled=True, color="success")
-        self._replay = None
-        self._replay_of = None  # the result the 3D view shows
+        self._replay = None  # the runs the 3D tab replays (a Replay), None before any
+        self._replay_of = None  # the result they are of
+        self._recording = None  # (main, ghost, html): the replay on show
+        self._job = 0  # the latest recording asked for (older ones are dropped)
+        self._dark = False  # the page's theme (the replay's too)
+        self._picking = False  # the 3D pickers' options are being set (no recording)
         self._tab = _TAB_NAMES[0]  # the tab open in the browser
         self._compare_pick = pn.widgets.CheckBoxGroup.from_param(
             s.param.compare_methods, inline=True)
@@ -449,7 +483,7 @@ class TuneApp(pn.viewable.Viewer):
             self._table.value = None
             self._send(None)
             self._best_note.object = ""
-            self._replay = None
+            self._replay = self._recording = None
             self._export3d.disabled = True
         # Throttled: while running, the figures and table follow at most once a second,
         # and at most a fifth of the time (a large design's update can take a second:
@@ -583,34 +617,107 @@ class TuneApp(pn.viewable.Viewer):
         return rows[:6]
 
     def show_3d(self) -> bool:
-        """Replay the best and the ticked runs in the 3D viewer; False (with a note) if not."""
+        """Replay the best and the ticked runs in the 3D tab; False (with a note) if not.
+
+        The runs are simulated here and recorded (viser's standalone client with the
+        recording inside, :meth:`udviz.viz.Replay.to_html`) in a worker thread; the page
+        shows the recording in a frame of its own, so it plays in the browser with no
+        server or port beyond the dashboard's, and each session sees only its own runs.
+        """
         try:
             rows = self._replay_rows()
             if not rows:
                 self._viewer_note.object = "Run a search first: there is no run to replay."
                 return False
             replay = self.state.replay(rows)
-            port = replay.show()
         except Exception as exc:  # shown on the page, never a traceback
             self._viewer_note.object = f"The 3D view failed: {type(exc).__name__}: {exc}"
             return False
-        from udviz.viz import viewer_url
-
-        if self._replay is not None and self._replay is not replay:
-            self._replay.close()  # already off the server (show() replaced it); stop it
         self._replay, self._replay_of = replay, self.state.result
-        url = viewer_url()
-        self._viewer.object = (f'<iframe src="{url}" title="udviz 3D viewer" '
+        ghost = _NO_GHOST if replay.ghost is None else replay.ghost
+        self._picking = True  # the options change: no recording per change
+        try:
+            self._main3d.options = {label: k for k, label in enumerate(replay.labels)}
+            self._main3d.value = 0
+            self._ghost3d.options = {"none": _NO_GHOST, **self._main3d.options}
+            self._ghost3d.value = ghost
+        finally:
+            self._picking = False
+        self._main3d.disabled = self._ghost3d.disabled = False
+        self._record(0, None if ghost == _NO_GHOST else ghost)
+        return True
+
+    def _on_3d_pick(self, *_) -> None:
+        if self._picking or self._replay is None:
+            return
+        main, ghost = self._main3d.value, self._ghost3d.value
+        if main is None:
+            return
+        self._record(main, None if ghost in (_NO_GHOST, None, main) else ghost)
+
+    def _record(self, main: int, ghost: int | None) -> None:
+        """Record ``main`` (and ``ghost``) of the replay and show the recording.
+
+        In a served session the recording (about a second) is made in the process's one
+        recording thread, so that no session's events wait for it; the last one asked
+        for is shown, an older one dropped.
+        """
+        self._job += 1
+        job, replay = self._job, self._replay
+        runs = [main] if ghost is None else [main, ghost]
+        dark = self._dark
+
+        def work() -> str:
+            return replay.to_html(runs=runs, dark_mode=dark)
+
+        self._viewer_note.object = f"Recording the replay of {replay.labels[main]}..."
+        doc = pn.state.curdoc
+        if doc is None or doc.session_context is None:  # no server: record here
+            try:
+                out: str | BaseException = work()
+            except Exception as exc:
+                out = exc
+            self._recorded(job, main, ghost, out)
+            return
+
+        def done(future) -> None:  # in the recording thread: hand over to the session
+            out = future.exception() or future.result()
+            doc.add_next_tick_callback(partial(self._recorded_in, doc, job, main, ghost,
+                                               out))
+
+        _recorder().submit(work).add_done_callback(done)
+
+    def _recorded_in(self, doc, job: int, main: int, ghost: int | None,
+                     out: str | BaseException) -> None:
+        from panel.io.state import set_curdoc
+
+        with set_curdoc(doc):
+            self._recorded(job, main, ghost, out)
+
+    def _recorded(self, job: int, main: int, ghost: int | None,
+                  out: str | BaseException) -> None:
+        """Show a finished recording, unless a newer one was asked for since."""
+        if job != self._job or self._replay is None:
+            return
+        if isinstance(out, BaseException):
+            self._viewer_note.object = f"The 3D view failed: {type(out).__name__}: {out}"
+            return
+        replay = self._replay
+        machine = _machine_key(replay.machine)
+        self._recording = (main, ghost, out)
+        self._viewer.object = (f'<iframe srcdoc="{html.escape(out, quote=True)}" '
+                               f'title="udviz 3D viewer" data-machine="{machine}" '
                                'style="width:100%;height:600px;border:0"></iframe>')
         self._viewer_note.object = (
-            f"**3D viewer on port {port}** ([{url}]({url})): {', '.join(replay.labels)}. "
-            "Play, scrub, set the speed, pick the run or ghost a second one in the viewer's "
-            "panel. One viewer per server: it shows the last replay any session sent."
-            + (f" Ghost: {replay.labels[replay.ghost]}." if replay.ghost is not None else "")
+            f"**3D replay ({machine}): {replay.labels[main]}**"
+            + (f", ghost: {replay.labels[ghost]}" if ghost is not None else "")
+            + ". Play, pause, scrub and set the speed in the bar under the scene; pick the "
+            "run and a ghost above. The replay is recorded into this page (viser's "
+            "standalone client): it needs no other server or port, and no other session "
+            "sees it."
             + (" (The search was not robust: there is no plant variant to ghost.)"
-               if self.state.ghost_worst and replay.ghost is None else ""))
+               if self.state.ghost_worst and self._replay.ghost is None else ""))
         self._export3d.disabled = False
-        return True
 
     def _on_ghost_worst(self, *_) -> None:
         # The toggle changes what a replay holds: a replay on show is made again.
@@ -628,20 +735,21 @@ class TuneApp(pn.viewable.Viewer):
             self.show_3d()
 
     def _export_3d(self) -> io.BytesIO:
-        """The standalone HTML replay of what the viewer shows (the first two runs)."""
+        """The standalone HTML replay the 3D tab shows (recorded now if none is shown)."""
         try:
-            replay = self._replay if self._replay is not None else self.state.replay(
-                self._replay_rows())
-            return io.BytesIO(replay.to_html().encode("utf-8"))
+            if self._recording is not None:
+                return io.BytesIO(self._recording[2].encode("utf-8"))
+            replay = self.state.replay(self._replay_rows())
+            return io.BytesIO(replay.to_html(dark_mode=self._dark).encode("utf-8"))
         except Exception as exc:  # a note on the page, an empty download, no traceback
             self._viewer_note.object = f"Export 3D failed: {type(exc).__name__}: {exc}"
             return io.BytesIO(b"")
 
     def close(self) -> None:
-        """The session ended: cancel its search and stop its replay."""
+        """The session ended: cancel its search and drop its replay (and any recording)."""
         self.state.cancel()
-        if self._replay is not None:
-            self._replay.close()
+        self._job += 1
+        self._replay = self._recording = None
 
     def _report(self) -> io.BytesIO:
         """The exact file ``SearchResult.to_csv`` writes, for the download button."""
@@ -679,7 +787,8 @@ class TuneApp(pn.viewable.Viewer):
             pn.Column("Every method on the same problem and budget (UD with n = budget):",
                       self._compare_pick, self._compare, self._compare_table,
                       self._compare_plot),
-            pn.Column(pn.Row(self._show3d, self._export3d), self._ghost_worst,
+            pn.Column(pn.Row(self._show3d, self._export3d),
+                      pn.Row(self._main3d, self._ghost3d), self._ghost_worst,
                       self._viewer_note, self._viewer,
                       sizing_mode="stretch_width"),
             pn.Column(self._download),
@@ -705,6 +814,8 @@ class TuneApp(pn.viewable.Viewer):
         from udviz import __version__
 
         form, main = self._parts()
+        if pn.state.curdoc is not None:  # the toggle reloads the page with ?theme=dark
+            self._dark = pn.state.session_args.get("theme", [b""])[0] == b"dark"
         return pn.template.FastListTemplate(
             title="udviz: tune controller gains by simulation",
             header=[pn.pane.HTML(f'<span class="udviz-version" style="color:white">udviz '
