@@ -76,6 +76,8 @@ def server():
     proc = subprocess.Popen([sys.executable, "-m", "panel", "serve", app,
                              "--address", "127.0.0.1", "--port", str(port),
                              f"--allow-websocket-origin=127.0.0.1:{port}",
+                             # the same server under another host name (the 3D test)
+                             f"--allow-websocket-origin=localhost:{port}",
                              # a closed page's session (and its search) ends within 2 s
                              "--check-unused-sessions", "1000",
                              "--unused-session-lifetime", "1000"],
@@ -390,22 +392,84 @@ def test_tapping_a_bar_selects_that_run_in_the_table(page):
     assert 1 <= tap_a_cost_bar(page) <= 31
 
 
-def test_3d_tab_shows_the_viewer_connected_and_exports_the_replay(page, tmp_path):
-    run_ud(page, 31)
-    open_tab(page, "3D")
-    note = page.locator(".udviz-3d-note", has_text="3D viewer on port")
-    note.wait_for(timeout=30_000)
-    viewer = page.frame_locator("iframe[title='udviz 3D viewer']")
-    viewer.locator("canvas").first.wait_for(timeout=30_000)
-    viewer.locator("svg.tabler-icon-cloud-check").wait_for(timeout=30_000)  # connected
-    viewer.get_by_text("Replay", exact=True).first.wait_for(timeout=10_000)  # our controls
+VIEWER = "iframe[title='udviz 3D viewer']"
+
+
+def wait_plays(frame, timeout=30):
+    """Until the replay in ``frame`` (a frame locator) has shown three playback times."""
+    frame.locator("canvas").first.wait_for(timeout=timeout * 1000)
+    clock = frame.locator("input.mantine-NumberInput-input").first  # the playback time
+    clock.wait_for(timeout=timeout * 1000)
+    seen = set()
+
+    def plays():
+        seen.add(clock.input_value())
+        return len(seen) >= 3
+
+    wait_until(plays, timeout=timeout, interval=0.2,
+               message=lambda: f"the replay does not play: time stayed at {seen}")
+
+
+def test_3d_tab_each_session_its_own_machine_through_the_pages_origin(browser, server):
+    """Two sessions, the helicopter through 127.0.0.1 and the quadrotor through another
+    host name (localhost) on the same non-default port: each 3D view plays its own
+    machine, and the view asks nothing of any other origin (viser's port included)."""
+    from helpers import recorded_scene
+
+    origins = {"helicopter": server.split("/tune")[0],
+               "quadrotor": server.replace("127.0.0.1", "localhost").split("/tune")[0]}
+    pages, asked = {}, {}
+    for machine, origin in origins.items():
+        pg = browser.new_page(viewport={"width": 1500, "height": 1100})
+        asked[machine] = []
+        pg.on("request", lambda r, m=machine: asked[m].append((r.url, r.frame.url)))
+        pg.goto(origin + "/tune")
+        pg.wait_for_selector("text=Gain ranges", timeout=60_000)
+        if machine == "quadrotor":
+            pg.get_by_label("Problem", exact=True).select_option("quadrotor")
+            pg.get_by_label("k12 min", exact=True).wait_for(timeout=30_000)
+        pages[machine] = pg
+    for machine, pg in pages.items():
+        run_ud(pg, 31)
+        if machine == "helicopter":  # a ticked run besides the best, to ghost
+            open_tab(pg, "Results")
+            wait_drawn(pg, "udviz-bars")
+            ticked = tap_a_cost_bar(pg)
+        open_tab(pg, "3D")
+    for machine, pg in pages.items():
+        pg.locator(".udviz-3d-note", has_text=f"3D replay ({machine}): run").wait_for(
+            timeout=60_000)
+        wait_plays(pg.frame_locator(VIEWER))
+        nodes, _ = recorded_scene(pg.locator(VIEWER).evaluate("f => f.outerHTML"))
+        own = {"helicopter": "/main/pivot/body/rotor_front", "quadrotor": "/main/body/hub"}
+        assert own[machine] in nodes, sorted(nodes)
+        assert not {v for k, v in own.items() if k != machine} & set(nodes)
+        assert pg.locator(VIEWER).get_attribute("data-machine") == machine
+    # the pickers: a ghost, recorded and played again
+    heli = pages["helicopter"]
+    heli.locator(".udviz-3d-ghost select").select_option(label=f"run {ticked}")
+    heli.locator(".udviz-3d-note", has_text=f"ghost: run {ticked}").wait_for(timeout=30_000)
+    wait_plays(heli.frame_locator(VIEWER))
+    assert "/ghost/pivot/arm" in recorded_scene(
+        heli.locator(VIEWER).evaluate("f => f.outerHTML"))[0]
     SHOTS.mkdir(parents=True, exist_ok=True)
-    page.screenshot(path=str(SHOTS / "3d.png"))
-    with page.expect_download() as info:
-        page.locator("a", has_text="Export 3D").click()
-    path = tmp_path / "replay.html"
-    info.value.save_as(path)
-    assert "__VISER_EMBED_DATA__" in path.read_text()
+    heli.screenshot(path=str(SHOTS / "3d.png"))
+    for machine, origin in origins.items():
+        # the page's origin, its frames' blobs and data; the template's font sheet aside
+        # (the page's, not the view's: fonts.googleapis.com, where it can be reached)
+        viewer_frame = [u for u, f in asked[machine] if f.startswith("about:")]
+        assert viewer_frame, "the 3D view's frame asked for nothing (blob: workers at least)"
+        outside = [u for u, f in asked[machine]
+                   if not u.startswith((origin + "/", "blob:", "data:", "about:"))
+                   and not (f == origin + "/tune"
+                            and u.startswith("https://fonts.googleapis.com/css"))]
+        assert outside == [], outside
+    with heli.expect_download() as info:
+        heli.locator("a", has_text="Export 3D").click()
+    exported = Path(info.value.path()).read_text()
+    assert "/ghost/pivot/arm" in recorded_scene(exported)[0]  # what the tab shows
+    for pg in pages.values():
+        pg.close()
 
 
 def test_exported_3d_replay_plays_from_a_file_with_no_network(page, tmp_path):
@@ -422,17 +486,7 @@ def test_exported_3d_replay_plays_from_a_file_with_no_network(page, tmp_path):
     pg = page.context.browser.new_page()
     pg.on("request", lambda r: requests.append(r.url))
     pg.goto(path.as_uri())
-    pg.locator("canvas").first.wait_for(timeout=30_000)
-    clock = pg.locator("input.mantine-NumberInput-input").first  # the playback time
-    clock.wait_for(timeout=30_000)
-    seen = set()
-
-    def plays():
-        seen.add(clock.input_value())
-        return len(seen) >= 3
-
-    wait_until(plays, timeout=20, interval=0.2,
-               message=lambda: f"the replay does not play: time stayed at {seen}")
+    wait_plays(pg)
     outside = [u for u in requests if not u.startswith(("file:", "blob:", "data:"))]
     assert outside == [], outside
     pg.close()
@@ -456,11 +510,11 @@ def test_a_robust_search_shows_bands_and_ghosts_the_worst_variant(page):
     SHOTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(SHOTS / "robust-responses.png"))
     open_tab(page, "3D")
-    page.locator(".udviz-3d-note", has_text="3D viewer on port").wait_for(timeout=30_000)
+    page.locator(".udviz-3d-note", has_text="3D replay (helicopter)").wait_for(
+        timeout=30_000)
     page.locator(".udviz-ghost-worst input").check()
     page.locator(".udviz-3d-note", has_text="worst plant (variant").wait_for(timeout=30_000)
-    viewer = page.frame_locator("iframe[title='udviz 3D viewer']")
-    viewer.locator("canvas").first.wait_for(timeout=30_000)
+    wait_plays(page.frame_locator(VIEWER))
     page.screenshot(path=str(SHOTS / "robust-3d.png"))
 
 
