@@ -781,3 +781,23 @@ def test_a_failed_recording_is_a_note_and_a_stale_one_is_dropped(monkeypatch):
     assert app._viewer.object == shown  # the last good recording stays
     app.close()
     assert app._replay is None and app._recording is None
+
+
+def test_a_dropped_session_is_freed_with_all_it_showed():
+    # (a Bokeh model shared by the sessions, such as one table formatter for all, kept
+    # every closed session alive through its change callbacks; a served session's
+    # figures are cleaned up by Panel when it ends: the browser test closes 20)
+    import gc
+    import weakref
+
+    def session():
+        app = _searched(method="ud", n=31)
+        app.select_runs([2])
+        app.show_3d()
+        app.page()
+        app.close()
+        return weakref.ref(app), weakref.ref(app.state)
+
+    apps = [session() for _ in range(2)]
+    gc.collect()
+    assert [ref() for pair in apps for ref in pair] == [None] * 4

@@ -68,7 +68,8 @@ def _answers(url):
 
 
 @pytest.fixture(scope="module")
-def server():
+def served():
+    """The served dashboard: ``(url, process)``."""
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
@@ -87,10 +88,15 @@ def server():
         wait_until(lambda: proc.poll() is not None or _answers(url), timeout=60,
                    message=f"panel serve did not answer at {url}", interval=0.3)
         assert proc.poll() is None, f"panel serve exited with {proc.returncode}"
-        yield url
+        yield url, proc
     finally:
         proc.terminate()
         proc.wait(timeout=20)
+
+
+@pytest.fixture(scope="module")
+def server(served):
+    return served[0]
 
 
 @pytest.fixture
@@ -669,3 +675,75 @@ def test_the_best_note_and_the_header(page):
     header = page.locator("#header")
     expect(header).to_contain_text("udviz")
     expect(header.locator(".udviz-version")).to_have_text(f"udviz {__version__}")
+
+
+# ---------------------------------------------------------------------- many sessions
+
+
+def held(pid):
+    """Threads of process ``pid`` and the TCP sockets it listens on (Linux's /proc)."""
+    threads = len(os.listdir(f"/proc/{pid}/task"))
+    inodes = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            target = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except OSError:  # closed meanwhile
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    listening = 0
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with open(table) as f:
+            for line in f.readlines()[1:]:
+                fields = line.split()
+                listening += fields[3] == "0A" and fields[9] in inodes  # 0A: LISTEN
+    return threads, listening
+
+
+def rss_mib(pid):
+    with open(f"/proc/{pid}/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith("VmRSS")) / 1024
+
+
+def open_run_replay_close(browser, url, sizes):
+    """Sessions' lives, side by side: open a page for each n in ``sizes``, run a UD of n
+    runs in each, replay it in 3D, close them."""
+    pages = []
+    for n in sizes:
+        pg = browser.new_page(viewport={"width": 1500, "height": 1100})
+        pg.goto(url, wait_until="commit")
+        pages.append((pg, n))
+    for pg, n in pages:
+        pg.wait_for_selector("text=Gain ranges", timeout=60_000)
+        use_ud(pg)
+        set_number(pg, "n (UD runs)", n)
+        wait_enabled(pg).click()
+    for pg, n in pages:
+        assert f"{n}/{n} runs" in wait_status(pg, "done")
+        pg.locator(".bk-tab", has_text="3D").click()
+    for pg, _ in pages:
+        pg.locator(".udviz-3d-note", has_text="3D replay (helicopter): run").wait_for(
+            timeout=60_000)
+        pg.close()
+
+
+def test_twenty_sessions_opened_and_closed_leave_no_threads_or_servers(browser, served):
+    url, proc = served
+    open_run_replay_close(browser, url, [11])  # first use: imports, the recording thread
+    before, rss = held(proc.pid), rss_mib(proc.pid)
+    peak = before
+    for _ in range(4):  # 20 sessions, 5 at a time
+        open_run_replay_close(browser, url, [11, 13, 15, 17, 19])
+        now = held(proc.pid)
+        peak = tuple(max(a, b) for a, b in zip(peak, now, strict=True))
+
+    def freed():
+        now = held(proc.pid)
+        return now[0] <= before[0] and now[1] <= before[1]
+
+    wait_until(freed, timeout=30, message=lambda: (
+        f"after 20 sessions closed the server holds (threads, listening sockets) "
+        f"{held(proc.pid)}, before {before}"))
+    print(f"\n20 sessions: (threads, listening sockets) before {before}, at most {peak} "
+          f"between sessions, after {held(proc.pid)}; RSS {rss:.0f} -> "
+          f"{rss_mib(proc.pid):.0f} MiB")

@@ -49,10 +49,7 @@ _TABLE_CSS = """
 .tabulator-col-title { white-space: normal !important; overflow-wrap: anywhere;
                        text-overflow: clip !important; }
 """
-#: How the run table writes numbers: metrics to 3 decimals (powers of ten below 1e-2 and
-#: from 1e4), gains to at most 3 decimals; the columns of small integers narrow.
-_NUMBER = ScientificFormatter(precision=3, power_limit_low=-2, power_limit_high=4)
-_GAIN = NumberFormatter(format="0.[000]")
+#: The columns of small integers narrow.
 _NARROW = {"stage": 48, "run": 48, "rank": 52, "feasible": 64, "diverged_variants": 70}
 
 
@@ -498,9 +495,15 @@ class TuneApp(pn.viewable.Viewer):
             shown = runs[s.table_columns(runs)]
             if self._table.value is None or list(self._table.value.columns) != list(shown):
                 gains = set(s.ranges)  # new columns: their formats and widths (else kept)
-                self._table.formatters = {c: _GAIN if c in gains else _NUMBER
-                                          for c in shown.columns
-                                          if pd.api.types.is_float_dtype(shown[c])}
+                # metrics to 3 decimals (powers of ten below 1e-2 and from 1e4), gains to
+                # at most 3; new Bokeh models each time, as a model belongs to one
+                # session's document (one shared by all would keep every closed session's
+                # table alive through its change callbacks)
+                self._table.formatters = {
+                    c: (NumberFormatter(format="0.[000]") if c in gains else
+                        ScientificFormatter(precision=3, power_limit_low=-2,
+                                            power_limit_high=4))
+                    for c in shown.columns if pd.api.types.is_float_dtype(shown[c])}
                 self._table.widths = {c: w for c, w in _NARROW.items() if c in shown}
             self._table.value = shown
             out = [f"{title} {n}" for c, title, lg in s.metric_views()
