@@ -18,6 +18,12 @@ one, so "before" and "after" come from one run on one machine.
    shows, and from typing a good one back until it is gone: in the session that runs a long search
    (the quadrotor, sequential UD, budget 3000), in a second session at the same time, and
    with nothing running. The ratio to the idle figure is what the running search costs.
+3. **Many users** (``--only load``, and after the others): 8 sessions, each with its own
+   n (the helicopter, the paper's UD, n = 101 to 451), press Run at once; the time from
+   each one's click to its own results (its table caption counts its own n), the widget
+   latency meanwhile in a ninth, idle session, and the server's peak memory (VmHWM). Then
+   the same with one of the eight running a 20,000-run sequential UD on the quadrotor:
+   the other seven must still get their results while it runs.
 """
 
 from __future__ import annotations
@@ -66,9 +72,13 @@ def serve(root: Path = ROOT) -> tuple[subprocess.Popen, str]:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
     env = {**os.environ, "PYTHONPATH": str(root)}
+    extra = os.environ.get("UDVIZ_SERVE_ARGS", "").split()
     proc = subprocess.Popen([sys.executable, "-m", "panel", "serve",
                              str(root / "apps" / "tune.py"), "--address", "127.0.0.1",
-                             "--port", str(port), f"--allow-websocket-origin=127.0.0.1:{port}"],
+                             "--port", str(port), f"--allow-websocket-origin=127.0.0.1:{port}",
+                             # as `make run` serves it: a closed page's session ends soon
+                             "--check-unused-sessions", "1000",
+                             "--unused-session-lifetime", "1000", *extra],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=root,
                             env=env)
     url = f"http://127.0.0.1:{port}/tune"
@@ -258,14 +268,162 @@ def latency_rows(browser, url: str) -> list:
             ("another session, during the search", other), ("status", still)]
 
 
+# ---------------------------------------------------------------------- many users
+
+LOAD_SIZES = (101, 151, 201, 251, 301, 351, 401, 451)
+LONG_BUDGET = 20_000
+
+
+def cpu_s(pid: int) -> float:
+    """CPU seconds the process has used (user and system, all its threads)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def memory_mib(pid: int) -> dict[str, float]:
+    """The process's resident memory now and at its peak, MiB (Linux's /proc)."""
+    out = {}
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            key, _, value = line.partition(":")
+            if key in ("VmRSS", "VmHWM"):
+                out[key] = int(value.split()[0]) / 1024
+    return out
+
+
+async def _async_number(page, label: str, value) -> None:
+    box = page.get_by_label(label, exact=True)
+    await box.fill(str(value))
+    await box.press("Enter")
+
+
+async def _async_latency(page, horizon_ok: float) -> float:
+    """As :func:`widget_latency`, on an async Playwright page."""
+    t0 = time.perf_counter()
+    await _async_number(page, "Horizon (s)", -1)
+    await page.wait_for_function(ALERT_HAS, arg=["horizon must be > 0", True], polling=5,
+                                 timeout=30_000)
+    t1 = time.perf_counter()
+    await _async_number(page, "Horizon (s)", horizon_ok)
+    await page.wait_for_function(ALERT_HAS, arg=["horizon must be > 0", False], polling=5,
+                                 timeout=30_000)
+    return ((t1 - t0) + (time.perf_counter() - t1)) / 2
+
+
+async def _async_page(browser, url):
+    page = await browser.new_page(viewport={"width": 1500, "height": 1100})
+    await page.goto(url, timeout=120_000)
+    await page.wait_for_selector("text=Gain ranges", timeout=120_000)
+    return page
+
+
+async def _load(url: str, pid: int, long_search: bool) -> dict:
+    """One load run: 8 sessions press Run at once (one of them the long search)."""
+    import asyncio
+
+    from playwright.async_api import async_playwright
+
+    async with async_playwright() as p:
+        browser = await p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        # opened one after another (what is measured is pressing Run at once)
+        pages = [await _async_page(browser, url) for _ in range(len(LOAD_SIZES) + 1)]
+        idle, runners = pages[-1], pages[:-1]
+        for k, (page, n) in enumerate(zip(runners, LOAD_SIZES, strict=True)):
+            if long_search and k == 0:
+                await page.get_by_label("Problem", exact=True).select_option("quadrotor")
+                await page.get_by_label("k12 min", exact=True).wait_for()
+                await page.get_by_label("Method", exact=True).select_option(
+                    label="Sequential UD")
+                await _async_number(page, "Budget (runs)", LONG_BUDGET)
+            else:
+                await page.get_by_label("Method", exact=True).select_option(
+                    label="UD (the paper)")
+                await _async_number(page, "n (UD runs)", n)
+                await page.locator(".bk-tab", has_text="Results").click()
+        await _async_latency(idle, 20)  # every form is in: the server has answered them
+        before, cpu0, wall0 = memory_mib(pid), cpu_s(pid), time.perf_counter()
+        starts = {}
+        for k, page in enumerate(runners):
+            await page.get_by_role("button", name="Run", exact=True).click()
+            starts[k] = time.perf_counter()
+        waited = [k for k in range(len(runners)) if not (long_search and k == 0)]
+        ends: dict[int, float] = {}
+
+        async def results(k: int) -> None:
+            await runners[k].wait_for_function(RESULTS_SHOWN, arg=[LOAD_SIZES[k]],
+                                               polling=20, timeout=600_000)
+            ends[k] = time.perf_counter()
+
+        lat: list[float] = []
+
+        async def idle_latency() -> None:
+            from playwright.async_api import TimeoutError as PlaywrightTimeout
+
+            while len(ends) < len(waited):
+                try:
+                    lat.append(await _async_latency(idle, 20))
+                except PlaywrightTimeout:  # over 30 s: counted as such, and it goes on
+                    lat.append(float("inf"))
+
+        await asyncio.gather(idle_latency(), *(results(k) for k in waited))
+        long_status = None
+        if long_search:
+            long_status = (await runners[0].evaluate(DEEP_TEXT, [".udviz-status"])).strip()
+            await runners[0].get_by_role("button", name="Cancel").click()
+        after, cpu1, wall1 = memory_mib(pid), cpu_s(pid), time.perf_counter()
+        alive = True
+        await browser.close()
+    return {"times": [ends[k] - starts[k] for k in waited], "latency": lat,
+            "before": before, "after": after,
+            "cpu": cpu1 - cpu0, "wall": wall1 - wall0, "long": long_status, "alive": alive}
+
+
+def load_rows(url: str, proc: subprocess.Popen) -> list[tuple[str, dict]]:
+    """The two load runs on one served dashboard."""
+    import asyncio
+
+    rows = []
+    for name, long_search in (("8 sessions press Run at once", False),
+                              ("7 of them, beside a 20,000-run quadrotor sequential UD",
+                               True)):
+        out = asyncio.run(_load(url, proc.pid, long_search))
+        out["alive"] = proc.poll() is None
+        rows.append((name, out))
+    return rows
+
+
+def print_load(rows: list[tuple[str, dict]]) -> None:
+    print("\n## Many users: sessions with their own n press Run at once\n")
+    print("| case | results shown | Run -> own results: median | slowest | idle session's "
+          "widget latency: median | max | server memory: before -> peak | server CPU / "
+          "wall |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, out in rows:
+        times, lat = out["times"], out["latency"]
+        print(f"| {name} | {len(times)} of {len(times)} | "
+              f"{statistics.median(times):.1f} s | {max(times):.1f} s | "
+              f"{statistics.median(lat) * 1e3:.0f} ms | {max(lat) * 1e3:.0f} ms | "
+              f"{out['before']['VmRSS']:.0f} -> {out['after']['VmHWM']:.0f} MiB | "
+              f"{out['cpu']:.0f} s / {out['wall']:.0f} s |")
+    for name, out in rows:
+        if out["long"] is not None:
+            print(f"\n(the long search when the others had their results: {out['long']!r})")
+        print(f"({name}: the server {'stayed up' if out['alive'] else 'DIED'})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--before", default=None,
                     help="a git revision whose dashboard is measured first")
-    ap.add_argument("--only", choices=["results", "latency"], default=None,
-                    help="measure only the run-to-results times or the widget latency")
+    ap.add_argument("--only", choices=["results", "latency", "load"], default=None,
+                    help="measure only the run-to-results times, the widget latency or "
+                         "many users at once")
     args = ap.parse_args()
+    if args.only == "load":
+        print_load(serve_load())
+        return
     from playwright.sync_api import sync_playwright
 
     new_tabs = ["Gains", "Trade-offs", "Responses"]
@@ -316,6 +474,17 @@ def main() -> None:
                   f"{med / base:.2f} x |")
     for name, (_, lat) in results.items():
         print(f"\n({name}: status when the latency runs ended: {lat[3][1]!r})")
+    print_load(serve_load())
+
+
+def serve_load() -> list[tuple[str, dict]]:
+    """The load runs on a fresh server of this revision."""
+    proc, url = serve(ROOT)
+    try:
+        return load_rows(url, proc)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
 
 
 if __name__ == "__main__":

@@ -24,6 +24,13 @@ from udviz.app.state import TuneState, method_labels
 
 __all__ = ["TuneApp"]
 
+#: The sessions' figure updates while their searches run share one time budget: the next
+#: such update of any session waits until this time (monotonic seconds), set to four
+#: times the last update's cost after it, so that together they take at most a fifth of
+#: the server's event loop however many sessions run searches. A search's final results
+#: are always shown at once.
+_NEXT_INTERIM = [0.0]
+
 _RECORDER: ThreadPoolExecutor | None = None
 _RECORDER_LOCK = threading.Lock()
 
@@ -453,7 +460,9 @@ class TuneApp(pn.viewable.Viewer):
             self.state.poll()
             self.state.poll_comparison()
         if self._updated:  # what the figures' update took, its message to the page included
-            self._cost = time.monotonic() - t0
+            now = time.monotonic()
+            self._cost = now - t0
+            _NEXT_INTERIM[0] = max(_NEXT_INTERIM[0], now + 4 * self._cost)
         # Stop only once poll() has seen the end (the run may end between the two lines).
         if self.state.status != "running" and not self.state.comparing and \
                 self._periodic is not None:
@@ -483,10 +492,12 @@ class TuneApp(pn.viewable.Viewer):
             self._replay = self._recording = None
             self._export3d.disabled = True
         # Throttled: while running, the figures and table follow at most once a second,
-        # and at most a fifth of the time (a large design's update can take a second:
-        # the page must stay responsive meanwhile).
+        # and at most a fifth of the time, all sessions' such updates together
+        # (_NEXT_INTERIM; a large design's update can take a second: every page must
+        # stay responsive meanwhile).
         if runs is not None and runs is not self._latest and (
-                not s.running or now - self._shown_at >= max(_FIGURE_S, 4 * self._cost)):
+                not s.running or (now - self._shown_at >= max(_FIGURE_S, 4 * self._cost)
+                                  and now >= _NEXT_INTERIM[0])):
             self._shown_at = now
             self._send(runs)
             cd2 = s.result.cd2 if s.result is not None else None
