@@ -298,16 +298,18 @@ async def _async_number(page, label: str, value) -> None:
     await box.press("Enter")
 
 
-async def _async_latency(page, horizon_ok: float) -> float:
-    """As :func:`widget_latency`, on an async Playwright page."""
+async def _async_latency(page, horizon_ok: float, timeout_ms: int = 30_000) -> float:
+    """As :func:`widget_latency`, on an async Playwright page (polling every 20 ms: each
+    poll walks the page's shadow roots, and nine pages polling faster would take the
+    machine's cores from the server they measure)."""
     t0 = time.perf_counter()
     await _async_number(page, "Horizon (s)", -1)
-    await page.wait_for_function(ALERT_HAS, arg=["horizon must be > 0", True], polling=5,
-                                 timeout=30_000)
+    await page.wait_for_function(ALERT_HAS, arg=["horizon must be > 0", True], polling=20,
+                                 timeout=timeout_ms)
     t1 = time.perf_counter()
     await _async_number(page, "Horizon (s)", horizon_ok)
-    await page.wait_for_function(ALERT_HAS, arg=["horizon must be > 0", False], polling=5,
-                                 timeout=30_000)
+    await page.wait_for_function(ALERT_HAS, arg=["horizon must be > 0", False], polling=20,
+                                 timeout=timeout_ms)
     return ((t1 - t0) + (time.perf_counter() - t1)) / 2
 
 
@@ -341,7 +343,9 @@ async def _load(url: str, pid: int, long_search: bool) -> dict:
                     label="UD (the paper)")
                 await _async_number(page, "n (UD runs)", n)
                 await page.locator(".bk-tab", has_text="Results").click()
-        await _async_latency(idle, 20)  # every form is in: the server has answered them
+        # every form is in: the server has answered them (and the last case's sessions
+        # have ended)
+        await _async_latency(idle, 20, timeout_ms=300_000)
         before, cpu0, wall0 = memory_mib(pid), cpu_s(pid), time.perf_counter()
         starts = {}
         for k, page in enumerate(runners):
@@ -351,8 +355,9 @@ async def _load(url: str, pid: int, long_search: bool) -> dict:
         ends: dict[int, float] = {}
 
         async def results(k: int) -> None:
+            # polled twice a second (the times are tens of seconds): see _async_latency
             await runners[k].wait_for_function(RESULTS_SHOWN, arg=[LOAD_SIZES[k]],
-                                               polling=20, timeout=600_000)
+                                               polling=500, timeout=600_000)
             ends[k] = time.perf_counter()
 
         lat: list[float] = []

@@ -801,3 +801,34 @@ def test_a_dropped_session_is_freed_with_all_it_showed():
     apps = [session() for _ in range(2)]
     gc.collect()
     assert [ref() for pair in apps for ref in pair] == [None] * 4
+
+
+def test_interim_updates_of_all_sessions_share_one_budget():
+    from udviz.app import dashboard
+
+    app = TuneApp(state=TuneState(problem="quadrotor", method="sequd", budget=30_000))
+    # another session's update has just taken the budget: this one's wait
+    dashboard._NEXT_INTERIM[0] = time.monotonic() + 3600
+    app.run()
+    try:
+        def some_runs():
+            app.state.poll()
+            return app.state.runs is not None and app.state.running
+
+        deadline = time.monotonic() + 60
+        while not some_runs():
+            assert time.monotonic() < deadline, "no runs came in"
+            time.sleep(0.05)
+        app._refresh()
+        assert app._latest is None  # runs in, none shown
+        dashboard._NEXT_INTERIM[0] = 0.0  # the budget is free again: its next tick shows them
+        while app._latest is None:
+            assert time.monotonic() < deadline + 60, "the runs were never shown"
+            app._tick()
+        # and its own update now holds the others off for four times what it took
+        assert app._cost > 0
+        assert dashboard._NEXT_INTERIM[0] >= time.monotonic() + 3 * app._cost
+    finally:
+        dashboard._NEXT_INTERIM[0] = 0.0
+        app.state.cancel()
+        app.state.wait(60)

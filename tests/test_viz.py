@@ -157,7 +157,7 @@ def test_a_taken_port_moves_the_viewer_to_another_and_the_url_says_which(taken_p
     assert viewer_url() is None
 
 
-def test_the_dashboard_shows_the_port_the_viewer_really_has(taken_port):
+def test_the_dashboard_3d_view_starts_no_viewer_server(taken_port):
     from udviz.app.dashboard import TuneApp
     from udviz.app.state import TuneState
 
@@ -169,10 +169,9 @@ def test_the_dashboard_shows_the_port_the_viewer_really_has(taken_port):
         app.state.wait(120)
         app._refresh()
         assert app.show_3d()
-        port = get_server().get_port()
-        assert port != taken_port
-        assert f'src="http://127.0.0.1:{port}/"' in app._viewer.object
-        assert f"port {port}" in app._viewer_note.object
+        assert viewer_url() is None  # recorded into the page: no server, no port
+        assert "<iframe srcdoc=" in app._viewer.object and "http://" not in \
+            app._viewer.object.split("srcdoc=")[0]
         assert "(best)" in app._viewer_note.object
         html = app._export_3d().read().decode()
         assert html.startswith("<!doctype html>") and "__VISER_EMBED_DATA__" in html
