@@ -421,7 +421,7 @@ class TuneApp(pn.viewable.Viewer):
             # the search's thread asks the session's event loop to show the result now
             # (add_next_tick_callback is the one thread-safe Document method)
             def wake(_run) -> None:
-                doc.add_next_tick_callback(partial(self._wake, doc))
+                doc.add_next_tick_callback(partial(self._in_session, doc, self._tick))
         if not self.state.run(on_done=wake):
             self._refresh()
             return
@@ -445,11 +445,13 @@ class TuneApp(pn.viewable.Viewer):
         self._compare_plot.object = views.best_so_far(labels)
         self._compare.disabled = self.state.comparing
 
-    def _wake(self, doc) -> None:
+    @staticmethod
+    def _in_session(doc, callback, *args) -> None:
+        """Run ``callback(*args)`` as the session ``doc``'s own (handed over by a thread)."""
         from panel.io.state import set_curdoc
 
         with set_curdoc(doc):
-            self._tick()
+            callback(*args)
 
     def _tick(self) -> None:
         # One message for every change of this update (figures, table, status): sent one
@@ -658,7 +660,7 @@ class TuneApp(pn.viewable.Viewer):
         finally:
             self._picking = False
         self._main3d.disabled = self._ghost3d.disabled = False
-        self._record(0, None if ghost == _NO_GHOST else ghost)
+        self._on_3d_pick()
         return True
 
     def _on_3d_pick(self, *_) -> None:
@@ -696,17 +698,10 @@ class TuneApp(pn.viewable.Viewer):
 
         def done(future) -> None:  # in the recording thread: hand over to the session
             out = future.exception() or future.result()
-            doc.add_next_tick_callback(partial(self._recorded_in, doc, job, main, ghost,
-                                               out))
+            doc.add_next_tick_callback(partial(self._in_session, doc, self._recorded, job,
+                                               main, ghost, out))
 
         _recorder().submit(work).add_done_callback(done)
-
-    def _recorded_in(self, doc, job: int, main: int, ghost: int | None,
-                     out: str | BaseException) -> None:
-        from panel.io.state import set_curdoc
-
-        with set_curdoc(doc):
-            self._recorded(job, main, ghost, out)
 
     def _recorded(self, job: int, main: int, ghost: int | None,
                   out: str | BaseException) -> None:
@@ -730,7 +725,7 @@ class TuneApp(pn.viewable.Viewer):
             "standalone client): it needs no other server or port, and no other session "
             "sees it."
             + (" (The search was not robust: there is no plant variant to ghost.)"
-               if self.state.ghost_worst and self._replay.ghost is None else ""))
+               if self.state.ghost_worst and replay.ghost is None else ""))
         self._export3d.disabled = False
 
     def _on_ghost_worst(self, *_) -> None:
