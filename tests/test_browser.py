@@ -461,14 +461,16 @@ def test_3d_tab_each_session_its_own_machine_through_the_pages_origin(browser, s
     SHOTS.mkdir(parents=True, exist_ok=True)
     heli.screenshot(path=str(SHOTS / "3d.png"))
     for machine, origin in origins.items():
-        # the page's origin, its frames' blobs and data; the template's font sheet aside
-        # (the page's, not the view's: fonts.googleapis.com, where it can be reached)
+        # the 3D view's frame asks only the page's origin, blobs and data; nothing on the
+        # page asks for another port of this host (viser's, say). (The page's own
+        # stylesheets and font are Panel's: its CDN or this server, as Panel decides.)
         viewer_frame = [u for u, f in asked[machine] if f.startswith("about:")]
         assert viewer_frame, "the 3D view's frame asked for nothing (blob: workers at least)"
-        outside = [u for u, f in asked[machine]
-                   if not u.startswith((origin + "/", "blob:", "data:", "about:"))
-                   and not (f == origin + "/tune"
-                            and u.startswith("https://fonts.googleapis.com/css"))]
+        outside = [u for u in viewer_frame
+                   if not u.startswith((origin + "/", "blob:", "data:", "about:"))]
+        host = origin.rsplit(":", 1)[0]
+        outside += [u for u, _ in asked[machine]
+                    if u.startswith(host + ":") and not u.startswith(origin + "/")]
         assert outside == [], outside
     with heli.expect_download() as info:
         heli.locator("a", has_text="Export 3D").click()
