@@ -11,6 +11,8 @@ import pandas as pd
 import panel as pn
 import pytest
 
+from udviz.app import figures
+from udviz.app.dashboard import _TAB_NAMES as TAB_NAMES
 from udviz.app.dashboard import TuneApp
 from udviz.app.state import TuneState
 from udviz.search import read_report, ud_search
@@ -116,69 +118,90 @@ def _searched(**params):
     return app
 
 
-def _render_all(app):
-    """Open every figure tab and render each figure once, as the page does."""
-    for k, tab in enumerate(("Design", "Gains", "Results", "Trade-offs")):
-        app._on_tab(type("Event", (), {"new": k})())
-        for stream in app._selection[tab]:
-            stream.source[()]
+FIGURE_TABS = ("Design", "Gains", "Results", "Trade-offs")
 
 
-def _now(dmap):
-    """What a DynamicMap draws with its streams as they are now (the pipe's runs, the
-    state's parameters), as a plot on the page redraws it."""
-    kwargs = {k: v for stream in dmap.streams for k, v in stream.contents.items()}
-    return dmap.callback.callable(**kwargs)
+def _open(app, tab):
+    """Open ``tab`` as a click on its header does (its figures come up to date)."""
+    app._on_tab(type("Event", (), {"new": TAB_NAMES.index(tab)})())
 
 
-def _marks(app, tab):
-    """The runs each figure of a tab marks as ticked (its marks' element with a run column)."""
+def _ticked(app, tab):
+    """The runs each figure of runs on ``tab`` marks as ticked (its marks' rows)."""
     out = []
-    for marks in app._marks[tab]:
-        drawn = _now(marks)
-        rows = pd.concat([e.dframe() for e in (drawn if isinstance(drawn, hv.Overlay)
-                                               else [drawn]) if "mark" in e.dframe()])
-        out.append(sorted(set(rows.loc[rows["mark"] == "ticked", "run"].astype(int))))
+    for view in app._views[tab]:
+        if isinstance(view, figures.RunFigure):
+            marks = view.marked()
+            out.append(sorted(set(marks.loc[marks["mark"] == "ticked", "run"].astype(int))))
     return out
+
+
+def _run_figures(app, tab):
+    return [v for v in app._views[tab] if isinstance(v, figures.RunFigure)]
 
 
 def test_selecting_runs_in_any_figure_ticks_them_in_every_view():
     app = _searched(method="ud", n=31)
     runs = app.state.runs
-    _render_all(app)
-    # One selection stream per figure: the matrix, the cost against each gain, one bar
-    # figure per metric view (cost, ITAE of each output, overshoot of each), the trade-off.
-    assert [len(app._selection[t]) for t in ("Design", "Gains", "Results", "Trade-offs")] \
-        == [1, 6, 5, 1]
+    # One figure of runs per view: the matrix, the cost against each gain (beside the
+    # ranking), one bar figure per metric view (cost, ITAE and overshoot of each output),
+    # the trade-off.
+    assert [len(_run_figures(app, t)) for t in FIGURE_TABS] == [1, 6, 5, 1]
+    assert isinstance(app._views["Gains"][0], figures.InfluenceFigure)
     finite = int((~runs["diverged"]).sum())
-    for tab in ("Design", "Gains", "Results", "Trade-offs"):
-        for stream in app._selection[tab]:
-            shown = stream.source.last.dframe()
+    for tab in FIGURE_TABS:
+        _open(app, tab)
+        for view in _run_figures(app, tab):
+            shown = view.shown()
             assert len(shown) >= 1
-            pick = [0, 3]  # positions in that figure's own data
-            stream.event(index=pick)
+            pick = [0, 3]  # positions in that figure's own data, as a box selection gives
+            view.select(pick)
             wanted = sorted(shown["run"].iloc[pick].astype(int).tolist())
             assert sorted(app.state.picked) == wanted
-            # the table ticks the rows of those runs, every figure marks them
+            # the table ticks the rows of those runs, every figure marks them (the open
+            # tab's at once, the others' when opened)
             assert sorted(runs.iloc[app._table.selection]["run"]) == wanted
-            for t in ("Design", "Gains", "Results", "Trade-offs"):
-                assert all(m == wanted for m in _marks(app, t)), (tab, t)
+            assert all(m == wanted for m in _ticked(app, tab)), tab
+            for other in FIGURE_TABS:
+                _open(app, other)
+                assert all(m == wanted for m in _ticked(app, other)), (tab, other)
+            _open(app, tab)
     # the bars hold every run that did not diverge, sorted by value (lowest first)
-    bars = app._selection["Results"][0].source.last.dframe()
+    _open(app, "Results")
+    bars = app._views["Results"][0].shown()
     assert len(bars) == finite
-    assert np.all(np.diff(bars["cost"].to_numpy()) >= 0)
+    assert np.all(np.diff(bars["top"].to_numpy()) >= 0)
     # the responses: the best run first (judged), then the ticked ones
-    app._on_tab(type("Event", (), {"new": 4})())
+    _open(app, "Responses")
     labels = {c.label for c in app._responses.object.traverse(lambda e: e, [hv.Curve])}
     best = int(app.state.result.best["run"])
     assert {f"run {r}" for r in [best, *app.state.picked]} <= labels
     # a tap beside every point clears the ticks everywhere
-    app._selection["Design"][0].event(index=[])
+    _open(app, "Design")
+    app._views["Design"][0].select([])
     assert app.state.picked == [] and app._table.selection == []
-    assert all(m == [] for m in _marks(app, "Results"))
+    _open(app, "Results")
+    assert all(m == [] for m in _ticked(app, "Results"))
     # ticking rows in the table marks them in the figures
     app._table.selection = [1, 4]
-    assert sorted(app.state.picked) == sorted(runs["run"].iloc[[1, 4]].tolist())
+    wanted = sorted(runs["run"].iloc[[1, 4]].tolist())
+    assert sorted(app.state.picked) == wanted
+    assert all(m == wanted for m in _ticked(app, "Results"))
+
+
+def test_new_runs_replace_a_figures_data_without_a_stale_selection():
+    app = _searched(method="ud", n=31)
+    _open(app, "Results")
+    view = app._views["Results"][0]
+    view.select([0, 1])
+    assert len(app.state.picked) == 2
+    app.state.n = 41
+    app.run()
+    app.state.wait(120)
+    app._refresh()
+    # the new runs are drawn, the old selection is gone with them (no event ticks runs)
+    assert len(view.shown()) == int((~app.state.runs["diverged"]).sum())
+    assert view.base.selected.indices == [] and app.state.picked == []
 
 
 def test_the_design_matrix_places_every_run_in_every_cell_by_its_gains():
@@ -191,10 +214,14 @@ def test_the_design_matrix_places_every_run_in_every_cell_by_its_gains():
     finite = runs[np.isfinite(runs["cost"])]
     s = len(gains)
     assert len(pts) == len(finite) * s * (s - 1) // 2
+    pairs = views.matrix_pairs(gains)
+    cell_of = np.repeat(np.arange(len(pairs)), len(finite))
     for i in range(1, s):
         for j in range(i):
-            cell = pts[pts["pair"] == f"{gains[j]} / {gains[i]}"]
+            cell = pts[cell_of == pairs.index((gains[j], gains[i]))]
             assert len(cell) == len(finite)
+            np.testing.assert_array_equal(cell["x"], finite[gains[j]])
+            np.testing.assert_array_equal(cell["y"], finite[gains[i]])
             # inside the cell, and back to the gains by the cell's own affine map
             assert cell["X"].between(j, j + 1).all() and cell["Y"].between(s - 1 - i, s - i).all()
             for axis, g, origin in (("X", gains[j], j), ("Y", gains[i], s - 1 - i)):
@@ -205,26 +232,36 @@ def test_the_design_matrix_places_every_run_in_every_cell_by_its_gains():
     assert set(diverged["run"]) == set(runs.loc[~np.isfinite(runs["cost"]), "run"])
     # the best run is starred in every cell
     gone, few = views.design_matrix_marks(runs, gains, ranges, [])
-    marks = pd.concat([gone.dframe().assign(mark="diverged"), few.dframe()])
-    star = marks[marks["mark"] == "best"]
+    star = few[few["mark"] == "best"]
     assert len(star) == s * (s - 1) // 2 and set(star["marker"]) == {"star"}
     assert set(pts.loc[pts["run"] == int(app.state.result.best["run"]), "X"]) == \
         set(star["X"])
-    # the diverged runs are marked apart, in every cell
-    gone = marks[marks["mark"] == "diverged"]
+    # the diverged runs are marked apart, in every cell, and drawn as grey crosses
     assert set(gone["run"]) == set(diverged["run"]) and len(gone) == len(diverged)
-    assert gone.shape[0] and hv.Store.lookup_options("bokeh", views.design_matrix_marks(
-        runs, gains, ranges, []).get(0), "style").kwargs["marker"] == "x"
-    # colour: log cost, or the stage on request
-    el = views.design_matrix(runs, gains, ranges)
-    assert el.opts.get().kwargs["color"] == "cost" and el.opts.get("plot").kwargs["logz"]
-    el = views.design_matrix(runs, gains, ranges, colour="stage")
-    assert el.opts.get().kwargs["color"] == "stage"
+    assert len(gone)
+    _open(app, "Design")
+    matrix = app._views["Design"][0]
+    crosses = [r for r in matrix.figure.renderers if r.data_source is matrix.diverged]
+    assert len(crosses) == 1 and crosses[0].glyph.marker == "x"
+    assert len(matrix.diverged.data["run"]) == len(diverged)
+    # the figure draws every run with a positive cost in every cell, coloured by its cost
+    # on a log scale, the colour bar spanning the costs
+    drawn = matrix.shown()
+    assert len(drawn) == int((finite["cost"] > 0).sum()) * s * (s - 1) // 2
+    assert matrix._glyph.fill_color.field == "cost"
+    mapper = matrix._glyph.fill_color.transform
+    assert type(mapper).__name__ == "LogColorMapper"
+    assert (mapper.low, mapper.high) == (drawn["cost"].min(), drawn["cost"].max())
+    # or by stage, on request
+    app.state.colour_by = "stage"
+    assert matrix._glyph.fill_color.field == "stage"
+    assert "colour: stage" in matrix.figure.title.text
     # the diagonal names each gain and its range
     cells = views.matrix_cells(gains, ranges)
     diag = cells[cells["diagonal"]]
     assert list(diag["gain"]) == gains
     assert diag["label"].iloc[0] == "k_ele_p\n0 to 60"
+    assert list(matrix._names.data["label"]) == list(diag["label"])
 
 
 def test_the_compact_matrix_draws_the_best_runs_and_an_even_sample_of_the_others():
@@ -244,9 +281,11 @@ def test_the_compact_matrix_draws_the_best_runs_and_an_even_sample_of_the_others
     assert gaps.max() <= 2 * gaps.min() + 2 and others[0] <= 5 and others[-1] >= 1990
     assert views.compact_runs(runs, gains[:6]) is runs  # six gains: every run
     assert len(views.compact_runs(runs.iloc[:300], gains)) == 300
-    title = views.design_matrix(runs, gains, {g: (0, 1) for g in gains}).opts.get(
-        "plot").kwargs["title"]
-    assert f"{views.MAX_COMPACT_RUNS} of 2000 runs" in title
+    matrix = figures.DesignMatrix(gains)
+    matrix.show(runs, ranges={g: (0, 1) for g in gains})
+    assert f"{views.MAX_COMPACT_RUNS} of 2000 runs" in matrix.figure.title.text
+    assert len(matrix.shown()) == views.MAX_COMPACT_RUNS * 66
+    assert set(matrix.shown()["run"]) == set(shown["run"])
 
 
 def test_twelve_gains_show_the_chosen_pair_large_and_a_compact_matrix():
@@ -255,16 +294,16 @@ def test_twelve_gains_show_the_chosen_pair_large_and_a_compact_matrix():
     assert app._pair_view.object is not None and app._design.object is not None
 
     def shown():
-        dmap = app._selection["Design"][0].source  # the pair's base figure (then the matrix)
-        return [d.name for d in dmap[()].kdims]
+        return app._views["Design"][0].pair  # the pair's figure (then the matrix)
 
     app._pair[0].value, app._pair[1].value = "k5", "k9"
-    assert shown() == ["k5", "k9"]
+    assert shown() == ("k5", "k9")
+    assert app._pair_view.object.xaxis[0].axis_label.startswith("k5")
     app._pair[1].value = "k5"  # the same gain twice: the next one is paired with it
-    assert shown() == ["k5", "k6"]
+    assert shown() == ("k5", "k6")
     app.state.problem = "helicopter"  # six gains: the matrix alone, no pair widgets
     assert not any(w.visible for w in app._pair) and app._pair_view.object is None
-    assert len(app._selection["Design"]) == 1
+    assert len(app._views["Design"]) == 1
 
 
 def test_metric_views_sort_by_value_or_keep_run_order():
@@ -276,17 +315,31 @@ def test_metric_views_sort_by_value_or_keep_run_order():
         "cost", "itae_ele", "itae_pit", "overshoot_ele", "overshoot_pit"]
     app.state.index = "ise"
     assert [c for c, _, _ in app.state.metric_views()][1:3] == ["ise_ele", "ise_pit"]
+    app.state.index = "itae"
     finite = runs[np.isfinite(runs["overshoot_ele"])]
     by_value = views.ordered(runs, "overshoot_ele", order="value")
     np.testing.assert_array_equal(by_value["overshoot_ele"], np.sort(finite["overshoot_ele"]))
     np.testing.assert_array_equal(by_value["position"], np.arange(1, len(finite) + 1))
     by_run = views.ordered(runs, "overshoot_ele", order="run")
     np.testing.assert_array_equal(by_run["position"], finite["run"])
-    # the view's order follows the state
-    _render_all(app)
+    # the view's order follows the state, and the best run's bar moves with it
+    _open(app, "Results")
+    cost = app._views["Results"][0]
+    best = int(app.state.result.best["run"])
+    assert cost.marked().set_index("mark").loc["best", "x0"] == pytest.approx(0.6)
     app.state.order_by = "run"
-    bars = _now(app._selection["Results"][0].source).dframe()
+    bars = cost.shown()
     np.testing.assert_array_equal(bars["x0"] + 0.4, runs.loc[np.isfinite(runs["cost"]), "run"])
+    np.testing.assert_array_equal(bars["top"], runs.loc[np.isfinite(runs["cost"]), "cost"])
+    assert cost.marked().set_index("mark").loc["best", "x0"] == pytest.approx(best - 0.4)
+    assert cost.figure.xaxis[0].axis_label == "run"
+    # overshoot on a linear axis from 0, the cost on a log axis from half its lowest
+    over = app._views["Results"][3]
+    assert over.column == "overshoot_ele" and not over.logy
+    assert type(over.figure.y_scale).__name__ == "LinearScale"
+    assert (over.shown()["bottom"] == 0).all()
+    assert type(cost.figure.y_scale).__name__ == "LogScale"
+    assert (cost.shown()["bottom"] == bars["top"].min() / 2).all()
 
 
 def test_the_trade_off_view_draws_the_front_and_the_constraints():
@@ -298,23 +351,38 @@ def test_the_trade_off_view_draws_the_front_and_the_constraints():
     s.run()
     s.wait(120)
     runs = s.runs
-    marks = views.pareto_marks(runs, "itae_ele", "overshoot_ele", [],
-                               constraints=[parse_constraint("overshoot_ele<=5")])
-    drawn = pd.concat([e.dframe() for e in marks if "mark" in e.dframe()])
-    front = drawn[drawn["mark"] == "front"]
+    front, marks, vlines, hlines = views.pareto_marks(
+        runs, "itae_ele", "overshoot_ele", [],
+        constraints=[parse_constraint("overshoot_ele<=5")])
+    on_front = marks[marks["mark"] == "front"]
     # against a brute-force dominance check over the feasible runs
     ok = runs[runs["feasible"] & np.isfinite(runs["itae_ele"])
               & np.isfinite(runs["overshoot_ele"])]
     x, y = ok["itae_ele"].to_numpy(), ok["overshoot_ele"].to_numpy()
     keep = [not any((x <= x[i]) & (y <= y[i]) & ((x < x[i]) | (y < y[i])))
             for i in range(len(x))]
-    assert sorted(map(tuple, front[["itae_ele", "overshoot_ele"]].to_numpy())) == \
-        sorted(map(tuple, np.column_stack([x, y])[keep]))
-    lines = [e for e in marks if isinstance(e, hv.HLine)]
-    assert len(lines) == 1 and lines[0].data == 5
+    want = sorted(map(tuple, np.column_stack([x, y])[keep]))
+    assert sorted(map(tuple, on_front[["itae_ele", "overshoot_ele"]].to_numpy())) == want
+    assert sorted(map(tuple, front.to_numpy())) == want
+    assert (vlines, hlines) == ([], [5.0])
     base = views.pareto_points(runs, "itae_ele", "overshoot_ele")
-    colours = base.dframe().groupby("feasible")["colour"].unique()
-    assert set(colours.index) == {"yes", "no"} and colours["yes"][0] != colours["no"][0]
+    assert set(base["feasible"]) == {0.0, 1.0}
+    np.testing.assert_array_equal(
+        base["feasible"], runs.loc[np.isfinite(runs["itae_ele"])
+                                   & np.isfinite(runs["overshoot_ele"]), "feasible"])
+    # the figure: its front, its dashed bound, its axes (ITAE on a log axis)
+    app = TuneApp(state=s)
+    _open(app, "Trade-offs")
+    fig = app._views["Trade-offs"][0]
+    assert sorted(zip(fig.front.data["itae_ele"], fig.front.data["overshoot_ele"],
+                      strict=True)) == want
+    assert list(fig.hlines.data["y"]) == [5.0] and list(fig.vlines.data["x"]) == []
+    assert type(fig.figure.x_scale).__name__ == "LogScale"
+    assert type(fig.figure.y_scale).__name__ == "LinearScale"
+    # picking other metrics makes the figure again, on their axes
+    s.pareto_x = "cost"
+    fig = app._views["Trade-offs"][0]
+    assert (fig.x, fig.y) == ("cost", "overshoot_ele") and len(fig.shown()) > 0
     # the defaults follow the index and the problem
     s.index = "ise"
     assert s.pareto_x == "ise_ele"

@@ -17,9 +17,10 @@ import numpy as np
 import pandas as pd
 import panel as pn
 import param
+from bokeh.layouts import gridplot
 from bokeh.models.widgets.tables import NumberFormatter, ScientificFormatter
 
-from udviz.app import views
+from udviz.app import figures, views
 from udviz.app.state import TuneState, method_labels
 
 __all__ = ["TuneApp"]
@@ -47,9 +48,8 @@ _POLL_MS = 300  # the status line and progress bar refresh this often while a se
 _FIGURE_S = 1.0  # the figures and the table at most this often (seconds)
 _TAB_NAMES = ("Design", "Gains", "Results", "Trade-offs", "Responses", "Comparison", "3D",
               "Export")
-#: The tabs whose figures follow the runs (each has its pipe).
+#: The tabs whose figures follow the runs (:mod:`udviz.app.figures`).
 _FIGURE_TABS = ("Design", "Gains", "Results", "Trade-offs")
-_NOTHING = object()  # a tab's pipe has sent nothing yet
 _NO_GHOST = -1  # the ghost picker's "none"
 #: Column titles wrap (at underscores too) instead of being cut when the columns are narrow.
 _TABLE_CSS = """
@@ -116,12 +116,13 @@ class TuneApp(pn.viewable.Viewer):
         # form's errors are its HTML, empty when the form is fine.
         self._errors = pn.pane.HTML("", sizing_mode="stretch_width",
                                     css_classes=["udviz-errors"])
-        # The figures are DynamicMaps fed by a Pipe per tab: an update sends new data only,
-        # never new plots, and only to the tab on show (the others get it when opened).
-        self._pipes = {tab: hv.streams.Pipe(data=None) for tab in _FIGURE_TABS}
-        self._shown: dict = {}  # tab -> the runs its pipe last sent
+        # The cockpit's figures are Bokeh figures made once per problem (and per pair or
+        # trade-off picked): an update gives their data sources new columns, never new
+        # models, and only on the tab on show (the others when opened).
+        self._views: dict[str, list] = {}  # tab -> its figures
+        self._views_of: tuple = ()  # the gains they are of
+        self._shown: dict = {}  # tab -> (runs, options, picked) its figures show
         self._latest = None  # the runs the figures should show
-        self._selection: dict = {}
         # Text panes keep their height when their text changes: a pane that grows re-lays
         # out every figure below it in the browser.
         self._design_title = pn.pane.Markdown("", css_classes=["udviz-design-title"],
@@ -129,9 +130,8 @@ class TuneApp(pn.viewable.Viewer):
         self._colour = pn.widgets.RadioButtonGroup.from_param(
             s.param.colour_by, options={"colour by cost": "cost", "by stage": "stage"},
             color="primary", variant="outline", name="", width=320, sizing_mode="fixed")
-        self._design = pn.pane.HoloViews(None, linked_axes=False,
-                                         css_classes=["udviz-design"])
-        self._pair_view = pn.pane.HoloViews(None, linked_axes=False)
+        self._design = pn.pane.Bokeh(None, css_classes=["udviz-design"])
+        self._pair_view = pn.pane.Bokeh(None, css_classes=["udviz-pair"])
         # The pair of gains shown large when there are too many gains for a readable matrix.
         self._setting_pair = False  # True while the problem's gains fill the pair selects
         self._pair = (pn.widgets.Select(label="x gain", width=140),
@@ -147,16 +147,17 @@ class TuneApp(pn.viewable.Viewer):
                                                 sizing_mode="stretch_width")
         s.param.watch(self._explain_influence, "influence_method")
         s.param.watch(self._build_pareto, ["pareto_x", "pareto_y"])
-        self._gains = pn.pane.HoloViews(None, linked_axes=False, css_classes=["udviz-gains"])
+        s.param.watch(lambda e: self._update(), ["colour_by", "order_by", "influence_method"])
+        self._gains = pn.pane.Bokeh(None, css_classes=["udviz-gains"])
         self._order = pn.widgets.RadioButtonGroup.from_param(
             s.param.order_by, options={"sorted by value": "value", "in run order": "run"},
             color="primary", variant="outline", name="", width=320, sizing_mode="fixed")
-        self._costs = pn.pane.HoloViews(None, linked_axes=False, css_classes=["udviz-bars"])
+        self._costs = pn.pane.Bokeh(None, css_classes=["udviz-bars"])
         self._pareto_x = pn.widgets.Select.from_param(s.param.pareto_x, name="x metric",
                                                       width=180)
         self._pareto_y = pn.widgets.Select.from_param(s.param.pareto_y, name="y metric",
                                                       width=180)
-        self._pareto = pn.pane.HoloViews(None, linked_axes=False, css_classes=["udviz-pareto"])
+        self._pareto = pn.pane.Bokeh(None, css_classes=["udviz-pareto"])
         self._best_note = pn.pane.Markdown("", css_classes=["udviz-best"], height=64,
                                            sizing_mode="stretch_width")
         # fit_columns: the columns share the width (no sideways scrolling); numbers to
@@ -283,7 +284,7 @@ class TuneApp(pn.viewable.Viewer):
         return {k: tuple(v) for k, v in self.state.ranges.items()}
 
     def _build_figures(self) -> None:
-        """Every figure of the current problem, each tab's fed by that tab's pipe."""
+        """Every figure of the current problem: its gains and metrics (new Bokeh figures)."""
         s = self.state
         gains = list(s.ranges)
         many = len(gains) > 6
@@ -291,33 +292,24 @@ class TuneApp(pn.viewable.Viewer):
         for k, w in enumerate(self._pair):
             w.param.update(options=gains, value=gains[k], visible=many)
         self._setting_pair = False
-        self._selection = {tab: [] for tab in _FIGURE_TABS}
-        self._marks = {tab: [] for tab in _FIGURE_TABS}
+        self._views, self._shown = {}, {}
+        self._views_of = tuple(gains)  # the gains the figures are of
         self._build_design()
-        # Which gains matter: the ranking, and cost against each gain.
-        influence = hv.DynamicMap(
-            lambda data, influence_method: views.influence_bars(s.influence_table(),
-                                                                gains=gains),
-            streams=[self._pipes["Gains"], hv.streams.Params(s, ["influence_method"])])
+        # Which gains matter: the ranking, and cost against each gain, three to a row
+        # (they fit the page at 1280 px).
         units = s.units()
-        # One pane for the ranking and the plots (a second HoloViews pane beside a layout
-        # of DynamicMaps drew that layout empty); three to a row fit the page at 1280 px.
-        self._gains.object = hv.Layout([influence] + [self._figure(
-            "Gains", lambda data, g=g: views.gain_points(data, g, unit=units.get(g, ""),
-                                                         width=250),
-            lambda data, picked, g=g: views.gain_marks(data, g, picked,
-                                                       trend=s.trends().get(g)))
-            for g in gains]).cols(3)
+        ranked = [figures.InfluenceFigure(gains)] + [
+            figures.GainFigure(g, unit=units.get(g, ""), on_select=self.select_runs)
+            for g in gains]
+        self._views["Gains"] = ranked
+        self._gains.object = gridplot([v.figure for v in ranked], ncols=3)
         # Results: per metric, bars sorted by value (or in run order).
-        self._costs.object = hv.Layout([self._figure(
-            "Results", lambda data, order_by, c=column, t=title, lg=logy: views.metric_bars(
-                data, c, order=order_by, logy=lg, title=t, width=420),
-            lambda data, picked, order_by, c=column, lg=logy: views.metric_marks(
-                data, c, picked, order=order_by, logy=lg), params=["order_by"])
-            for column, title, logy in s.metric_views()]).cols(2)
+        bars = [figures.MetricFigure(column, title=title, logy=logy,
+                                     on_select=self.select_runs)
+                for column, title, logy in s.metric_views()]
+        self._views["Results"] = bars
+        self._costs.object = gridplot([v.figure for v in bars], ncols=2)
         self._build_pareto()
-        self._shown = {}
-        self._send(self._latest)  # None after a change of problem (its runs went)
 
     def _build_pareto(self, *_) -> None:
         """The trade-off of the two metrics picked, the front and the constraints.
@@ -325,14 +317,11 @@ class TuneApp(pn.viewable.Viewer):
         Made again when the metrics change (an axis is log or linear by metric).
         """
         s = self.state
-        x, y = s.pareto_x, s.pareto_y
-        self._selection["Trade-offs"], self._marks["Trade-offs"] = [], []
-        self._pareto.object = self._figure(
-            "Trade-offs", lambda data: views.pareto_points(data, x, y),
-            lambda data, picked: views.pareto_marks(
-                data, x, y, picked, constraints=self._constraints_of_runs()))
+        view = figures.ParetoFigure(s.pareto_x, s.pareto_y, on_select=self.select_runs)
+        self._views["Trade-offs"] = [view]
+        self._pareto.object = view.figure
         self._shown.pop("Trade-offs", None)
-        self._send(self._latest)
+        self._update()
 
     def _constraints_of_runs(self) -> list:
         """The constraints of the search the runs come from (else the form's)."""
@@ -347,56 +336,66 @@ class TuneApp(pn.viewable.Viewer):
         """The design as a scatter matrix; for more than 6 gains, the chosen pair large too."""
         if self._setting_pair:
             return
-        s = self.state
-        gains = list(s.ranges)
-        self._selection["Design"], self._marks["Design"] = [], []
-        size = 640 if len(gains) <= 6 else 560
+        gains = list(self.state.ranges)
+        shown = []
         if len(gains) > 6:
             x, y = (w.value for w in self._pair)
             if y == x:  # a gain against itself says nothing: take the next one
                 y = gains[(gains.index(x) + 1) % len(gains)]
-            self._pair_view.object = self._figure(
-                "Design", lambda data, colour_by: views.pair_points(
-                    data, (x, y), colour=colour_by, size=440),
-                lambda data, picked, **_: views.pair_marks(data, (x, y), picked),
-                params=["colour_by"])
+            pair = figures.PairFigure((x, y), on_select=self.select_runs, size=440,
+                                      units=self.state.units())
+            shown.append(pair)
+            self._pair_view.object = pair.figure
         else:
             self._pair_view.object = None
-        frame = hv.DynamicMap(lambda data: views.matrix_frame(gains, self._ranges_of_runs()),
-                              streams=[self._pipes["Design"]])
-        self._design.object = frame * self._figure(
-            "Design", lambda data, colour_by: views.design_matrix(
-                data, gains, self._ranges_of_runs(), colour=colour_by, size=size),
-            lambda data, picked, **_: views.design_matrix_marks(
-                data, gains, self._ranges_of_runs(), picked), params=["colour_by"])
+        matrix = figures.DesignMatrix(gains, on_select=self.select_runs,
+                                      size=640 if len(gains) <= 6 else 560)
+        shown.append(matrix)
+        self._design.object = matrix.figure
+        self._views["Design"] = shown
+        self._shown.pop("Design", None)
+        self._update()
 
-    def _figure(self, tab: str, base, marks, *, params: list[str] | None = None
-                ) -> hv.DynamicMap:
-        """One figure of ``tab``: ``base(runs, ...) * marks(runs, picked, ...)``.
-
-        Both are DynamicMaps fed by the tab's pipe and by the state's ``params`` (marks
-        also by :attr:`TuneState.picked`). A tap or box selection on the base ticks its
-        runs (its stream goes to ``_selection[tab]``, the marks to ``_marks[tab]``).
-        """
+    def _options(self, tab: str) -> dict:
+        """What the figures of ``tab`` are drawn with, beside the runs and the ticks."""
         s = self.state
-        extra = [hv.streams.Params(s, list(params))] if params else []
-        dmap = hv.DynamicMap(base, streams=[self._pipes[tab], *extra])
-        stream = hv.streams.Selection1D(source=dmap)
-        stream.add_subscriber(lambda index, d=dmap: self.select_runs(
-            d.last.dframe()["run"].iloc[list(index)].tolist() if d.last is not None else []))
-        mark = hv.DynamicMap(marks, streams=[self._pipes[tab], hv.streams.Params(
-            s, ["picked", *(params or [])])])
-        self._selection[tab].append(stream)
-        self._marks[tab].append(mark)
-        return dmap * mark
+        if tab == "Design":
+            return {"ranges": self._ranges_of_runs(), "colour": s.colour_by}
+        if tab == "Gains":
+            return {"method": s.influence_method}
+        if tab == "Results":
+            return {"order": s.order_by}
+        return {"constraints": self._constraints_of_runs()}
+
+    def _update(self) -> None:
+        """Bring the open tab's figures up to date with the runs, the options, the ticks.
+
+        New runs or options redraw the figures and their marks; new ticks, the marks
+        alone. The other tabs are brought up to date when opened.
+        """
+        tab = self._tab
+        shown = self._views.get(tab)
+        if not shown or self._views_of != tuple(self.state.ranges):
+            return  # none, or of the last problem (its own figures are on their way)
+        s, runs = self.state, self._latest
+        options = self._options(tab)
+        last = self._shown.get(tab)
+        fresh = last is None or last[0] is not runs or last[1] != options
+        if fresh:
+            data = {"trends": s.trends(), "influence": s.influence_table()} \
+                if tab == "Gains" and runs is not None else {}
+            for view in shown:
+                view.show(runs, **options, **data)
+        picked = list(s.picked)
+        if fresh or last[2] != picked:
+            for view in shown:
+                view.mark(runs, picked, **options)
+        self._shown[tab] = (runs, options, picked)
 
     def _send(self, runs) -> None:
         """Show ``runs`` in the open tab now; the other tabs get them when opened."""
         self._latest = runs
-        tab = self._tab
-        if tab in self._pipes and self._shown.get(tab, _NOTHING) is not runs:
-            self._shown[tab] = runs
-            self._pipes[tab].send(runs)
+        self._update()
 
     def _set_range(self, name: str, lo, hi) -> None:
         ranges = dict(self.state.ranges)
@@ -581,6 +580,7 @@ class TuneApp(pn.viewable.Viewer):
         rows = self.state.picked_rows()
         if sorted(self._table.selection) != rows:
             self._table.selection = rows
+        self._update()
         if self._tab == "Responses":
             self._show_responses()
 
@@ -735,8 +735,8 @@ class TuneApp(pn.viewable.Viewer):
 
     def _on_tab(self, event) -> None:
         self._tab = _TAB_NAMES[event.new]
-        if self._tab in self._pipes:
-            self._send(self._latest)
+        if self._tab in self._views:
+            self._update()
         elif self._tab == "Responses" and self.state.runs is not None:
             self._show_responses()
         elif self._tab == "3D" and self.state.result is not None and \

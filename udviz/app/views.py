@@ -1,6 +1,9 @@
-"""HoloViews figures of a search: design scatter, cost and overshoot bars, responses.
+"""What the dashboard's figures draw: the cockpit's data, and the response figures.
 
-Functions of data only (DataFrames, trajectories); the dashboard places them.
+Functions of data only (DataFrames, trajectories). The cockpit's figures (design,
+gains, results, trade-offs) are Bokeh figures (:mod:`udviz.app.figures`) fed by the
+DataFrames made here; the responses and the comparison are HoloViews figures, made here
+whole. The dashboard places them.
 """
 
 from __future__ import annotations
@@ -17,26 +20,29 @@ if TYPE_CHECKING:
     from udviz.sim import Trajectories
 
 __all__ = [
+    "MARK_STYLE",
+    "MAX_COMPACT_RUNS",
+    "best_run",
     "best_so_far",
     "compact_runs",
-    "design_matrix",
     "design_matrix_marks",
+    "gain_data",
     "gain_marks",
-    "gain_points",
-    "influence_bars",
+    "influence_data",
     "judged",
     "left_out",
     "log_metric",
     "matrix_cells",
-    "matrix_frame",
+    "matrix_pairs",
     "matrix_points",
     "metric_bars",
     "metric_marks",
     "ordered",
+    "pair_data",
     "pair_marks",
-    "pair_points",
     "pareto_marks",
     "pareto_points",
+    "point_marks",
     "responses",
     "robust_responses",
     "step_marks",
@@ -46,8 +52,6 @@ _BEST = "#d62728"
 _RUN = "#1f77b4"
 #: Colours of the runs of a robust response view (a band and its nominal curve each).
 _CYCLE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2")
-#: Tools of the figures whose points or bars select runs (see :func:`selectable`).
-_SELECT_TOOLS = ["hover", "tap", "box_select", "lasso_select"]
 
 
 def responses(traj, runs: list[int], envelope: Envelope | None = None) -> hv.Layout:
@@ -137,13 +141,13 @@ def best_so_far(results: dict) -> hv.Overlay:
 
 
 
-# ---------------------------------------------------------------------- the cockpit views
+# ---------------------------------------------------------------------- the cockpit data
 #
-# Each view is a pair: a base element holding every run that can be selected (its
-# Selection1D stream ticks runs, the row order being the element's data order, with a
-# ``run`` column), and its marks drawn over it: one element whose rows are the diverged
-# runs, the runs ticked anywhere and the best run, each styled by its own columns (one
-# glyph to update, not one per kind), plus the few lines a view needs.
+# What each cockpit figure (:mod:`udviz.app.figures`) draws, as DataFrames: the runs a
+# figure can select (its base, one row per run or per run and cell, with a ``run``
+# column) and its marks drawn over them: the diverged runs, the runs ticked anywhere and
+# the best run, each row styled by its own columns (one glyph to update, not one per
+# kind), plus the few lines a view needs.
 
 #: Colours of what the marks mean, the same in every view.
 _PICKED = "#000000"
@@ -152,6 +156,8 @@ _INFEASIBLE = "#ff7f0e"
 _BAND = "#2ca02c"
 #: Margin of each cell of the design matrix, a fraction of the cell.
 _PAD = 0.08
+#: The style columns of a marks table.
+MARK_STYLE = ["mark", "colour", "line", "marker", "size", "fill"]
 
 
 def _empty(columns: list[str]) -> pd.DataFrame:
@@ -162,7 +168,7 @@ def _finite(runs: pd.DataFrame, column: str) -> np.ndarray:
     return np.isfinite(pd.to_numeric(runs[column], errors="coerce").to_numpy(dtype=float))
 
 
-def _best_run(runs: pd.DataFrame | None) -> int | None:
+def best_run(runs: pd.DataFrame | None) -> int | None:
     """Run number of the best run (rank 1, else the lowest finite cost); None if none."""
     if runs is None or runs.empty:
         return None
@@ -172,17 +178,30 @@ def _best_run(runs: pd.DataFrame | None) -> int | None:
     return None if cost.isna().all() else int(runs.loc[cost.idxmin(), "run"])
 
 
-def _point_marks(frame: pd.DataFrame, cols: list[str], best: int | None, picked: list[int],
-                 *, diverged: pd.DataFrame | None = None,
-                 big: int = 12) -> hv.Overlay | hv.Points:
-    """The marks of a scatter: diverged runs, then the ticked runs and the best run.
+def point_marks(frame: pd.DataFrame, cols: list[str], best: int | None,
+                picked: list[int], *, big: int = 12) -> pd.DataFrame:
+    """The marks of a scatter: the ticked runs (black rings), then the best run (red star).
 
-    The diverged runs (grey x, one style for all: there can be thousands), then one
-    element of the few ticked runs (black rings) and the best run (red star, drawn last,
-    on top), each row styled by its own columns.
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        The points the runs are drawn at: ``cols`` and ``run`` (a run may appear in
+        several rows, one per cell of a matrix).
+    cols : list of str
+        The coordinate columns.
+    best : int or None
+        The best run's number (drawn last, on top).
+    picked : list of int
+        The ticked runs' numbers.
+    big : int
+        The star's size, pixels (rings three quarters of it).
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``cols``, ``run`` and :data:`MARK_STYLE`: ``mark`` ("ticked" or "best"),
+        ``colour`` (fill), ``line`` (outline), ``marker``, ``size`` and ``fill`` (alpha).
     """
-    gone = diverged[[*cols, "run"]] if diverged is not None and len(diverged) else \
-        _empty([*cols, "run"])
     parts = []
     ticked = frame[frame["run"].isin(picked)]
     if len(ticked):
@@ -194,17 +213,8 @@ def _point_marks(frame: pd.DataFrame, cols: list[str], best: int | None, picked:
         parts.append(top[[*cols, "run"]].assign(
             mark="best", colour=_BEST, line="white", marker="star", size=float(big),
             fill=1.0))
-    data = pd.concat(parts, ignore_index=True) if parts else _empty(
-        [*cols, "run", "mark", "colour", "line", "marker", "size", "fill"])
-    few = hv.Points(data, kdims=cols, vdims=["run", "mark", "colour", "line", "marker",
-                                             "size", "fill"]).opts(
-        color=hv.dim("colour"), line_color=hv.dim("line"), marker=hv.dim("marker"),
-        size=hv.dim("size"), fill_alpha=hv.dim("fill"), line_width=1.5,
-        tools=["hover"], hover_tooltips=[("run", "@run"), ("", "@mark")])
-    if diverged is None:  # a view without diverged runs: the few marks alone
-        return few
-    return hv.Points(gone, kdims=cols, vdims=["run"]).opts(
-        color=_DIVERGED, marker="x", size=5) * few
+    return pd.concat(parts, ignore_index=True) if parts else _empty(
+        [*cols, "run", *MARK_STYLE])
 
 
 def matrix_cells(gains: list[str], ranges: dict) -> pd.DataFrame:
@@ -226,11 +236,11 @@ def matrix_cells(gains: list[str], ranges: dict) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-_MATRIX_COLS = ["X", "Y", "run", "cost", "stage", "pair", "x", "y"]
+_MATRIX_COLS = ["X", "Y", "run", "cost", "stage", "x", "y"]
 
 
 #: Most runs the compact matrix of more than six gains draws (66 cells of 12 gains hold
-#: every run each; beyond this its updates block the page for seconds).
+#: every run each).
 MAX_COMPACT_RUNS = 500
 
 
@@ -261,8 +271,9 @@ def matrix_points(runs: pd.DataFrame | None, gains: list[str], ranges: dict, *,
     Returns
     -------
     pandas.DataFrame
-        ``X``, ``Y`` (matrix coordinates), ``run``, ``cost``, ``stage``, ``pair``
-        (``"x gain / y gain"``), ``x`` and ``y`` (the gains' values), cell by cell.
+        ``X``, ``Y`` (matrix coordinates), ``run``, ``cost``, ``stage``, ``x`` and ``y``
+        (the gains' values), cell by cell: row ``i``, then column ``j`` (see
+        :func:`matrix_pairs` for the gains of each block of rows).
     """
     if runs is None or runs.empty:
         return _empty(_MATRIX_COLS)
@@ -283,164 +294,128 @@ def matrix_points(runs: pd.DataFrame | None, gains: list[str], ranges: dict, *,
                 "X": j + _PAD + unit[gains[j]] * (1 - 2 * _PAD),
                 "Y": s - 1 - i + _PAD + unit[gains[i]] * (1 - 2 * _PAD),
                 "run": r["run"].to_numpy(), "cost": r["cost"].to_numpy(dtype=float),
-                "stage": stage, "pair": f"{gains[j]} / {gains[i]}",
-                "x": r[gains[j]].to_numpy(dtype=float),
+                "stage": stage, "x": r[gains[j]].to_numpy(dtype=float),
                 "y": r[gains[i]].to_numpy(dtype=float)}))
     return pd.concat(parts, ignore_index=True) if parts else _empty(_MATRIX_COLS)
 
 
-def _coloured(data: pd.DataFrame, colour: str) -> tuple[pd.DataFrame, dict]:
-    """The points to draw and their colour: by stage, or by cost on a log scale (> 0)."""
-    if colour == "stage":
-        return data.assign(stage=data["stage"].astype(str)), {"color": "stage",
-                                                               "cmap": "Category10"}
-    return data[data["cost"] > 0], {"color": "cost", "cmap": "viridis", "logz": True,
-                                    "colorbar": True, "clabel": "cost (log scale)"}
-
-
-def _cost_dim(data: pd.DataFrame) -> hv.Dimension:
-    """The cost dimension with the data's range (a log colour bar needs one, runs or not)."""
-    cost = data["cost"].to_numpy(dtype=float)
-    rng = (float(cost.min()), float(cost.max())) if len(cost) else (1.0, 10.0)
-    if rng[0] == rng[1]:
-        rng = (rng[0] / 2, rng[0] * 2)
-    return hv.Dimension("cost", range=rng)
-
-
-def design_matrix(runs: pd.DataFrame | None, gains: list[str], ranges: dict, *,
-                  colour: str = "cost", size: int = 600) -> hv.Points:
-    """The design as a lower-triangle scatter matrix, one figure, coloured by cost or stage.
-
-    Parameters
-    ----------
-    runs : pandas.DataFrame or None
-        The runs so far.
-    gains : list of str
-        The gains, in the problem's order.
-    ranges : dict
-        gain -> (low, high): each cell spans its gains' ranges.
-    colour : {"cost", "stage"}
-        Colour by cost on a log scale (runs with a finite cost; diverged runs are marked
-        by :func:`design_matrix_marks`), or by stage of a sequential search.
-    size : int
-        Width and height of the figure, pixels.
-    """
-    shown = compact_runs(runs, gains)
-    data, style = _coloured(matrix_points(shown, gains, ranges), colour)
-    s = len(gains)
-    of = f", {len(shown)} of {len(runs)} runs" if shown is not runs else ""
-    # numbers only go to the page: a string per point (the pair's names) made the
-    # message of a 12-gain matrix of a thousand runs take seconds
-    vdims = [_cost_dim(data) if c == "cost" else c for c in _MATRIX_COLS[2:] if c != "pair"]
-    return hv.Points(data, kdims=["X", "Y"], vdims=vdims).opts(
-        size=4 if s <= 6 else 2, alpha=0.85, tools=_SELECT_TOOLS, width=size + 110,
-        height=size, xaxis=None, yaxis=None, xlim=(0, s), ylim=(0, s),
-        show_grid=False, framewise=True,
-        title="Design: each gain against each other gain (colour: "
-              + ("stage" if colour == "stage" else "cost, log scale") + of + ")", **style)
-
-
-def matrix_frame(gains: list[str], ranges: dict) -> hv.Overlay:
-    """The design matrix's cells and the gain names on its diagonal (they do not change)."""
-    cells = matrix_cells(gains, ranges)
-    grid = hv.Rectangles(cells[["x0", "y0", "x1", "y1"]].to_numpy(dtype=float),
-                         kdims=["X", "Y", "X1", "Y1"]).opts(
-        fill_alpha=0, line_color="#999999", line_width=0.5)
-    diag = cells[cells["diagonal"]]
-    names = hv.Labels((diag["x0"] + 0.5, diag["y0"] + 0.5, diag["label"]),
-                      ["X", "Y"], "label").opts(text_font_size="8pt" if len(gains) > 6
-                                                else "10pt", text_color="#777777")
-    return grid * names
+def matrix_pairs(gains: list[str]) -> list[tuple[str, str]]:
+    """The (x gain, y gain) of each cell below the diagonal, in :func:`matrix_points` order."""
+    return [(gains[j], gains[i]) for i in range(1, len(gains)) for j in range(i)]
 
 
 def design_matrix_marks(runs: pd.DataFrame | None, gains: list[str], ranges: dict,
-                        picked: list[int]) -> hv.Overlay:
-    """Diverged runs (grey x), ticked runs (rings) and the best run (star) in every cell."""
+                        picked: list[int]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The marks of the design matrix: its diverged runs, and the ticked and best runs.
+
+    Returns
+    -------
+    diverged : pandas.DataFrame
+        ``X``, ``Y``, ``run`` and ``mark`` ("diverged") of the diverged runs the matrix
+        draws (:func:`compact_runs`), in every cell.
+    marks : pandas.DataFrame
+        :func:`point_marks` of the ticked runs and the best run, in every cell.
+    """
     shown = compact_runs(runs, gains)
     points = matrix_points(runs, gains, ranges)  # the best and ticked runs are always there
-    return _point_marks(points, ["X", "Y"], _best_run(runs), picked,
-                        diverged=matrix_points(shown, gains, ranges, diverged=True),
-                        big=12 if len(gains) <= 6 else 8)
+    gone = matrix_points(shown, gains, ranges, diverged=True)[["X", "Y", "run"]]
+    return gone.assign(mark="diverged"), point_marks(
+        points, ["X", "Y"], best_run(runs), picked, big=12 if len(gains) <= 6 else 8)
 
 
-def pair_points(runs: pd.DataFrame | None, pair: tuple[str, str], *, colour: str = "cost",
-                size: int = 420) -> hv.Points:
-    """One pair of gains at full size, on their own axes, coloured like the matrix."""
+def pair_data(runs: pd.DataFrame | None, pair: tuple[str, str]) -> pd.DataFrame:
+    """One pair of gains at full size, every run with a finite cost.
+
+    Columns ``x`` and ``y`` (the two gains), ``run``, ``cost`` and ``stage``.
+    """
     cols = [*pair, "run", "cost", "stage"]
-    data = _empty(cols) if runs is None or runs.empty else runs[_finite(runs, "cost")][cols]
-    data, style = _coloured(data, colour)
-    return hv.Points(data, kdims=list(pair), vdims=["run", _cost_dim(data), "stage"]).opts(
-        size=5, alpha=0.85, tools=_SELECT_TOOLS, width=size + 110, height=size,
-        framewise=True, title=f"{pair[0]} against {pair[1]}", **style)
-
-
-def pair_marks(runs: pd.DataFrame | None, pair: tuple[str, str],
-               picked: list[int]) -> hv.Overlay:
-    """The best run, the diverged runs and the ticked runs over :func:`pair_points`."""
-    cols = list(pair)
-    if runs is None or runs.empty:
-        runs = _empty([*cols, "run", "cost"])
-    finite = _finite(runs, "cost") if len(runs) else np.zeros(0, dtype=bool)
-    return _point_marks(runs, cols, _best_run(runs), picked, diverged=runs[~finite],
-                        big=16)
-
-
-def gain_points(runs: pd.DataFrame | None, gain: str, *, unit: str = "",
-                width: int = 280, height: int = 200) -> hv.Points:
-    """Cost against one gain, every run with a positive finite cost (log cost axis)."""
-    cols = [gain, "cost", "run"]
     if runs is None or runs.empty:
         data = _empty(cols)
     else:
-        data = runs[_finite(runs, "cost") & (runs["cost"] > 0)][cols]
-    # one dimension name per axis in the base and its marks, or their ranges part
-    return hv.Points(data, kdims=[gain, _cost_dim(data)], vdims=["run"]).opts(
-        size=3, color=_RUN, alpha=0.5, tools=_SELECT_TOOLS, logy=True, width=width,
-        height=height, framewise=True, title=f"cost against {gain}",
-        xlabel=f"{gain} ({unit})" if unit else gain)
+        data = runs[_finite(runs, "cost")]
+        data = data.assign(stage=data.get("stage", 0))[cols]
+    return pd.DataFrame({"x": data[pair[0]].to_numpy(dtype=float),
+                         "y": data[pair[1]].to_numpy(dtype=float),
+                         "run": data["run"].to_numpy(), "cost": data["cost"].to_numpy(
+                             dtype=float), "stage": data["stage"].to_numpy()})
+
+
+def pair_marks(runs: pd.DataFrame | None, pair: tuple[str, str],
+               picked: list[int]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Marks over :func:`pair_data`.
+
+    The diverged runs (``x``, ``y``, ``run``, ``mark``), and the :func:`point_marks` of
+    the ticked and best runs.
+    """
+    if runs is None or runs.empty:
+        runs = _empty([*pair, "run", "cost"])
+    frame = pd.DataFrame({"x": runs[pair[0]].to_numpy(dtype=float),
+                          "y": runs[pair[1]].to_numpy(dtype=float),
+                          "run": runs["run"].to_numpy()})
+    finite = _finite(runs, "cost") if len(runs) else np.zeros(0, dtype=bool)
+    return frame[~finite].assign(mark="diverged"), point_marks(
+        frame, ["x", "y"], best_run(runs), picked, big=16)
+
+
+def gain_data(runs: pd.DataFrame | None, gain: str) -> pd.DataFrame:
+    """Cost against one gain, every run with a positive finite cost (a log cost axis).
+
+    Columns ``x`` (the gain), ``cost`` and ``run``.
+    """
+    if runs is None or runs.empty:
+        return _empty(["x", "cost", "run"])
+    data = runs[_finite(runs, "cost") & (runs["cost"] > 0)]
+    return pd.DataFrame({"x": data[gain].to_numpy(dtype=float),
+                         "cost": data["cost"].to_numpy(dtype=float),
+                         "run": data["run"].to_numpy()})
 
 
 def gain_marks(runs: pd.DataFrame | None, gain: str, picked: list[int], *,
-               trend: pd.DataFrame | None = None) -> hv.Overlay:
-    """Marks over :func:`gain_points`.
+               trend: pd.DataFrame | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Marks over :func:`gain_data`.
 
-    The main-effect trend (the mean log cost over bins of the gain, ``trend`` from
-    :func:`udviz.search.main_effects`), the ticked runs and the best run (red star).
+    Returns
+    -------
+    trend : pandas.DataFrame
+        ``x`` and ``cost``: the main-effect trend, the mean log cost over bins of the gain
+        (``trend`` from :func:`udviz.search.main_effects`), as a cost.
+    marks : pandas.DataFrame
+        :func:`point_marks` of the ticked runs and the best run.
     """
-    cols = [gain, "cost"]
-    if runs is None or runs.empty:
-        runs = _empty([*cols, "run"])
-    ok = runs[_finite(runs, "cost") & (runs["cost"] > 0)] if len(runs) else runs
-    line = (trend["x"], 10 ** trend["mean"]) if trend is not None and len(trend) else ([], [])
-    return hv.Curve(line, gain, "cost").opts(color="#444444", line_width=2) * \
-        _point_marks(ok, cols, _best_run(runs), picked)
+    data = gain_data(runs, gain)
+    line = pd.DataFrame({"x": trend["x"].to_numpy(dtype=float),
+                         "cost": 10 ** trend["mean"].to_numpy(dtype=float)}) \
+        if trend is not None and len(trend) else _empty(["x", "cost"])
+    return line, point_marks(data, ["x", "cost"], best_run(runs), picked)
 
 
-def influence_bars(table: pd.DataFrame | None, *, gains: list[str] | None = None,
-                   width: int = 250) -> hv.Bars:
+def influence_data(table: pd.DataFrame | None, *, gains: list[str] | None = None
+                   ) -> tuple[pd.DataFrame, str]:
     """The gains ranked by influence (from :func:`udviz.search.influence`), most first.
 
-    Bars are red where the cost rises with the gain and blue where it falls. Without a
-    table, the ``gains`` are drawn with no bar (the axis stays categorical, as a
-    DynamicMap that later gets a table needs).
+    Returns
+    -------
+    data : pandas.DataFrame
+        ``gain``, ``influence``, ``rises`` ("yes" where the cost rises with the gain, else
+        "no") and ``colour`` (red where it rises, blue where it falls); without a table,
+        the ``gains`` with no bar.
+    title : str
+        What the bars are.
     """
     if table is None or table.empty:
         names = list(gains or [])
-        data = pd.DataFrame({"gain": names, "influence": np.zeros(len(names)),
-                             "cost rises with it": ["no"] * len(names)})
-        title = "Which gains matter: no runs yet"
-    else:
-        data = pd.DataFrame({"gain": table["gain"], "influence": table["influence"],
-                             "cost rises with it": np.where(table["direction"] > 0, "yes",
-                                                            "no")})
-        attrs = table.attrs
-        extra = f", R^2 = {attrs['r2']:.2f}" if "r2" in attrs else ""
-        title = f"{'main effect' if attrs.get('method') == 'main_effect' else 'SRC'}" \
-            f" of log cost{extra}"
-    return hv.Bars(data, kdims=["gain"], vdims=["influence", "cost rises with it"]).opts(
-        color="cost rises with it", cmap={"yes": _BEST, "no": _RUN}, width=width,
-        height=200, title=title, tools=["hover"], xrotation=45,
-        show_legend=False, framewise=True)
+        return pd.DataFrame({"gain": names, "influence": np.zeros(len(names)),
+                             "rises": ["no"] * len(names), "colour": [_RUN] * len(names)}), \
+            "Which gains matter: no runs yet"
+    rises = table["direction"].to_numpy() > 0
+    data = pd.DataFrame({"gain": table["gain"].to_numpy(),
+                         "influence": table["influence"].to_numpy(dtype=float),
+                         "rises": np.where(rises, "yes", "no"),
+                         "colour": np.where(rises, _BEST, _RUN)})
+    attrs = table.attrs
+    extra = f", R^2 = {attrs['r2']:.2f}" if "r2" in attrs else ""
+    method = "main effect" if attrs.get("method") == "main_effect" else "SRC"
+    return data, f"{method} of log cost{extra}"
 
 
 def ordered(runs: pd.DataFrame | None, column: str, *, order: str = "value") -> pd.DataFrame:
@@ -461,39 +436,27 @@ def ordered(runs: pd.DataFrame | None, column: str, *, order: str = "value") -> 
                          column: data[column].to_numpy(dtype=float)})
 
 
-def _rects(data: pd.DataFrame, column: str, logy: bool) -> pd.DataFrame:
+def metric_bars(runs: pd.DataFrame | None, column: str, *, order: str = "value",
+                logy: bool = True) -> pd.DataFrame:
+    """One bar per run of one metric, sorted by value (default) or in run order.
+
+    Runs with a non-finite value (diverged) are left out, and on a log axis runs with a
+    value <= 0 (:func:`left_out` counts them).
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``x0``, ``x1`` (the bar's sides: its position -+ 0.4), ``bottom`` (0, or on a log
+        axis half the lowest value), ``top`` (the value) and ``run``.
+    """
+    data = ordered(runs, column, order=order)
     if logy:
         data = data[data[column] > 0]
     value = data[column].to_numpy(dtype=float)
     base = (value.min() / 2 if len(value) else 1.0) if logy else 0.0
     pos = data["position"].to_numpy(dtype=float)
-    # the y names differ per column, so the figures of one layout share the run axis only
-    return pd.DataFrame({"x0": pos - 0.4, f"{column}_from": np.full_like(value, base),
-                         "x1": pos + 0.4, column: value, "run": data["run"].to_numpy()})
-
-
-def metric_bars(runs: pd.DataFrame | None, column: str, *, order: str = "value",
-                logy: bool = True, title: str | None = None, width: int = 440,
-                height: int = 220) -> hv.Rectangles:
-    """One bar per run of one metric, sorted by value (default) or in run order.
-
-    Runs with a non-finite value (diverged) are left out, and on a log axis runs with a
-    value <= 0 (:func:`left_out` counts them). The title stays the same from one update
-    to the next (a new title re-lays the figure out in the browser).
-    """
-    data = ordered(runs, column, order=order)
-    bars = _rects(data, column, logy)
-    xlabel = f"runs by {column}, lowest first" if order == "value" else "run"
-    # An explicit range: a log axis first drawn without data keeps a broken one.
-    value = bars[column].to_numpy(dtype=float)
-    low = float(bars[f"{column}_from"].min()) if len(bars) else (0.1 if logy else 0.0)
-    high = float(value.max()) if len(value) else 1.0
-    ydim = hv.Dimension(column, range=(low, high if high > low else low + 1.0))
-    return hv.Rectangles(bars, kdims=["x0", f"{column}_from", "x1", ydim],
-                         vdims=["run"]).opts(
-        color=_RUN, line_alpha=0, width=width, height=height, tools=_SELECT_TOOLS[:3],
-        title=title or column,
-        logy=logy, framewise=True, xlabel=xlabel, ylabel=column)
+    return pd.DataFrame({"x0": pos - 0.4, "x1": pos + 0.4, "bottom": np.full_like(value, base),
+                         "top": value, "run": data["run"].to_numpy()})
 
 
 def left_out(runs: pd.DataFrame | None, column: str, *, logy: bool = True) -> int:
@@ -506,21 +469,22 @@ def left_out(runs: pd.DataFrame | None, column: str, *, logy: bool = True) -> in
 
 
 def metric_marks(runs: pd.DataFrame | None, column: str, picked: list[int], *,
-                 order: str = "value", logy: bool = True) -> hv.Rectangles:
-    """Over :func:`metric_bars`: the best run's bar in red, the ticked runs' outlined."""
-    data = _rects(ordered(runs, column, order=order), column, logy)
-    best = _best_run(runs)
-    ticked = data[data["run"].isin(picked)].assign(mark="ticked", fill=_PICKED, alpha=0.0,
+                 order: str = "value", logy: bool = True) -> pd.DataFrame:
+    """Over :func:`metric_bars`: the best run's bar in red, the ticked runs' outlined.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The bars' columns, and ``mark`` ("best" or "ticked"), ``colour`` (fill),
+        ``fill`` (fill alpha), ``line`` (outline colour) and ``width`` (outline width).
+    """
+    data = metric_bars(runs, column, order=order, logy=logy)
+    best = best_run(runs)
+    ticked = data[data["run"].isin(picked)].assign(mark="ticked", colour=_PICKED, fill=0.0,
                                                    line=_PICKED, width=1.5)
-    top = data[data["run"] == best].assign(mark="best", fill=_BEST, alpha=1.0,
+    top = data[data["run"] == best].assign(mark="best", colour=_BEST, fill=1.0,
                                            line=_BEST, width=0.0)
-    rows = pd.concat([top, ticked], ignore_index=True)
-    kd = ["x0", f"{column}_from", "x1", column]
-    return hv.Rectangles(rows, kdims=kd, vdims=["run", "mark", "fill", "alpha", "line",
-                                                "width"]).opts(
-        fill_color=hv.dim("fill"), fill_alpha=hv.dim("alpha"), line_color=hv.dim("line"),
-        line_width=hv.dim("width"), tools=["hover"],
-        hover_tooltips=[("run", "@run"), ("", "@mark")])
+    return pd.concat([top, ticked], ignore_index=True)
 
 
 #: Metrics drawn on a log axis: the cost and the integral indices (they span decades and
@@ -544,31 +508,33 @@ def _plottable(runs: pd.DataFrame | None, x: str, y: str) -> pd.DataFrame:
     return runs[keep]
 
 
-def pareto_points(runs: pd.DataFrame | None, x: str, y: str, *, width: int = 640,
-                  height: int = 420) -> hv.Points:
-    """Every run with finite ``x`` and ``y``: feasible ones blue, infeasible orange.
+def pareto_points(runs: pd.DataFrame | None, x: str, y: str) -> pd.DataFrame:
+    """Every run with finite ``x`` and ``y``: ``x``, ``y``, ``run`` and ``feasible``.
 
-    The cost and the integral indices are drawn on log axes (:func:`log_metric`), where
-    runs with a value <= 0 are left out.
+    ``feasible`` is 1.0 for a run that meets the constraints, else 0.0 (the figure draws
+    them blue and orange). The cost and the integral indices are drawn on log axes
+    (:func:`log_metric`), where runs with a value <= 0 are left out.
     """
-    cols = [x, y, "run", "feasible"]
-    data = _plottable(runs, x, y)[cols]
-    ok = data["feasible"].to_numpy(dtype=bool)
-    data = data.assign(feasible=np.where(ok, "yes", "no"),
-                       colour=np.where(ok, _RUN, _INFEASIBLE))
-    return hv.Points(data, kdims=[x, y], vdims=["run", "feasible", "colour"]).opts(
-        color="colour", size=5, alpha=0.6,
-        tools=_SELECT_TOOLS, width=width, height=height, framewise=True,
-        logx=log_metric(x), logy=log_metric(y), show_legend=False,
-        title=f"Trade-off: {y} against {x} (both lower is better)")
+    data = _plottable(runs, x, y)
+    return pd.DataFrame({x: data[x].to_numpy(dtype=float), y: data[y].to_numpy(dtype=float),
+                         "run": data["run"].to_numpy(),
+                         "feasible": data["feasible"].to_numpy(dtype=bool).astype(float)})
 
 
 def pareto_marks(runs: pd.DataFrame | None, x: str, y: str, picked: list[int], *,
-                 constraints: list | None = None) -> hv.Overlay:
+                 constraints: list | None = None
+                 ) -> tuple[pd.DataFrame, pd.DataFrame, list[float], list[float]]:
     """Marks over :func:`pareto_points`.
 
-    The Pareto front of the feasible runs (red), the constraints on ``x`` or ``y`` (dashed
-    lines), the best run (star) and the ticked runs.
+    Returns
+    -------
+    front : pandas.DataFrame
+        ``x`` and ``y`` of the Pareto front of the feasible runs, sorted by ``x``.
+    marks : pandas.DataFrame
+        The front's runs (red dots, ``mark`` "front"), then the ticked runs and the best
+        run (:func:`point_marks`).
+    vlines, hlines : list of float
+        The bounds of the constraints on ``x`` and on ``y`` (drawn as dashed lines).
     """
     from udviz.search.analysis import pareto_front
 
@@ -579,21 +545,13 @@ def pareto_marks(runs: pd.DataFrame | None, x: str, y: str, picked: list[int], *
                                   feasible[y].to_numpy(dtype=float))] \
         if len(feasible) else feasible
     front = front.sort_values([x, y])
-    best = _best_run(runs)
     on_front = front[[*cols, "run"]].assign(mark="front", colour=_BEST, line=_BEST,
                                             marker="circle", size=7.0, fill=1.0)
-    few = _point_marks(ok, cols, best, picked, big=16)
-    few = few.clone(pd.concat([on_front, few.dframe()], ignore_index=True))
-    parts = [hv.Curve(front[cols], x, y, label="Pareto front").opts(
-                 color=_BEST, interpolation="steps-post", line_width=1.5), few]
-    for c in constraints or []:
-        if c.metric == x:
-            parts.append(hv.VLine(c.bound, label=str(c)).opts(
-                color=_INFEASIBLE, line_dash="dashed"))
-        elif c.metric == y:
-            parts.append(hv.HLine(c.bound, label=str(c)).opts(
-                color=_INFEASIBLE, line_dash="dashed"))
-    return hv.Overlay(parts).opts(show_legend=False)
+    few = point_marks(ok, cols, best_run(runs), picked, big=16)
+    marks = pd.concat([on_front, few], ignore_index=True) if len(on_front) else few
+    vlines = [float(c.bound) for c in constraints or [] if c.metric == x]
+    hlines = [float(c.bound) for c in constraints or [] if c.metric == y]
+    return front[cols].reset_index(drop=True), marks, vlines, hlines
 
 
 def step_marks(traj: Trajectories, run: int = 0) -> dict[str, dict]:

@@ -1,0 +1,455 @@
+"""The cockpit's figures: Bokeh figures of the runs, built once and updated by data alone.
+
+Each figure of runs is a :class:`RunFigure`: a Bokeh figure whose *base* data source
+holds the runs it can select (a ``run`` column; a tap, box or lasso selection on it
+calls ``on_select`` with those runs' numbers), and whose *marks* data source holds the
+few marks drawn over them (the best run, the ticked runs, the diverged ones), each row
+styled by its own columns. :meth:`RunFigure.show` gives the base new runs and
+:meth:`RunFigure.mark` the marks new ticks, both by assigning new columns to their data
+sources: an update makes no Bokeh model, so the page gets a patch of the new columns
+alone, and the server's cost of an update grows with the runs, not with the page.
+
+What each figure draws is computed by :mod:`udviz.app.views` (DataFrames); here it is
+only placed. Every figure is a session's own: a Bokeh model belongs to one document.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from bokeh.models import (
+    BoxSelectTool,
+    ColorBar,
+    ColumnDataSource,
+    DataRange1d,
+    FactorRange,
+    HoverTool,
+    LassoSelectTool,
+    LinearColorMapper,
+    LogColorMapper,
+    Range1d,
+    TapTool,
+)
+from bokeh.palettes import Category10_10, Viridis256
+from bokeh.plotting import figure
+
+from udviz.app import views
+
+__all__ = ["DesignMatrix", "GainFigure", "InfluenceFigure", "MetricFigure",
+           "PairFigure", "ParetoFigure", "RunFigure"]
+
+#: The tools of a figure of runs (the selecting ones act on its base glyph alone).
+_TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
+_MARK_TIPS = [("run", "@run"), ("", "@mark")]
+
+
+def _columns(frame: pd.DataFrame) -> dict[str, np.ndarray]:
+    """A data source's columns from a DataFrame (numbers go to the page as binary)."""
+    return {c: frame[c].to_numpy() for c in frame.columns}
+
+
+def _cost_range(cost: np.ndarray) -> tuple[float, float]:
+    """The colour range of positive costs (a log colour bar needs one, runs or not)."""
+    cost = cost[np.isfinite(cost) & (cost > 0)]
+    if not len(cost):
+        return 1.0, 10.0
+    low, high = float(cost.min()), float(cost.max())
+    return (low / 2, low * 2) if low == high else (low, high)
+
+
+class RunFigure:
+    """A Bokeh figure of runs: a base glyph that selects runs, and marks drawn over it.
+
+    Parameters
+    ----------
+    fig : bokeh.plotting.figure
+        The figure.
+    base : bokeh.models.ColumnDataSource
+        The runs it can select, with a ``run`` column.
+    renderer : bokeh.models.GlyphRenderer
+        The base's glyph: the tap, box and lasso tools select its points (or bars)
+        alone, and a selection does not restyle it (the marks show the ticked runs).
+    on_select : callable or None
+        Called with the run numbers of each selection made on the page (a tap beside
+        every point: an empty list).
+    tips : list of (str, str)
+        The base glyph's hover tooltips.
+
+    Attributes
+    ----------
+    figure : bokeh.plotting.figure
+    base, marks : bokeh.models.ColumnDataSource
+        The runs shown and their marks (see :mod:`udviz.app.views`).
+    """
+
+    def __init__(self, fig: Any, base: ColumnDataSource, renderer: Any,
+                 on_select: Callable[[list[int]], None] | None,
+                 tips: list[tuple[str, str]]) -> None:
+        self.figure = fig
+        self.base = base
+        self.marks = ColumnDataSource()
+        self._on_select = on_select
+        self._quiet = False  # the base's data is being replaced: no selection event
+        renderer.selection_glyph = None
+        renderer.nonselection_glyph = None
+        fig.add_tools(HoverTool(renderers=[renderer], tooltips=tips),
+                      TapTool(renderers=[renderer]), BoxSelectTool(renderers=[renderer]),
+                      LassoSelectTool(renderers=[renderer]))
+        base.selected.on_change("indices", self._selected)
+
+    def _selected(self, attr: str, old: list[int], new: list[int]) -> None:
+        if self._quiet or self._on_select is None:
+            return
+        runs = np.asarray(self.base.data.get("run", []))
+        self._on_select([int(r) for r in runs[np.asarray(new, dtype=int)]])
+
+    def select(self, index: list[int]) -> None:
+        """Select the base's rows ``index`` as a tap or box on the page does."""
+        self.base.selected.indices = [int(i) for i in index]
+
+    def shown(self) -> pd.DataFrame:
+        """The base's data as a DataFrame (what the figure draws)."""
+        return pd.DataFrame(dict(self.base.data))
+
+    def marked(self) -> pd.DataFrame:
+        """The marks' data as a DataFrame."""
+        return pd.DataFrame(dict(self.marks.data))
+
+    def _show_base(self, frame: pd.DataFrame) -> None:
+        """New runs: the base's columns replaced, its old selection dropped quietly."""
+        self._quiet = True
+        try:
+            if self.base.selected.indices:
+                self.base.selected.indices = []
+            self.base.data = _columns(frame)
+        finally:
+            self._quiet = False
+
+    def _show_marks(self, frame: pd.DataFrame) -> None:
+        self.marks.data = _columns(frame)
+
+    def show(self, runs: pd.DataFrame | None, **options: Any) -> None:
+        """Draw ``runs`` (the options are each figure's, see its class)."""
+        raise NotImplementedError
+
+    def mark(self, runs: pd.DataFrame | None, picked: list[int], **options: Any) -> None:
+        """Mark the best run and the ``picked`` runs among ``runs``."""
+        raise NotImplementedError
+
+
+def _point_marks(fig: Any, x: str, y: str, source: ColumnDataSource) -> None:
+    """The marks' glyph: each row its own marker, size, colours and fill alpha."""
+    r = fig.scatter(x, y, source=source, marker="marker", size="size", fill_color="colour",
+                    line_color="line", fill_alpha="fill", line_width=1.5)
+    fig.add_tools(HoverTool(renderers=[r], tooltips=_MARK_TIPS))
+
+
+class _Coloured:
+    """Points coloured by cost on a log scale (with a colour bar) or by stage."""
+
+    def _mappers(self) -> dict:
+        """The colour mappers; the glyph's colours, by cost at first."""
+        self._by_cost = LogColorMapper(palette=Viridis256, low=1.0, high=10.0)
+        self._by_stage = LinearColorMapper(palette=Category10_10, low=0.5, high=10.5)
+        spec = {"field": "cost", "transform": self._by_cost}
+        return {"fill_color": spec, "line_color": spec}
+
+    def _colour_glyph(self, fig: Any, renderer: Any) -> None:
+        self._glyph = renderer.glyph
+        self._bar = ColorBar(color_mapper=self._by_cost, title="cost (log scale)", width=12)
+        fig.add_layout(self._bar, "right")
+        self._colour = "cost"
+
+    def _colour_by(self, colour: str, cost: np.ndarray) -> None:
+        if colour not in ("cost", "stage"):
+            raise ValueError(f"colour must be 'cost' or 'stage', not {colour!r}")
+        if colour != self._colour:
+            mapper = self._by_cost if colour == "cost" else self._by_stage
+            spec = {"field": colour, "transform": mapper}
+            self._glyph.fill_color = self._glyph.line_color = spec
+            self._bar.color_mapper = mapper
+            self._bar.title = "cost (log scale)" if colour == "cost" else "stage"
+            self._colour = colour
+        if colour == "cost":
+            self._by_cost.update(**dict(zip(("low", "high"), _cost_range(cost), strict=True)))
+
+
+class DesignMatrix(RunFigure, _Coloured):
+    """The design as a lower-triangle scatter matrix in one figure.
+
+    Cell ``(i, j)`` below the diagonal plots gain ``j`` against gain ``i``, each scaled to
+    its range (:func:`udviz.app.views.matrix_points`); the diagonal names the gains. For
+    more than six gains the matrix is compact (:func:`udviz.app.views.compact_runs`).
+
+    Parameters
+    ----------
+    gains : list of str
+        The problem's gains, in order.
+    on_select : callable or None
+        See :class:`RunFigure`.
+    size : int
+        Height of the figure, pixels (its width 110 more, for the colour bar).
+
+    Notes
+    -----
+    :meth:`show` takes ``ranges`` (gain -> (low, high): the ranges of the search the runs
+    come from) and ``colour`` ("cost" on a log scale, or "stage"); :meth:`mark` takes
+    ``ranges``.
+    """
+
+    def __init__(self, gains: list[str], *, on_select: Callable | None = None,
+                 size: int = 640) -> None:
+        s = len(gains)
+        self.gains = list(gains)
+        fig = figure(width=size + 110, height=size, x_range=Range1d(0, s),
+                     y_range=Range1d(0, s), tools=_TOOLS, toolbar_location="above")
+        fig.axis.visible = False
+        fig.grid.visible = False
+        self._cells = ColumnDataSource(data={"x0": [], "x1": [], "y0": [], "y1": []})
+        self._names = ColumnDataSource(data={"x": [], "y": [], "label": []})
+        fig.quad(left="x0", right="x1", bottom="y0", top="y1", source=self._cells,
+                 fill_alpha=0, line_color="#999999", line_width=0.5)
+        fig.text("x", "y", text="label", source=self._names, text_align="center",
+                 text_baseline="middle", text_color="#777777",
+                 text_font_size="8pt" if s > 6 else "10pt")
+        base = ColumnDataSource(data=_columns(views.matrix_points(None, gains, {})))
+        r = fig.scatter("X", "Y", source=base, size=4 if s <= 6 else 2, fill_alpha=0.85,
+                        line_alpha=0.85, **self._mappers())
+        self._colour_glyph(fig, r)
+        super().__init__(fig, base, r, on_select,
+                         [("run", "@run"), ("cost", "@cost"), ("stage", "@stage"),
+                          ("gains (x, y)", "@x, @y")])
+        self.diverged = ColumnDataSource(data={"X": [], "Y": [], "run": [], "mark": []})
+        fig.scatter("X", "Y", source=self.diverged, marker="x", color=views._DIVERGED,
+                    size=5)
+        _point_marks(fig, "X", "Y", self.marks)
+        self._ranges: dict | None = None
+
+    def _frame(self, ranges: dict) -> None:
+        if ranges == self._ranges:
+            return
+        cells = views.matrix_cells(self.gains, ranges)
+        self._cells.data = _columns(cells[["x0", "x1", "y0", "y1"]].astype(float))
+        diag = cells[cells["diagonal"]]
+        self._names.data = {"x": diag["x0"].to_numpy(float) + 0.5,
+                            "y": diag["y0"].to_numpy(float) + 0.5,
+                            "label": diag["label"].tolist()}
+        self._ranges = dict(ranges)
+
+    def show(self, runs: pd.DataFrame | None, *, ranges: dict, colour: str = "cost",
+             **_: Any) -> None:
+        """Draw ``runs`` (the runs so far)."""
+        self._frame(ranges)
+        shown = views.compact_runs(runs, self.gains)
+        data = views.matrix_points(shown, self.gains, ranges)
+        if colour == "cost":
+            data = data[data["cost"] > 0]
+        self._colour_by(colour, data["cost"].to_numpy(dtype=float))
+        self._show_base(data)
+        of = f", {len(shown)} of {len(runs)} runs" if shown is not runs else ""
+        self.figure.title.text = ("Design: each gain against each other gain (colour: "
+                                  + ("stage" if colour == "stage" else "cost, log scale")
+                                  + of + ")")
+
+    def mark(self, runs: pd.DataFrame | None, picked: list[int], *, ranges: dict,
+             **_: Any) -> None:
+        """Mark the best run and the ``picked`` runs among ``runs``."""
+        gone, marks = views.design_matrix_marks(runs, self.gains, ranges, picked)
+        self.diverged.data = _columns(gone)
+        self._show_marks(marks)
+
+
+class PairFigure(RunFigure, _Coloured):
+    """One pair of gains at full size, on their own axes, coloured like the matrix.
+
+    :meth:`show` takes ``colour`` ("cost" or "stage").
+    """
+
+    def __init__(self, pair: tuple[str, str], *, on_select: Callable | None = None,
+                 size: int = 440, units: dict | None = None) -> None:
+        self.pair = tuple(pair)
+        units = units or {}
+        fig = figure(width=size + 110, height=size, tools=_TOOLS, toolbar_location="above",
+                     title=f"{pair[0]} against {pair[1]}",
+                     x_range=DataRange1d(), y_range=DataRange1d())
+        for axis, g in ((fig.xaxis, pair[0]), (fig.yaxis, pair[1])):
+            axis.axis_label = f"{g} ({units[g]})" if units.get(g) else g
+        base = ColumnDataSource(data=_columns(views.pair_data(None, self.pair)))
+        r = fig.scatter("x", "y", source=base, size=5, fill_alpha=0.85, line_alpha=0.85,
+                        **self._mappers())
+        self._colour_glyph(fig, r)
+        super().__init__(fig, base, r, on_select,
+                         [("run", "@run"), ("cost", "@cost"), ("stage", "@stage"),
+                          (pair[0], "@x"), (pair[1], "@y")])
+        self.diverged = ColumnDataSource(data={"x": [], "y": [], "run": [], "mark": []})
+        fig.scatter("x", "y", source=self.diverged, marker="x", color=views._DIVERGED,
+                    size=5)
+        _point_marks(fig, "x", "y", self.marks)
+
+    def show(self, runs: pd.DataFrame | None, *, colour: str = "cost", **_: Any) -> None:
+        """Draw ``runs`` (the runs so far)."""
+        data = views.pair_data(runs, self.pair)
+        if colour == "cost":
+            data = data[data["cost"] > 0]
+        self._colour_by(colour, data["cost"].to_numpy(dtype=float))
+        self._show_base(data)
+
+    def mark(self, runs: pd.DataFrame | None, picked: list[int], **_: Any) -> None:
+        """Mark the best run and the ``picked`` runs among ``runs``."""
+        gone, marks = views.pair_marks(runs, self.pair, picked)
+        self.diverged.data = _columns(gone)
+        self._show_marks(marks)
+
+
+class GainFigure(RunFigure):
+    """Cost against one gain (a log cost axis), the main-effect trend over it.
+
+    :meth:`show` takes ``trends`` (gain -> the trend from
+    :func:`udviz.search.main_effects`).
+    """
+
+    def __init__(self, gain: str, *, unit: str = "", on_select: Callable | None = None,
+                 width: int = 250, height: int = 200) -> None:
+        self.gain = gain
+        fig = figure(width=width, height=height, y_axis_type="log", tools=_TOOLS,
+                     toolbar_location="above", title=f"cost against {gain}",
+                     x_axis_label=f"{gain} ({unit})" if unit else gain, y_axis_label="cost")
+        base = ColumnDataSource(data=_columns(views.gain_data(None, gain)))
+        r = fig.scatter("x", "cost", source=base, size=3, color=views._RUN, alpha=0.5)
+        super().__init__(fig, base, r, on_select,
+                         [("run", "@run"), (gain, "@x"), ("cost", "@cost")])
+        self.trend = ColumnDataSource(data={"x": [], "cost": []})
+        fig.line("x", "cost", source=self.trend, color="#444444", line_width=2)
+        _point_marks(fig, "x", "cost", self.marks)
+
+    def show(self, runs: pd.DataFrame | None, *, trends: dict | None = None,
+             **_: Any) -> None:
+        """Draw ``runs`` (the runs so far)."""
+        self._show_base(views.gain_data(runs, self.gain))
+        line, _ = views.gain_marks(None, self.gain, [], trend=(trends or {}).get(self.gain))
+        self.trend.data = _columns(line)
+
+    def mark(self, runs: pd.DataFrame | None, picked: list[int], **_: Any) -> None:
+        """Mark the best run and the ``picked`` runs among ``runs``."""
+        self._show_marks(views.point_marks(views.gain_data(runs, self.gain), ["x", "cost"],
+                                           views.best_run(runs), picked))
+
+
+class InfluenceFigure:
+    """The gains ranked by influence, most first: red where the cost rises with the gain.
+
+    Not a figure of runs: :meth:`show` takes the ``influence`` table
+    (:func:`udviz.search.influence`, or None before there are enough runs).
+    """
+
+    def __init__(self, gains: list[str], *, width: int = 250, height: int = 200) -> None:
+        self.gains = list(gains)
+        self.figure = figure(width=width, height=height, x_range=FactorRange(*self.gains),
+                             tools="save", toolbar_location="above",
+                             title="Which gains matter: no runs yet")
+        self.bars = ColumnDataSource(data=_columns(views.influence_data(
+            None, gains=self.gains)[0]))
+        r = self.figure.vbar(x="gain", top="influence", width=0.8, color="colour",
+                             source=self.bars)
+        self.figure.add_tools(HoverTool(renderers=[r], tooltips=[
+            ("gain", "@gain"), ("influence", "@influence"), ("cost rises with it", "@rises")]))
+        self.figure.xaxis.major_label_orientation = np.pi / 4
+        self.figure.y_range.start = 0
+
+    def show(self, runs: pd.DataFrame | None = None, *,
+             influence: pd.DataFrame | None = None, **_: Any) -> None:
+        """Rank the gains by the ``influence`` table (the runs are not needed)."""
+        data, title = views.influence_data(influence, gains=self.gains)
+        self.figure.x_range.factors = data["gain"].tolist()
+        self.bars.data = _columns(data)
+        self.figure.title.text = title
+
+    def mark(self, *_: Any, **__: Any) -> None:
+        """Nothing to mark: a ranking has no run."""
+
+
+class MetricFigure(RunFigure):
+    """One bar per run of one metric, sorted by value or in run order.
+
+    :meth:`show` and :meth:`mark` take ``order`` ("value" or "run").
+    """
+
+    def __init__(self, column: str, *, title: str | None = None, logy: bool = True,
+                 on_select: Callable | None = None, width: int = 420,
+                 height: int = 220) -> None:
+        self.column, self.logy = column, logy
+        fig = figure(width=width, height=height, y_axis_type="log" if logy else "linear",
+                     tools=_TOOLS, toolbar_location="above", title=title or column,
+                     x_axis_label=f"runs by {column}, lowest first", y_axis_label=column)
+        base = ColumnDataSource(data=_columns(views.metric_bars(None, column, logy=logy)))
+        r = fig.quad(left="x0", right="x1", bottom="bottom", top="top", source=base,
+                     color=views._RUN, line_alpha=0)
+        super().__init__(fig, base, r, on_select, [("run", "@run"), (column, "@top")])
+        self.marks.data = _columns(views.metric_marks(None, column, [], logy=logy))
+        m = fig.quad(left="x0", right="x1", bottom="bottom", top="top", source=self.marks,
+                     fill_color="colour", fill_alpha="fill", line_color="line",
+                     line_width="width")
+        fig.add_tools(HoverTool(renderers=[m], tooltips=_MARK_TIPS))
+
+    def show(self, runs: pd.DataFrame | None, *, order: str = "value", **_: Any) -> None:
+        """Draw ``runs`` (the runs so far)."""
+        self._show_base(views.metric_bars(runs, self.column, order=order, logy=self.logy))
+        self.figure.xaxis.axis_label = (f"runs by {self.column}, lowest first"
+                                        if order == "value" else "run")
+
+    def mark(self, runs: pd.DataFrame | None, picked: list[int], *, order: str = "value",
+             **_: Any) -> None:
+        """Mark the best run and the ``picked`` runs among ``runs``."""
+        self._show_marks(views.metric_marks(runs, self.column, picked, order=order,
+                                            logy=self.logy))
+
+
+class ParetoFigure(RunFigure):
+    """A trade-off: ``y`` against ``x``, feasible runs blue and infeasible orange.
+
+    The Pareto front of the feasible runs is drawn in red and the constraints on either
+    metric dashed; the cost and the integral indices on log axes
+    (:func:`udviz.app.views.log_metric`). :meth:`mark` takes ``constraints``.
+    """
+
+    def __init__(self, x: str, y: str, *, on_select: Callable | None = None,
+                 width: int = 640, height: int = 420) -> None:
+        self.x, self.y = x, y
+        fig = figure(width=width, height=height, tools=_TOOLS, toolbar_location="above",
+                     x_axis_type="log" if views.log_metric(x) else "linear",
+                     y_axis_type="log" if views.log_metric(y) else "linear",
+                     title=f"Trade-off: {y} against {x} (both lower is better)",
+                     x_axis_label=x, y_axis_label=y)
+        base = ColumnDataSource(data=_columns(views.pareto_points(None, x, y)))
+        colours = LinearColorMapper(palette=[views._INFEASIBLE, views._RUN], low=0, high=1)
+        r = fig.scatter(x, y, source=base, size=5, alpha=0.6,
+                        color={"field": "feasible", "transform": colours})
+        super().__init__(fig, base, r, on_select,
+                         [("run", "@run"), (x, f"@{{{x}}}"), (y, f"@{{{y}}}"),
+                          ("feasible", "@feasible")])
+        self.front = ColumnDataSource(data={x: [], y: []})
+        fig.step(x, y, source=self.front, mode="after", color=views._BEST, line_width=1.5)
+        self.vlines = ColumnDataSource(data={"x": []})
+        self.hlines = ColumnDataSource(data={"y": []})
+        fig.vspan(x="x", source=self.vlines, line_color=views._INFEASIBLE,
+                  line_dash="dashed", line_width=1.5)
+        fig.hspan(y="y", source=self.hlines, line_color=views._INFEASIBLE,
+                  line_dash="dashed", line_width=1.5)
+        _point_marks(fig, x, y, self.marks)
+
+    def show(self, runs: pd.DataFrame | None, **_: Any) -> None:
+        """Draw ``runs`` (the runs so far)."""
+        self._show_base(views.pareto_points(runs, self.x, self.y))
+
+    def mark(self, runs: pd.DataFrame | None, picked: list[int], *,
+             constraints: list | None = None, **_: Any) -> None:
+        """Mark the best run and the ``picked`` runs among ``runs``."""
+        front, marks, vlines, hlines = views.pareto_marks(runs, self.x, self.y, picked,
+                                                          constraints=constraints)
+        self.front.data = _columns(front)
+        self._show_marks(marks)
+        self.vlines.data = {"x": np.asarray(vlines, dtype=float)}
+        self.hlines.data = {"y": np.asarray(hlines, dtype=float)}
