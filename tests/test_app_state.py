@@ -514,7 +514,7 @@ def test_the_run_table_shows_gains_and_key_metrics_and_the_report_keeps_all():
     s = TuneState(problem="quadrotor", method="ud", n=31)
     s.run()
     s.wait(120)
-    cols = s.table_columns(s.runs)
+    cols = s.table_columns()
     assert cols[:4] == ["run", "rank", "cost", "feasible"]  # one stage: no stage column
     assert [f"k{i}" for i in range(1, 13)] == [c for c in cols if c.startswith("k")]
     # 16 columns at most: twelve gains leave no room for the outputs' metrics
@@ -525,7 +525,7 @@ def test_the_run_table_shows_gains_and_key_metrics_and_the_report_keeps_all():
     h = TuneState(method="sequd", budget=61)
     h.run()
     h.wait(120)
-    assert h.table_columns(h.runs) == [
+    assert h.table_columns() == [
         "stage", "run", "rank", "cost", "feasible", *h.ranges, "itae_ele", "itae_pit",
         "overshoot_ele", "overshoot_pit"]
 
@@ -651,7 +651,7 @@ def test_a_robust_search_records_the_uncertainty_and_has_the_robust_columns(robu
     assert info["uncertain"] == UNCERTAIN and info["samples"] == 8
     assert info["aggregate"] == 0.9 and info["relative"] is True
     assert set(ROBUST_COLUMNS) <= set(s.runs.columns)
-    assert set(ROBUST_COLUMNS) <= set(s.table_columns(s.runs))
+    assert set(ROBUST_COLUMNS) <= set(s.table_columns())
     direct = ud_search(_library_problem(), 31)  # the library's robust search, the same rows
     pd.testing.assert_frame_equal(s.result.runs, direct.runs)
     ok = s.runs[~s.runs["diverged"]]

@@ -58,6 +58,8 @@ _TABLE_CSS = """
 """
 #: The columns of small integers narrow.
 _NARROW = {"stage": 48, "run": 48, "rank": 52, "feasible": 64, "diverged_variants": 70}
+#: The run table's columns of whole numbers and flags (no number format).
+_WHOLE = {"stage", "run", "rank", "feasible", "worst_variant", "diverged_variants"}
 
 
 def _machine_key(machine) -> str:
@@ -66,6 +68,27 @@ def _machine_key(machine) -> str:
 
     return next((k for k, cls in MACHINES.items() if type(machine) is cls),
                 type(machine).__name__)
+
+
+class _TextOnly:
+    """A text pane whose updates send its text alone.
+
+    Panel's HTML and Markdown panes send every property on an update, their style
+    sheets as new models among them; new models on a page make the server walk all the
+    page's models (some 0.2 s for this page), so a status line updated a few times a
+    second would cost the server most of its time. These send the text.
+    """
+
+    def _update(self, ref: str, model) -> None:
+        model.update(text=self._get_properties(model.document)["text"])
+
+
+class _Text(_TextOnly, pn.pane.Markdown):
+    """A Markdown pane that sends its text alone on an update (see :class:`_TextOnly`)."""
+
+
+class _Html(_TextOnly, pn.pane.HTML):
+    """An HTML pane that sends its text alone on an update (see :class:`_TextOnly`)."""
 
 
 class TuneApp(pn.viewable.Viewer):
@@ -103,18 +126,18 @@ class TuneApp(pn.viewable.Viewer):
         self._aggregate = pn.widgets.TextInput.from_param(
             s.param.aggregate, label="Aggregate over the variants",
             placeholder="mean, worst or a quantile like 0.9")
-        self._uncertainty_note = pn.pane.Markdown("", css_classes=["udviz-uncertainty-note"],
+        self._uncertainty_note = _Text("", css_classes=["udviz-uncertainty-note"],
                                                   sizing_mode="stretch_width")
         self._run = pn.widgets.Button(label="Run", color="primary")
         self._cancel = pn.widgets.Button(label="Cancel", color="warning", disabled=True)
         self._run.on_click(lambda _: self.run())
         self._cancel.on_click(lambda _: self.state.cancel())
         self._bar = pn.indicators.Progress(value=0, max=1, sizing_mode="stretch_width")
-        self._status = pn.pane.Markdown("", sizing_mode="stretch_width",
+        self._status = _Text("", sizing_mode="stretch_width",
                                         css_classes=["udviz-status"])
         # Always in the layout (showing or hiding a pane re-lays the whole page out): the
         # form's errors are its HTML, empty when the form is fine.
-        self._errors = pn.pane.HTML("", sizing_mode="stretch_width",
+        self._errors = _Html("", sizing_mode="stretch_width",
                                     css_classes=["udviz-errors"])
         # The cockpit's figures are Bokeh figures made once per problem (and per pair or
         # trade-off picked): an update gives their data sources new columns, never new
@@ -125,7 +148,7 @@ class TuneApp(pn.viewable.Viewer):
         self._latest = None  # the runs the figures should show
         # Text panes keep their height when their text changes: a pane that grows re-lays
         # out every figure below it in the browser.
-        self._design_title = pn.pane.Markdown("", css_classes=["udviz-design-title"],
+        self._design_title = _Text("", css_classes=["udviz-design-title"],
                                               height=40)
         self._colour = pn.widgets.RadioButtonGroup.from_param(
             s.param.colour_by, options={"colour by cost": "cost", "by stage": "stage"},
@@ -142,7 +165,7 @@ class TuneApp(pn.viewable.Viewer):
             s.param.influence_method, options={"main effect": "main_effect",
                                                "regression": "src"},
             color="primary", variant="outline", name="", width=320, sizing_mode="fixed")
-        self._influence_note = pn.pane.Markdown("", css_classes=["udviz-influence-note"],
+        self._influence_note = _Text("", css_classes=["udviz-influence-note"],
                                                 height=100,
                                                 sizing_mode="stretch_width")
         s.param.watch(self._explain_influence, "influence_method")
@@ -158,7 +181,7 @@ class TuneApp(pn.viewable.Viewer):
         self._pareto_y = pn.widgets.Select.from_param(s.param.pareto_y, name="y metric",
                                                       width=180)
         self._pareto = pn.pane.Bokeh(None, css_classes=["udviz-pareto"])
-        self._best_note = pn.pane.Markdown("", css_classes=["udviz-best"], height=64,
+        self._best_note = _Text("", css_classes=["udviz-best"], height=64,
                                            sizing_mode="stretch_width")
         # fit_columns: the columns share the width (no sideways scrolling); numbers to
         # four significant digits (the CSV report has them whole)
@@ -166,11 +189,14 @@ class TuneApp(pn.viewable.Viewer):
                                            header_filters=True, selectable="checkbox",
                                            show_index=False, disabled=True,
                                            layout="fit_columns",
-                                           sizing_mode="stretch_width",
+                                           sizing_mode="stretch_width", height=560,
                                            stylesheets=[_TABLE_CSS])
         self._table.param.watch(self._on_select, "selection")
+        self._table_columns = None  # the columns the table was made with
+        self._prepare_table()
+        s.param.watch(self._prepare_table, ["problem", "method", "index", "uncertain"])
         s.param.watch(self._on_picked, "picked")
-        self._caption = pn.pane.Markdown("", css_classes=["udviz-table-caption"],
+        self._caption = _Text("", css_classes=["udviz-table-caption"],
                                          sizing_mode="stretch_width", height=64)
         self._responses = pn.pane.HoloViews(views.responses(None, []),
                                             css_classes=["udviz-responses"])
@@ -178,9 +204,9 @@ class TuneApp(pn.viewable.Viewer):
         self._download = pn.widgets.FileDownload(callback=self._report, filename="udviz.csv",
                                                  label="Download the CSV report",
                                                  disabled=True, color="success")
-        self._viewer = pn.pane.HTML("", sizing_mode="stretch_width", min_height=40,
+        self._viewer = _Html("", sizing_mode="stretch_width", min_height=40,
                                     css_classes=["udviz-viewer"])
-        self._viewer_note = pn.pane.Markdown(
+        self._viewer_note = _Text(
             "Run a search: this tab then replays its best run (and the runs ticked in the "
             "table) in 3D.", css_classes=["udviz-3d-note"], sizing_mode="stretch_width")
         self._show3d = pn.widgets.Button(label="Show the best and ticked runs in 3D",
@@ -487,7 +513,7 @@ class TuneApp(pn.viewable.Viewer):
         now = time.monotonic()
         if runs is None and self._latest is not None:  # a new search: clear the last one
             self._table.selection = []  # before the rows they point at go
-            self._table.value = None
+            self._prepare_table(force=True)
             self._send(None)
             self._best_note.object = ""
             self._replay = self._recording = None
@@ -504,20 +530,9 @@ class TuneApp(pn.viewable.Viewer):
             cd2 = s.result.cd2 if s.result is not None else None
             self._design_title.object = (f"**Design: {len(runs)} runs**" + (
                 f", CD2 = {cd2:.4g}" if cd2 is not None else ""))
-            shown = runs[s.table_columns(runs)]
-            if self._table.value is None or list(self._table.value.columns) != list(shown):
-                gains = set(s.ranges)  # new columns: their formats and widths (else kept)
-                # metrics to 3 decimals (powers of ten below 1e-2 and from 1e4), gains to
-                # at most 3; new Bokeh models each time, as a model belongs to one
-                # session's document (one shared by all would keep every closed session's
-                # table alive through its change callbacks)
-                self._table.formatters = {
-                    c: (NumberFormatter(format="0.[000]") if c in gains else
-                        ScientificFormatter(precision=3, power_limit_low=-2,
-                                            power_limit_high=4))
-                    for c in shown.columns if pd.api.types.is_float_dtype(shown[c])}
-                self._table.widths = {c: w for c, w in _NARROW.items() if c in shown}
-            self._table.value = shown
+            if self._table_columns is None:
+                self._prepare_table(force=True)
+            self._table.value = runs.reindex(columns=self._table_columns)
             out = [f"{title} {n}" for c, title, lg in s.metric_views()
                    if (n := views.left_out(runs, c, logy=lg))]
             self._caption.object = (
@@ -537,6 +552,35 @@ class TuneApp(pn.viewable.Viewer):
                     self._show_responses()
                 if self._tab == "3D":  # the 3D tab is open: replay the new best run now
                     self.show_3d()
+
+    def _prepare_table(self, *_, force: bool = False) -> None:
+        """Make the run table's columns for the form's search, before its runs come.
+
+        A new column is a new model on the page (and a walk of the whole page's models
+        on the server): made here, when the form changes or a search starts, the columns
+        stay while the runs come in, and each update sends the rows alone. Left to the
+        next search (unless ``force``) while one runs or its runs are shown.
+        """
+        s = self.state
+        if not force and (s.running or s.runs is not None):
+            return
+        columns = s.table_columns()
+        if columns == self._table_columns:
+            self._table.value = pd.DataFrame(columns=columns)
+            return
+        gains = set(s.ranges)
+        # metrics to 3 decimals (powers of ten below 1e-2 and from 1e4), gains to at most
+        # 3; new Bokeh models each time, as a model belongs to one session's document
+        # (one shared by all would keep every closed session's table alive through its
+        # change callbacks)
+        formatters = {c: (NumberFormatter(format="0.[000]") if c in gains else
+                          ScientificFormatter(precision=3, power_limit_low=-2,
+                                              power_limit_high=4))
+                      for c in columns if c not in _WHOLE}
+        self._table.param.update(formatters=formatters,
+                                 widths={c: w for c, w in _NARROW.items() if c in columns},
+                                 value=pd.DataFrame(columns=columns))
+        self._table_columns = columns
 
     def _best_text(self) -> str:
         """The best run beside the views: its cost, gains, and bounds it sits on."""

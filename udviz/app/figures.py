@@ -46,8 +46,14 @@ _TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
 _MARK_TIPS = [("run", "@run"), ("", "@mark")]
 
 
-def _columns(frame: pd.DataFrame) -> dict[str, np.ndarray]:
-    """A data source's columns from a DataFrame (numbers go to the page as binary)."""
+def _columns(frame: pd.DataFrame) -> dict[str, np.ndarray | list]:
+    """A data source's columns from a DataFrame (numbers go to the page as binary).
+
+    An empty frame's columns are empty lists: an empty array of floats is not a valid
+    column of colours or markers for the page.
+    """
+    if not len(frame):
+        return {c: [] for c in frame.columns}
     return {c: frame[c].to_numpy() for c in frame.columns}
 
 
@@ -142,6 +148,7 @@ class RunFigure:
 
 def _point_marks(fig: Any, x: str, y: str, source: ColumnDataSource) -> None:
     """The marks' glyph: each row its own marker, size, colours and fill alpha."""
+    source.data = {c: [] for c in [x, y, "run", *views.MARK_STYLE]}
     r = fig.scatter(x, y, source=source, marker="marker", size="size", fill_color="colour",
                     line_color="line", fill_alpha="fill", line_width=1.5)
     fig.add_tools(HoverTool(renderers=[r], tooltips=_MARK_TIPS))

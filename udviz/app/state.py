@@ -686,23 +686,27 @@ class TuneState(param.Parameterized):
         picked = _take(problem.simulate_variants(K), [i * v + j for i, j in enumerate(worst)])
         return _stack(problem.simulate(K), picked), worst
 
-    def table_columns(self, runs: pd.DataFrame) -> list[str]:
+    def table_columns(self) -> list[str]:
         """The columns the run table shows, so that it fits the page without scrolling.
 
-        The stage (of a search with more than one), run, rank, cost, feasible, a robust
-        search's nominal and worst cost, worst variant and diverged variants, the gains,
-        then the chosen
-        index and the overshoot of each output while the table stays within
-        :data:`MAX_TABLE_COLUMNS` columns. Design levels and the other metrics are left to
-        the CSV report (a table of 60-odd columns is slow to draw and hard to read), as
-        are the metrics of problems with many gains and outputs (the Results bars show
-        each output's index).
+        The stage (of the methods that run in stages: all but the paper's one-shot UD),
+        run, rank, cost, feasible, a robust search's nominal and worst cost, worst variant
+        and diverged variants, the gains, then the chosen index and the overshoot of each
+        output while the table stays within :data:`MAX_TABLE_COLUMNS` columns. Design
+        levels and the other metrics are left to the CSV report (a table of 60-odd
+        columns is slow to draw and hard to read), as are the metrics of problems with
+        many gains and outputs (the Results bars show each output's index).
+
+        They follow from the form alone (the problem, the method, the index, the
+        uncertainty), not from the runs: the table's columns are made before a search
+        starts and stay while its runs come in (a column made anew is a new model on
+        the page). A column the runs lack (the rank while the search runs) is empty.
         """
-        gains = [g for g in self.ranges if g in runs]
-        head = [c for c in ("run", "rank", "cost", "feasible", *ROBUST_COLUMNS) if c in runs]
-        if "stage" in runs and runs["stage"].nunique() > 1:
+        gains = list(self.ranges)
+        head = ["run", "rank", "cost", "feasible", *(ROBUST_COLUMNS if self.robust else ())]
+        if self.method != "ud":
             head.insert(0, "stage")
-        metrics = [c for c, _, _ in self.metric_views()[1:] if c in runs and c not in head]
+        metrics = [c for c, _, _ in self.metric_views()[1:] if c not in head]
         room = max(0, MAX_TABLE_COLUMNS - len(head) - len(gains))
         return head + gains + metrics[:room]
 
