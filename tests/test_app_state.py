@@ -5,7 +5,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import holoviews as hv
 import numpy as np
 import pandas as pd
 import panel as pn
@@ -106,7 +105,9 @@ def test_dashboard_views_and_export_are_the_report():
     back = read_report(path)
     assert len(back.runs) == 61
     app._on_select(type("Event", (), {"new": [0, 3]})())
-    assert len(app._responses.object) > 0
+    _open(app, "Responses")
+    figs = app._response_views.figures  # one per output and input
+    assert len(figs) == 4 and len(app._responses.object.children) == 4
     assert app.__panel__() is not None
 
 
@@ -134,6 +135,12 @@ def _ticked(app, tab):
             marks = view.marked()
             out.append(sorted(set(marks.loc[marks["mark"] == "ticked", "run"].astype(int))))
     return out
+
+
+def _legend(app):
+    """The labels the response figures' legends show."""
+    return {item.label.value for p in app._response_views._panels for item in p["items"]
+            if item.visible}
 
 
 def _run_figures(app, tab):
@@ -173,7 +180,7 @@ def test_selecting_runs_in_any_figure_ticks_them_in_every_view():
     assert np.all(np.diff(bars["top"].to_numpy()) >= 0)
     # the responses: the best run first (judged), then the ticked ones
     _open(app, "Responses")
-    labels = {c.label for c in app._responses.object.traverse(lambda e: e, [hv.Curve])}
+    labels = _legend(app)
     best = int(app.state.result.best["run"])
     assert {f"run {r}" for r in [best, *app.state.picked]} <= labels
     # a tap beside every point clears the ticks everywhere
@@ -416,10 +423,24 @@ def test_step_marks_match_an_independent_reading_of_the_response():
         runs = app.state.runs
         assert m["overshoot"] == pytest.approx(runs.iloc[row][f"overshoot_{name}"])
         assert m["settling_time"] == pytest.approx(runs.iloc[row][f"settling_time_{name}"])
-    layout = views.judged(traj.plot(), traj)
-    assert len(layout.traverse(lambda e: e, [hv.HSpan])) == 2
-    assert len(layout.traverse(lambda e: e, [hv.VLine])) == 2
-    assert "over" in layout[0].opts.get().kwargs["title"]
+    # the response figures mark the same: the band, the peak and the settling time
+    responses = figures.ResponseFigures(list(zip(traj.output_names, traj.output_units,
+                                                 strict=True)),
+                                        list(zip(traj.input_names, traj.input_units,
+                                                 strict=True)))
+    responses.show(traj, [int(app.state.runs.iloc[row]["run"])])
+    for j, name in enumerate(traj.output_names):
+        panel = responses._panels[j]
+        m = marks[name]
+        assert list(panel["settle_band"].data["y0"]) == [m["band"][0]]
+        assert list(panel["settle_band"].data["y1"]) == [m["band"][1]]
+        assert list(panel["peak"].data["t"]) == [m["t_peak"]]
+        assert list(panel["settle"].data["x"]) == [m["settling_time"]]
+        np.testing.assert_array_equal(panel["lines"][0].data["y"], traj.outputs[0, :, j])
+        np.testing.assert_array_equal(panel["reference"].data["y"], traj.references[0, :, j])
+        assert f"{m['overshoot']:.1f} % over" in panel["figure"].title.text
+    # an input has no step: no marks
+    assert "peak" not in responses._panels[len(traj.output_names)]
 
 
 def test_which_gains_matter_ranks_by_the_chosen_measure():
@@ -714,12 +735,22 @@ def test_the_envelope_bounds_the_nominal_response_at_every_sample(robust_run):
     # the response view draws a band and a nominal curve per run, on every panel
     app = TuneApp(state=s)
     app._show_responses(rows)
-    layout = app._responses.object
+    views_ = app._response_views
     panels = len(nominal.output_names) + len(nominal.input_names)
-    assert len(layout) == panels
-    assert len(layout.traverse(lambda e: e, [hv.Area])) == panels * len(rows)
-    curves = {c.label for c in layout.traverse(lambda e: e, [hv.Curve])}
-    assert {f"run {int(s.runs.iloc[r]['run'])} nominal" for r in rows} <= curves
+    assert len(views_.figures) == panels
+    for p in views_._panels:
+        kind = "outputs" if p["output"] else "inputs"
+        j = p["j"]
+        for k in range(len(rows)):  # each run: its band over the variants and its line
+            np.testing.assert_array_equal(p["bands"][k].data["low"],
+                                          getattr(env, f"{kind}_low")[k, :, j])
+            np.testing.assert_array_equal(p["bands"][k].data["high"],
+                                          getattr(env, f"{kind}_high")[k, :, j])
+            np.testing.assert_array_equal(p["lines"][k].data["y"],
+                                          getattr(nominal, kind)[k, :, j])
+        assert all(len(b.data["t"]) == 0 for b in p["bands"][len(rows):])  # no other
+    assert {f"run {int(s.runs.iloc[r]['run'])} (nominal, band)" for r in rows} <= \
+        _legend(app)
 
 
 def test_the_3d_ghost_is_each_runs_worst_plant_variant(robust_run, monkeypatch):

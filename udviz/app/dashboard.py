@@ -198,8 +198,9 @@ class TuneApp(pn.viewable.Viewer):
         s.param.watch(self._on_picked, "picked")
         self._caption = _Text("", css_classes=["udviz-table-caption"],
                                          sizing_mode="stretch_width", height=64)
-        self._responses = pn.pane.HoloViews(views.responses(None, []),
-                                            css_classes=["udviz-responses"])
+        self._responses = pn.pane.Bokeh(None, css_classes=["udviz-responses"])
+        self._response_views = None  # the response figures (made for the first runs shown)
+        self._response_views_of = None  # the outputs and inputs they are of
         self._responses_of = None  # (result, rows) the response view shows
         self._download = pn.widgets.FileDownload(callback=self._report, filename="udviz.csv",
                                                  label="Download the CSV report",
@@ -654,15 +655,23 @@ class TuneApp(pn.viewable.Viewer):
             return
         self._responses_of = key
         if not rows:
-            self._responses.object = views.responses(None, [])
+            if self._response_views is not None:
+                self._response_views.show(None, [])
             return
         traj = self.state.simulate_runs(rows)
         runs = self.state.runs
         labels = [int(runs.iloc[r]["run"]) for r in rows]
-        layout = views.responses(traj, labels, self.state.simulate_envelope(rows, traj))
+        # made once per problem (its outputs and inputs): then each update is data
+        key = (tuple(zip(traj.output_names, traj.output_units, strict=True)),
+               tuple(zip(traj.input_names, traj.input_units, strict=True)))
+        if self._response_views is None or self._response_views_of != key:
+            self._response_views = figures.ResponseFigures(list(key[0]), list(key[1]))
+            self._response_views_of = key
+            self._responses.object = self._response_views.layout
         best = self.state.best_row()
-        label = "best" if rows[0] == best else f"run {labels[0]}"
-        self._responses.object = views.judged(layout, traj, label=label)
+        self._response_views.show(traj, labels,
+                                  envelope=self.state.simulate_envelope(rows, traj),
+                                  judged="best" if rows[0] == best else f"run {labels[0]}")
 
     # ------------------------------------------------------------------ 3D
 

@@ -15,11 +15,14 @@ only placed. Every figure is a session's own: a Bokeh model belongs to one docum
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import pandas as pd
+from bokeh.core.property.vectorization import value
+from bokeh.layouts import gridplot
 from bokeh.models import (
     BoxSelectTool,
     ColorBar,
@@ -28,6 +31,8 @@ from bokeh.models import (
     FactorRange,
     HoverTool,
     LassoSelectTool,
+    Legend,
+    LegendItem,
     LinearColorMapper,
     LogColorMapper,
     Range1d,
@@ -39,7 +44,7 @@ from bokeh.plotting import figure
 from udviz.app import views
 
 __all__ = ["DesignMatrix", "GainFigure", "InfluenceFigure", "MetricFigure",
-           "PairFigure", "ParetoFigure", "RunFigure"]
+           "PairFigure", "ParetoFigure", "ResponseFigures", "RunFigure"]
 
 #: The tools of a figure of runs (the selecting ones act on its base glyph alone).
 _TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
@@ -460,3 +465,149 @@ class ParetoFigure(RunFigure):
         self._show_marks(marks)
         self.vlines.data = {"x": np.asarray(vlines, dtype=float)}
         self.hlines.data = {"y": np.asarray(hlines, dtype=float)}
+
+
+class ResponseFigures:
+    """Outputs against their references, then the plant inputs, of up to six runs.
+
+    One figure per output and per input, made for a problem's outputs and inputs; each
+    holds a line (and, after a robust search, a band) per run slot, so that
+    :meth:`show` gives them new data and labels, and makes no model.
+
+    Parameters
+    ----------
+    outputs, inputs : list of (str, str)
+        Name and unit of each output and each plant input.
+    width, height : int
+        Size of each figure, pixels (the inputs' 20 px lower).
+    cols : int
+        Figures per row.
+
+    Attributes
+    ----------
+    layout : bokeh.models.GridPlot
+        The figures, ``cols`` to a row.
+    figures : list of bokeh.plotting.figure
+        The outputs' figures, then the inputs'.
+    """
+
+    #: Most runs drawn at once (the best and five ticked ones).
+    SLOTS = 6
+
+    def __init__(self, outputs: list[tuple[str, str]], inputs: list[tuple[str, str]], *,
+                 width: int = 460, height: int = 220, cols: int = 2) -> None:
+        self.outputs, self.inputs = list(outputs), list(inputs)
+        self._panels = [self._panel(name, unit, j, True, width, height)
+                        for j, (name, unit) in enumerate(self.outputs)]
+        self._panels += [self._panel(name, unit, j, False, width, height - 20)
+                         for j, (name, unit) in enumerate(self.inputs)]
+        self.figures = [p["figure"] for p in self._panels]
+        self.layout = gridplot(self.figures, ncols=cols)
+
+    @staticmethod
+    def _panel(name: str, unit: str, j: int, output: bool, width: int,
+               height: int) -> dict:
+        fig = figure(width=width, height=height, title=name if output else f"input {name}",
+                     x_axis_label="t (s)", y_axis_label=f"{name} ({unit})" if unit else name,
+                     tools="pan,wheel_zoom,box_zoom,reset,save", toolbar_location="above")
+        panel: dict[str, Any] = {"figure": fig, "j": j, "output": output, "name": name,
+                                 "lines": [], "bands": [], "items": []}
+        items = []
+        if output:
+            band = ColumnDataSource(data={"y0": [], "y1": []})  # the settling band
+            fig.hstrip(y0="y0", y1="y1", source=band, fill_color=views._BAND,
+                       fill_alpha=0.2, line_alpha=0)
+            panel["settle_band"] = band
+            ref = ColumnDataSource(data={"t": [], "y": []})
+            r = fig.line("t", "y", source=ref, color="black", line_dash="dashed")
+            items.append(LegendItem(label="reference", renderers=[r]))
+            panel["reference"] = ref
+        for k in range(ResponseFigures.SLOTS):
+            colour = views._CYCLE[k % len(views._CYCLE)]
+            band = ColumnDataSource(data={"t": [], "low": [], "high": []})
+            b = fig.varea("t", "low", "high", source=band, fill_color=colour, fill_alpha=0.2)
+            line = ColumnDataSource(data={"t": [], "y": []})
+            r = fig.line("t", "y", source=line, color=colour, line_width=1.5)
+            items.append(LegendItem(label=f"run slot {k}", renderers=[r, b], visible=False))
+            panel["lines"].append(line)
+            panel["bands"].append(band)
+        if output:
+            peak = ColumnDataSource(data={"t": [], "y": []})
+            fig.scatter("t", "y", source=peak, marker="triangle", size=9,
+                        color=views._BEST)
+            settle = ColumnDataSource(data={"x": []})
+            fig.vspan(x="x", source=settle, line_color=views._BAND, line_dash="dashed",
+                      line_width=1.5)
+            panel["peak"], panel["settle"] = peak, settle
+        panel["items"] = items
+        fig.add_layout(Legend(items=items, location="top_right", background_fill_alpha=0.6,
+                              label_text_font_size="8pt", spacing=0, padding=4))
+        return panel
+
+    def show(self, traj: Any, labels: list[int], *, envelope: Any = None,
+             judged: str = "best") -> None:
+        """Draw the runs of ``traj`` (run numbers ``labels``); judge the first one.
+
+        Parameters
+        ----------
+        traj : Trajectories or None
+            The runs, in order (None: draw nothing).
+        labels : list of int
+            Their run numbers.
+        envelope : Envelope or None
+            Their bands over the plant variants (:func:`udviz.app.state.envelope`), after
+            a robust search.
+        judged : str
+            What the first run is called in the titles ("best", or "run 12").
+        """
+        if traj is not None and traj.runs > self.SLOTS:
+            raise ValueError(f"traj must hold at most {self.SLOTS} runs, got {traj.runs}")
+        marks = views.step_marks(traj, 0) if traj is not None else {}
+        note = ""
+        if envelope is not None:
+            div = [f"run {r}: {int(d)} diverged" for r, d in zip(
+                labels, envelope.diverged_variants, strict=True) if d]
+            note = f"band over {envelope.samples} variants" + (
+                f" ({', '.join(div)})" if div else "")
+        empty_line = {"t": [], "y": []}
+        empty_band = {"t": [], "low": [], "high": []}
+        for p in self._panels:
+            j, output = p["j"], p["output"]
+            kind = "outputs" if output else "inputs"
+            values = getattr(traj, kind) if traj is not None else None
+            slot_items = p["items"][1:] if output else p["items"]
+            for k in range(self.SLOTS):
+                shown = traj is not None and k < len(labels)
+                p["lines"][k].data = {"t": traj.t, "y": values[k, :, j]} if shown \
+                    else empty_line
+                if shown and envelope is not None:
+                    p["bands"][k].data = {"t": envelope.t,
+                                          "low": getattr(envelope, f"{kind}_low")[k, :, j],
+                                          "high": getattr(envelope, f"{kind}_high")[k, :, j]}
+                else:
+                    p["bands"][k].data = empty_band
+                item = slot_items[k]
+                item.visible = shown
+                if shown:
+                    item.label = value(f"run {labels[k]}" + (
+                        " (nominal, band)" if envelope is not None else ""))
+            title = p["name"] if output else f"input {p['name']}"
+            if output:
+                p["reference"].data = {"t": traj.t, "y": traj.references[0, :, j]} \
+                    if traj is not None else empty_line
+                m = marks.get(p["name"])
+                if m is not None:
+                    ts = m["settling_time"]
+                    settle = f"settled {ts:.2f} s" if math.isfinite(ts) else "not settled"
+                    title = f"{p['name']}, {judged}: {m['overshoot']:.1f} % over, {settle}"
+                p["settle_band"].data = {"y0": [m["band"][0]], "y1": [m["band"][1]]} \
+                    if m is not None else {"y0": [], "y1": []}
+                p["peak"].data = {"t": [m["t_peak"]], "y": [m["y_peak"]]} \
+                    if m is not None else empty_line
+                p["settle"].data = {"x": [m["settling_time"]]} \
+                    if m is not None and math.isfinite(m["settling_time"]) else {"x": []}
+            if note:
+                title += f" ({note})"
+            if traj is None and p is self._panels[0]:
+                title = "Responses: no run yet"
+            p["figure"].title.text = title

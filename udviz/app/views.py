@@ -1,14 +1,13 @@
-"""What the dashboard's figures draw: the cockpit's data, and the response figures.
+"""What the dashboard's figures draw, as data; and the comparison's figure.
 
-Functions of data only (DataFrames, trajectories). The cockpit's figures (design,
-gains, results, trade-offs) are Bokeh figures (:mod:`udviz.app.figures`) fed by the
-DataFrames made here; the responses and the comparison are HoloViews figures, made here
-whole. The dashboard places them.
+Functions of data only (DataFrames, trajectories). The figures of the cockpit (design,
+gains, results, trade-offs, responses) are Bokeh figures (:mod:`udviz.app.figures`) fed
+by the DataFrames and the step marks made here; the comparison's best-so-far curves are
+a HoloViews figure, made here whole. The dashboard places them.
 """
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING
 
 import holoviews as hv
@@ -16,7 +15,6 @@ import numpy as np
 import pandas as pd
 
 if TYPE_CHECKING:
-    from udviz.app.state import Envelope
     from udviz.sim import Trajectories
 
 __all__ = [
@@ -29,7 +27,6 @@ __all__ = [
     "gain_data",
     "gain_marks",
     "influence_data",
-    "judged",
     "left_out",
     "log_metric",
     "matrix_cells",
@@ -43,8 +40,6 @@ __all__ = [
     "pareto_marks",
     "pareto_points",
     "point_marks",
-    "responses",
-    "robust_responses",
     "step_marks",
 ]
 
@@ -52,76 +47,6 @@ _BEST = "#d62728"
 _RUN = "#1f77b4"
 #: Colours of the runs of a robust response view (a band and its nominal curve each).
 _CYCLE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2")
-
-
-def responses(traj, runs: list[int], envelope: Envelope | None = None) -> hv.Layout:
-    """Outputs against references over time, and the plant inputs, for a few runs.
-
-    Drawn by the response object itself (:meth:`udviz.sim.Trajectories.plot`), labelled by
-    run number; with the ``envelope`` of a robust search, by :func:`robust_responses`.
-    """
-    if traj is None:
-        return hv.Layout([hv.Curve([], "t", "output").opts(title="Responses: no run yet")])
-    if envelope is not None:
-        return robust_responses(traj, runs, envelope)
-    return traj.plot(labels=[f"run {run}" for run in runs])
-
-
-def robust_responses(traj: Trajectories, runs: list[int], envelope: Envelope, *,
-                     width: int = 460, height: int = 220, cols: int = 2) -> hv.Layout:
-    """Nominal responses of a few runs of a robust search, each in its band over the plants.
-
-    Parameters
-    ----------
-    traj : Trajectories
-        The runs on the nominal plant.
-    runs : list of int
-        Their run numbers (the labels).
-    envelope : Envelope
-        Their lowest and highest values over the plant variants and the nominal plant
-        (:func:`udviz.app.state.envelope`), drawn as filled bands (:class:`holoviews.Area`).
-    width, height : int
-        Size of each panel, pixels.
-    cols : int
-        Panels per row.
-
-    Returns
-    -------
-    holoviews.Layout
-        One panel per output (the reference dashed in black), one per input.
-    """
-    tdim = hv.Dimension("t", label="t", unit="s")
-    div = [f"run {r}: {int(d)} diverged" for r, d in zip(runs, envelope.diverged_variants,
-                                                         strict=True) if d]
-    note = f"band over {envelope.samples} variants" + (f" ({', '.join(div)})" if div else "")
-
-    def panel(name: str, unit: str, nominal: np.ndarray, low: np.ndarray, high: np.ndarray,
-              ref: np.ndarray | None, title: str) -> hv.Overlay:
-        ydim = hv.Dimension(name, label=f"{name} ({unit})" if unit else name)
-        top = hv.Dimension(f"{name}_high", label=ydim.label)
-        parts = [] if ref is None else [hv.Curve((envelope.t, ref), tdim, ydim,
-                                                 label="reference").opts(
-            color="black", line_dash="dashed")]
-        for k, r in enumerate(runs):
-            color = _CYCLE[k % len(_CYCLE)]
-            parts.append(hv.Area((envelope.t, low[k], high[k]), tdim, [ydim, top],
-                                 label=f"run {r} band").opts(
-                color=color, fill_alpha=0.2, line_alpha=0))
-            parts.append(hv.Curve((envelope.t, nominal[k]), tdim, ydim,
-                                  label=f"run {r} nominal").opts(color=color))
-        return hv.Overlay(parts).opts(title=title, width=width, height=height,
-                                      legend_position="right")
-
-    plots = [panel(name, unit, traj.outputs[:, :, j], envelope.outputs_low[:, :, j],
-                   envelope.outputs_high[:, :, j], traj.references[0, :, j],
-                   f"{name}: nominal, {note}")
-             for j, (name, unit) in enumerate(zip(traj.output_names, traj.output_units,
-                                                  strict=True))]
-    plots += [panel(name, unit, traj.inputs[:, :, j], envelope.inputs_low[:, :, j],
-                    envelope.inputs_high[:, :, j], None, f"input {name}")
-              for j, (name, unit) in enumerate(zip(traj.input_names, traj.input_units,
-                                                   strict=True))]
-    return hv.Layout(plots).cols(cols)
 
 
 def best_so_far(results: dict) -> hv.Overlay:
@@ -589,31 +514,3 @@ def step_marks(traj: Trajectories, run: int = 0) -> dict[str, dict]:
                      "overshoot": float(metrics.overshoot(t, y, r)),
                      "settling_time": float(metrics.settling_time(t, y, r))}
     return out
-
-
-def judged(layout: hv.Layout, traj: Trajectories, *, run: int = 0,
-           label: str = "best") -> hv.Layout:
-    """The response layout with one run judged against what its steps are scored by.
-
-    On each step output's panel: the settling band (green), the peak and overshoot (red
-    marker), the settling time (dashed line), and both figures in the title.
-    """
-    marks = step_marks(traj, run)
-    panels = list(layout)
-    for j, name in enumerate(traj.output_names):
-        if name not in marks or j >= len(panels):
-            continue
-        m = marks[name]
-        ts = m["settling_time"]
-        # the panel's own axes: marks on default x / y would link every panel's y range
-        curve = next(iter(panels[j].traverse(lambda e: e, [hv.Curve])))
-        dims = [curve.kdims[0], curve.vdims[0]]
-        settle = f"settled {ts:.2f} s" if math.isfinite(ts) else "not settled"
-        extra = hv.HSpan(*m["band"], kdims=dims).opts(color=_BAND, alpha=0.2) * hv.Points(
-            [(m["t_peak"], m["y_peak"])], kdims=dims, label="peak").opts(
-            color=_BEST, size=9, marker="triangle")
-        if math.isfinite(ts):
-            extra = extra * hv.VLine(ts, kdims=dims).opts(color=_BAND, line_dash="dashed")
-        panels[j] = (panels[j] * extra).opts(
-            title=f"{name}, {label}: {m['overshoot']:.1f} % over, {settle}")
-    return hv.Layout(panels).cols(layout._max_cols)
