@@ -153,6 +153,9 @@ def test_selecting_runs_in_any_figure_ticks_them_in_every_view():
     # One figure of runs per view: the matrix, the cost against each gain (beside the
     # ranking), one bar figure per metric view (cost, ITAE and overshoot of each output),
     # the trade-off.
+    assert list(app._views) == ["Design"]  # the open tab's figures; the others when opened
+    for tab in FIGURE_TABS:
+        _open(app, tab)
     assert [len(_run_figures(app, t)) for t in FIGURE_TABS] == [1, 6, 5, 1]
     assert isinstance(app._views["Gains"][0], figures.InfluenceFigure)
     finite = int((~runs["diverged"]).sum())

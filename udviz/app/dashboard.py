@@ -311,7 +311,11 @@ class TuneApp(pn.viewable.Viewer):
         return {k: tuple(v) for k, v in self.state.ranges.items()}
 
     def _build_figures(self) -> None:
-        """Every figure of the current problem: its gains and metrics (new Bokeh figures)."""
+        """A new problem (or index): its figures are made anew, each tab's when opened.
+
+        Bokeh figures cost the server some 10 ms each to make: a tab's are made the first
+        time it is open (the open tab's now), so that a page opens with one tab's.
+        """
         s = self.state
         gains = list(s.ranges)
         many = len(gains) > 6
@@ -321,34 +325,52 @@ class TuneApp(pn.viewable.Viewer):
         self._setting_pair = False
         self._views, self._shown = {}, {}
         self._views_of = tuple(gains)  # the gains the figures are of
-        self._build_design()
-        # Which gains matter: the ranking, and cost against each gain, three to a row
-        # (they fit the page at 1280 px).
-        units = s.units()
-        ranked = [figures.InfluenceFigure(gains)] + [
-            figures.GainFigure(g, unit=units.get(g, ""), on_select=self.select_runs)
-            for g in gains]
-        self._views["Gains"] = ranked
-        self._gains.object = gridplot([v.figure for v in ranked], ncols=3)
-        # Results: per metric, bars sorted by value (or in run order).
-        bars = [figures.MetricFigure(column, title=title, logy=logy,
-                                     on_select=self.select_runs)
-                for column, title, logy in s.metric_views()]
-        self._views["Results"] = bars
-        self._costs.object = gridplot([v.figure for v in bars], ncols=2)
-        self._build_pareto()
+        self._response_views = self._response_views_of = None
+        self._responses.object = None
+        if self._tab == "Responses":
+            self._build_responses()
+        self._update()
+
+    def _make(self, tab: str) -> None:
+        """Make the figures of ``tab`` for the current problem."""
+        s = self.state
+        gains = list(s.ranges)
+        if tab == "Design":
+            self._make_design()
+        elif tab == "Gains":
+            # the ranking, and cost against each gain, three to a row (they fit the
+            # page at 1280 px)
+            units = s.units()
+            ranked = [figures.InfluenceFigure(gains)] + [
+                figures.GainFigure(g, unit=units.get(g, ""), on_select=self.select_runs)
+                for g in gains]
+            self._views["Gains"] = ranked
+            self._gains.object = gridplot([v.figure for v in ranked], ncols=3)
+        elif tab == "Results":  # per metric, bars sorted by value (or in run order)
+            bars = [figures.MetricFigure(column, title=title, logy=logy,
+                                         on_select=self.select_runs)
+                    for column, title, logy in s.metric_views()]
+            self._views["Results"] = bars
+            self._costs.object = gridplot([v.figure for v in bars], ncols=2)
+        elif tab == "Trade-offs":  # made again when the metrics change (log or linear)
+            view = figures.ParetoFigure(s.pareto_x, s.pareto_y, on_select=self.select_runs)
+            self._views["Trade-offs"] = [view]
+            self._pareto.object = view.figure
+
+    def _remake(self, tab: str) -> None:
+        """Make ``tab``'s figures again (now if it is open, else when it is opened)."""
+        self._views.pop(tab, None)
+        self._shown.pop(tab, None)
+        self._update()
 
     def _build_pareto(self, *_) -> None:
-        """The trade-off of the two metrics picked, the front and the constraints.
+        """The trade-off of the two metrics picked, the front and the constraints."""
+        self._remake("Trade-offs")
 
-        Made again when the metrics change (an axis is log or linear by metric).
-        """
-        s = self.state
-        view = figures.ParetoFigure(s.pareto_x, s.pareto_y, on_select=self.select_runs)
-        self._views["Trade-offs"] = [view]
-        self._pareto.object = view.figure
-        self._shown.pop("Trade-offs", None)
-        self._update()
+    def _build_design(self, *_) -> None:
+        """The pair of gains shown large changed: the design's figures again."""
+        if not self._setting_pair:
+            self._remake("Design")
 
     def _constraints_of_runs(self) -> list:
         """The constraints of the search the runs come from (else the form's)."""
@@ -359,10 +381,8 @@ class TuneApp(pn.viewable.Viewer):
             return [parse_constraint(c) for c in r.info.get("constraints") or []]
         return self.state.constraint_objects()
 
-    def _build_design(self, *_) -> None:
+    def _make_design(self) -> None:
         """The design as a scatter matrix; for more than 6 gains, the chosen pair large too."""
-        if self._setting_pair:
-            return
         gains = list(self.state.ranges)
         shown = []
         if len(gains) > 6:
@@ -380,8 +400,6 @@ class TuneApp(pn.viewable.Viewer):
         shown.append(matrix)
         self._design.object = matrix.figure
         self._views["Design"] = shown
-        self._shown.pop("Design", None)
-        self._update()
 
     def _options(self, tab: str) -> dict:
         """What the figures of ``tab`` are drawn with, beside the runs and the ticks."""
@@ -401,9 +419,11 @@ class TuneApp(pn.viewable.Viewer):
         alone. The other tabs are brought up to date when opened.
         """
         tab = self._tab
-        shown = self._views.get(tab)
-        if not shown or self._views_of != tuple(self.state.ranges):
-            return  # none, or of the last problem (its own figures are on their way)
+        if tab not in _FIGURE_TABS or self._views_of != tuple(self.state.ranges):
+            return  # no figures of runs, or those of the last problem (the new ones to come)
+        if tab not in self._views:
+            self._make(tab)
+        shown = self._views[tab]
         s, runs = self.state, self._latest
         options = self._options(tab)
         last = self._shown.get(tab)
@@ -661,17 +681,34 @@ class TuneApp(pn.viewable.Viewer):
         traj = self.state.simulate_runs(rows)
         runs = self.state.runs
         labels = [int(runs.iloc[r]["run"]) for r in rows]
-        # made once per problem (its outputs and inputs): then each update is data
+        self._make_responses(traj)
+        best = self.state.best_row()
+        self._response_views.show(traj, labels,
+                                  envelope=self.state.simulate_envelope(rows, traj),
+                                  judged="best" if rows[0] == best else f"run {labels[0]}")
+
+    def _make_responses(self, traj) -> None:
+        """The response figures for the outputs and inputs of ``traj`` (unless made)."""
         key = (tuple(zip(traj.output_names, traj.output_units, strict=True)),
                tuple(zip(traj.input_names, traj.input_units, strict=True)))
         if self._response_views is None or self._response_views_of != key:
             self._response_views = figures.ResponseFigures(list(key[0]), list(key[1]))
             self._response_views_of = key
             self._responses.object = self._response_views.layout
-        best = self.state.best_row()
-        self._response_views.show(traj, labels,
-                                  envelope=self.state.simulate_envelope(rows, traj),
-                                  judged="best" if rows[0] == best else f"run {labels[0]}")
+            self._responses_of = None
+
+    def _build_responses(self) -> None:
+        """The problem's response figures, empty, before its first run.
+
+        Their outputs and inputs are read off one run at the middle of the ranges, so
+        that the tab is drawn when opened and a search's end sends data alone.
+        """
+        from udviz.problems import problem_spec
+
+        problem = problem_spec(self.state.problem).make()
+        middle = [(f.low + f.high) / 2 for f in problem.space.factors]
+        self._make_responses(problem.simulate(np.array([middle])))
+        self._response_views.show(None, [])
 
     # ------------------------------------------------------------------ 3D
 
@@ -788,10 +825,13 @@ class TuneApp(pn.viewable.Viewer):
 
     def _on_tab(self, event) -> None:
         self._tab = _TAB_NAMES[event.new]
-        if self._tab in self._views:
+        if self._tab in _FIGURE_TABS:
             self._update()
-        elif self._tab == "Responses" and self.state.runs is not None:
-            self._show_responses()
+        elif self._tab == "Responses":
+            if self._response_views is None:
+                self._build_responses()
+            if self.state.runs is not None:
+                self._show_responses()
         elif self._tab == "3D" and self.state.result is not None and \
                 self.state.result is not self._replay_of:
             self.show_3d()
