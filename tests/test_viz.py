@@ -227,9 +227,12 @@ def test_playback_advances_at_the_chosen_speed_and_loops(heli, server):
         _, q = heli.poses(heli.main, heli.frame)["pivot"]
         np.testing.assert_allclose(heli._handles["/main"]["pivot"].wxyz, q, atol=1e-12)
         heli.toggle()
-        heli._time.value = heli.times[-1] - 0.05  # near the end: it wraps to the start
-        time.sleep(0.5)
-        assert heli._time.value < 2.5
+        near = heli.times[-1] - 0.05
+        heli._time.value = near  # near the end: it wraps to the start (only time goes back)
+        deadline = time.monotonic() + 10
+        while heli._time.value >= near and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert heli._time.value < near, "playback did not wrap to the start"
         heli.toggle()
         paused = heli._time.value
         time.sleep(0.3)
