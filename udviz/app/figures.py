@@ -341,8 +341,7 @@ class GainFigure(RunFigure):
              **_: Any) -> None:
         """Draw ``runs`` (the runs so far)."""
         self._show_base(views.gain_data(runs, self.gain))
-        line, _ = views.gain_marks(None, self.gain, [], trend=(trends or {}).get(self.gain))
-        self.trend.data = _columns(line)
+        self.trend.data = _columns(views.trend_line((trends or {}).get(self.gain)))
 
     def mark(self, runs: pd.DataFrame | None, picked: list[int], **_: Any) -> None:
         """Mark the best run and the ``picked`` runs among ``runs``."""

@@ -25,7 +25,6 @@ __all__ = [
     "compact_runs",
     "design_matrix_marks",
     "gain_data",
-    "gain_marks",
     "influence_data",
     "left_out",
     "log_metric",
@@ -41,6 +40,7 @@ __all__ = [
     "pareto_points",
     "point_marks",
     "step_marks",
+    "trend_line",
 ]
 
 _BEST = "#d62728"
@@ -295,23 +295,16 @@ def gain_data(runs: pd.DataFrame | None, gain: str) -> pd.DataFrame:
                          "run": data["run"].to_numpy()})
 
 
-def gain_marks(runs: pd.DataFrame | None, gain: str, picked: list[int], *,
-               trend: pd.DataFrame | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Marks over :func:`gain_data`.
+def trend_line(trend: pd.DataFrame | None) -> pd.DataFrame:
+    """The main-effect trend drawn over :func:`gain_data`, as a cost.
 
-    Returns
-    -------
-    trend : pandas.DataFrame
-        ``x`` and ``cost``: the main-effect trend, the mean log cost over bins of the gain
-        (``trend`` from :func:`udviz.search.main_effects`), as a cost.
-    marks : pandas.DataFrame
-        :func:`point_marks` of the ticked runs and the best run.
+    ``x`` and ``cost``: the mean log cost over bins of the gain (``trend`` from
+    :func:`udviz.search.main_effects`), as ``10 ** mean``; empty without a trend.
     """
-    data = gain_data(runs, gain)
-    line = pd.DataFrame({"x": trend["x"].to_numpy(dtype=float),
-                         "cost": 10 ** trend["mean"].to_numpy(dtype=float)}) \
-        if trend is not None and len(trend) else _empty(["x", "cost"])
-    return line, point_marks(data, ["x", "cost"], best_run(runs), picked)
+    if trend is None or not len(trend):
+        return _empty(["x", "cost"])
+    return pd.DataFrame({"x": trend["x"].to_numpy(dtype=float),
+                         "cost": 10 ** trend["mean"].to_numpy(dtype=float)})
 
 
 def influence_data(table: pd.DataFrame | None, *, gains: list[str] | None = None
