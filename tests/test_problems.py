@@ -330,3 +330,22 @@ def test_the_direct_kernel_call_gives_what_numba_dispatch_gives(monkeypatch):
     assert compiled._KERNELS  # the later calls skip numba's dispatcher
     monkeypatch.setattr(compiled, "_kernel", lambda kid, args: None)  # dispatch every call
     pd.testing.assert_frame_equal(direct, p.evaluate(K))
+
+
+@pytest.mark.parametrize("make", [
+    lambda: helicopter_pid(horizon=3.0),
+    lambda: helicopter_pid(horizon=3.0).robust({"Je": (0.9, 1.1)}, samples=3),
+    lambda: Problem.from_function(lambda k: {"cost": k.sum(), "e": k[0]},
+                                  ParameterSpace([Factor("a", 0, 1), Factor("b", 0, 1)])),
+])
+def test_evaluate_columns_are_the_columns_of_evaluate(make):
+    p = make()
+    rng = np.random.default_rng(0)
+    K = p.space.lows + rng.random((5, p.space.s)) * (p.space.highs - p.space.lows)
+    cols = p.evaluate_columns(K)
+    frame = p.evaluate(K)
+    assert list(cols) == list(frame.columns)
+    for name, col in cols.items():
+        assert isinstance(col, np.ndarray) and col.shape == (5,)
+        np.testing.assert_array_equal(col, frame[name].to_numpy())
+    assert frame["diverged"].dtype == bool

@@ -292,6 +292,27 @@ def test_history_best_uses_the_ranking():
         h.cost[0] = -1
 
 
+def test_history_keeps_every_stage_as_it_grows():
+    rng = np.random.default_rng(0)
+    h, parts = History(3), []
+    for stage in range(1, 40):  # past several reallocations of its buffers
+        K = rng.random((int(rng.integers(1, 30)), 3))
+        cost = rng.random(len(K))
+        feasible = cost > 0.3
+        h.add(K, cost, feasible, stage)
+        parts.append((K, cost, feasible, np.full(len(K), stage)))
+        early = h.K  # a view taken before the next stage must keep its values
+    K, cost, feasible, st = (np.concatenate(c) for c in zip(*parts, strict=True))
+    np.testing.assert_array_equal(h.K, K)
+    np.testing.assert_array_equal(h.cost, cost)
+    np.testing.assert_array_equal(h.feasible, feasible)
+    np.testing.assert_array_equal(h.stage, st)
+    np.testing.assert_array_equal(early, K)
+    assert h.best() == int(np.flatnonzero(feasible)[np.argmin(cost[feasible])])
+    for a in (h.K, h.feasible, h.stage):
+        assert not a.flags.writeable
+
+
 def test_bad_methods_and_options_name_the_argument():
     p = quadratic()
     with pytest.raises(ValueError, match=r"method must be one of 'ud', 'sequd', 'ga', "

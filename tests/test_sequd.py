@@ -47,6 +47,24 @@ def test_fit_recovers_a_quadratic_exactly():
     np.testing.assert_allclose(H_fit, H, atol=1e-8)
 
 
+def test_one_solve_for_several_targets_fits_each_as_lstsq_does():
+    # the weighted, ridge-free fit is weighted least squares: numpy's lstsq on sqrt(w) rows
+    rng = np.random.default_rng(4)
+    Z = rng.uniform(-1, 1, size=(40, 3))
+    Y = np.vstack([np.sin(Z).sum(axis=1), np.exp(Z[:, 0]) * Z[:, 2]])
+    w = rng.uniform(0.2, 1.0, size=40)
+    i, j = np.triu_indices(3)
+    A = np.hstack([np.ones((40, 1)), Z, Z[:, i] * Z[:, j]])
+    for (g, H, r2), y in zip(quad.fit_many(Z, Y, w, ridge=0.0), Y, strict=True):
+        theta = np.linalg.lstsq(A * np.sqrt(w)[:, None], y * np.sqrt(w), rcond=None)[0]
+        np.testing.assert_allclose(g, theta[1:4], atol=1e-7)
+        np.testing.assert_allclose(np.diag(H), 2 * theta[4:][i == j], atol=1e-7)
+        resid = y - A @ theta
+        mean = w @ y / w.sum()
+        assert r2 == pytest.approx(1 - w @ resid**2 / (w @ (y - mean) ** 2), abs=1e-9)
+        assert quad.fit(Z, y, w, ridge=0.0)[2] == pytest.approx(r2, abs=1e-12)
+
+
 def test_ridge_shrinks_only_the_curvature():
     rng = np.random.default_rng(2)
     Z = rng.uniform(-1, 1, size=(8, 3))  # fewer points than the 10 coefficients

@@ -95,7 +95,9 @@ class Problem:
 
     name: str
     space: ParameterSpace
-    _evaluate: Callable[[np.ndarray], pd.DataFrame] = field(repr=False)
+    # the batch evaluator: columns(K) -> dict of result columns (the from_* constructors
+    # and compiled_problem make it)
+    _evaluate: Any = field(repr=False)
     _simulate: Callable[[np.ndarray], Trajectories] | None = field(default=None, repr=False)
     strict: bool = True
     options: dict[str, Any] = field(default_factory=dict)
@@ -170,7 +172,25 @@ class Problem:
         pandas.DataFrame
             One row per gain vector, in order: ``cost``, ``diverged`` and the metrics.
         """
-        return self._evaluate(self.check_gains(K))
+        return pd.DataFrame(self.evaluate_columns(K))
+
+    def evaluate_columns(self, K: np.ndarray) -> dict[str, np.ndarray]:
+        """:meth:`evaluate` as a dict of 1-D numpy columns (no DataFrame made).
+
+        What the searches call: a DataFrame costs about half a millisecond to make,
+        which matters for small batches of a fast simulator.
+
+        Parameters
+        ----------
+        K : array_like, shape (runs, s), or DataFrame or mapping of columns
+            As for :meth:`evaluate`.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            ``cost``, ``diverged`` and the metrics, each of shape (runs,).
+        """
+        return self._evaluate.columns(self.check_gains(K))
 
     def simulate(self, K: np.ndarray) -> Trajectories:
         """Full trajectories (time, outputs, references, inputs) for a few gain vectors.
@@ -477,9 +497,10 @@ class _CostSpec:
             cost = cost + self.weights[o] * cols[f"{self.index}_{o}"]
         return np.where(diverged | ~np.isfinite(cost), np.inf, cost), cols
 
-    def frame(self, acc: np.ndarray, diverged: np.ndarray) -> pd.DataFrame:
+    def columns(self, acc: np.ndarray, diverged: np.ndarray) -> dict[str, np.ndarray]:
+        """``cost``, ``diverged`` and the metric columns of accumulator rows."""
         cost, cols = self.arrays(acc, diverged)
-        return pd.DataFrame({"cost": cost, "diverged": diverged.astype(bool), **cols})
+        return {"cost": cost, "diverged": diverged.astype(bool), **cols}
 
 
 @dataclass(frozen=True)
@@ -505,8 +526,11 @@ class _RhsEvaluator:
                             input_names=self.input_names)
 
     def __call__(self, K: np.ndarray) -> pd.DataFrame:
+        return pd.DataFrame(self.columns(K))
+
+    def columns(self, K: np.ndarray) -> dict[str, np.ndarray]:
         acc, diverged, _ = self._run(K, False)
-        return self.spec.frame(acc, diverged)
+        return self.spec.columns(acc, diverged)
 
     def simulate(self, K: np.ndarray) -> Trajectories:
         _, diverged, (t, ys, rs, us) = self._run(K, True)
@@ -611,11 +635,13 @@ class _FunctionEvaluator:
         return {k: np.array([row[k] for row in rows], dtype=float) for k in rows[0]}
 
     def __call__(self, K: np.ndarray) -> pd.DataFrame:
+        return pd.DataFrame(self.columns(K))
+
+    def columns(self, K: np.ndarray) -> dict[str, np.ndarray]:
         cols = self._batch(K) if self.vectorized else self._rows(K)
         cost = cols.pop("cost").astype(float)
         diverged = ~np.isfinite(cost)
-        return pd.DataFrame({"cost": np.where(diverged, np.inf, cost), "diverged": diverged,
-                             **cols})
+        return {"cost": np.where(diverged, np.inf, cost), "diverged": diverged, **cols}
 
 
 @dataclass(frozen=True)
@@ -647,9 +673,12 @@ class CompiledEvaluator:
     inputs: tuple[Signal, ...]
 
     def __call__(self, K: np.ndarray) -> pd.DataFrame:
+        return pd.DataFrame(self.columns(K))
+
+    def columns(self, K: np.ndarray) -> dict[str, np.ndarray]:
         acc, diverged = simulate_metrics(self.kind, K, self.params, self.settings, self.x0,
                                          self.bounds, dt=self.dt, horizon=self.horizon)
-        return self.spec.frame(acc, diverged)
+        return self.spec.columns(acc, diverged)
 
     def simulate(self, K: np.ndarray) -> Trajectories:
         outs = self.spec.outputs

@@ -295,6 +295,9 @@ class RobustEvaluator:
                 {name: col.reshape(m, v + 1) for name, col in cols.items()})
 
     def __call__(self, K: np.ndarray) -> pd.DataFrame:
+        return pd.DataFrame(self.columns(K))
+
+    def columns(self, K: np.ndarray) -> dict[str, np.ndarray]:
         cost, div, cols = self.per_plant(K)
         any_div = div.any(axis=1)
         out: dict[str, Any] = {
@@ -307,7 +310,7 @@ class RobustEvaluator:
         }
         for name, col in cols.items():
             out[name] = np.where(any_div, np.nan, self._reduce(col[:, 1:]))
-        return pd.DataFrame(out)
+        return out
 
     def _reduce(self, X: np.ndarray) -> np.ndarray:
         with np.errstate(invalid="ignore"):  # inf - inf in a row that diverged: replaced

@@ -11,7 +11,7 @@ import functools
 import numpy as np
 from numba import njit
 
-__all__ = ["fit", "minimize_box"]
+__all__ = ["fit", "fit_many", "minimize_box"]
 
 
 @functools.lru_cache(maxsize=32)
@@ -28,6 +28,12 @@ def fit(Z: np.ndarray, y: np.ndarray, w: np.ndarray, *, ridge: float = 1e-2,
     than coefficients the fit is the smoothest quadratic through them (the constant and
     gradient are not shrunk). ``r2`` is the weighted coefficient of determination.
     """
+    return fit_many(Z, np.asarray(y, dtype=float)[None], w, ridge=ridge)[0]
+
+
+def fit_many(Z: np.ndarray, Y: np.ndarray, w: np.ndarray, *, ridge: float = 1e-2,
+             ) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """:func:`fit` of each row of ``Y`` (targets, n) at the same points: one solve for all."""
     n, s = Z.shape
     i, j = _pairs(s)
     A = np.empty((n, 1 + s + len(i)))
@@ -39,16 +45,20 @@ def fit(Z: np.ndarray, y: np.ndarray, w: np.ndarray, *, ridge: float = 1e-2,
     penalty = np.zeros(A.shape[1])
     penalty[1 + s:] = ridge * w.sum()
     M[np.diag_indices_from(M)] += penalty + 1e-10 * (1.0 + np.abs(np.diag(M)))
-    theta = np.linalg.solve(M, Aw.T @ y)
-    H = np.zeros((s, s))
-    H[i, j] = theta[1 + s:]
     with np.errstate(over="ignore", invalid="ignore"):
-        mean = (w @ y) / w.sum()
-        total = w @ (y - mean) ** 2
-        r2 = 1.0 - w @ (y - A @ theta) ** 2 / total if total > 0 else 1.0
-    if not np.isfinite(r2):  # a cost so large the fit overflowed: never the better fit
-        r2 = -np.inf
-    return theta[1:1 + s], H + H.T, float(r2)  # a z_k^2 coefficient c is H_kk = 2c
+        theta = np.linalg.solve(M, Aw.T @ Y.T)  # (coefficients, targets)
+        resid = Y.T - A @ theta
+        mean = (w @ Y.T) / w.sum()
+        total = w @ (Y.T - mean) ** 2
+        r2 = np.where(total > 0, 1.0 - (w @ resid ** 2) / np.where(total > 0, total, 1.0),
+                      1.0)
+    out = []
+    for t in range(len(Y)):
+        H = np.zeros((s, s))
+        H[i, j] = theta[1 + s:, t]
+        r = float(r2[t]) if np.isfinite(r2[t]) else -np.inf  # an overflowed fit: never the better
+        out.append((theta[1:1 + s, t], H + H.T, r))  # a z_k^2 coefficient c is H_kk = 2c
+    return out
 
 
 def minimize_box(g: np.ndarray, H: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,

@@ -11,7 +11,7 @@ import math
 import re
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,12 +35,12 @@ class Constraint:
     op: str
     bound: float
 
-    def holds(self, frame: pd.DataFrame) -> np.ndarray:
-        """Boolean per row; NaN (a diverged run) never holds."""
+    def holds(self, frame: pd.DataFrame | Mapping[str, np.ndarray]) -> np.ndarray:
+        """Boolean per row of a frame (or mapping of columns); NaN never holds."""
         if self.metric not in frame:
             raise ValueError(f"constraint metric {self.metric!r} is not a column of this "
-                             f"problem's results; metrics are {list(frame.columns)}")
-        v = frame[self.metric].to_numpy(dtype=float)
+                             f"problem's results; metrics are {list(frame)}")
+        v = np.asarray(frame[self.metric], dtype=float)
         with np.errstate(invalid="ignore"):
             return {"<=": v <= self.bound, "<": v < self.bound, ">=": v >= self.bound,
                     ">": v > self.bound}[self.op]
@@ -116,40 +116,54 @@ class Evaluator:
 
     def __call__(self, K: np.ndarray, stage: int = 1,
                  levels: np.ndarray | None = None) -> pd.DataFrame:
-        """Evaluate ``K`` (runs, s); raises :class:`Cancelled` if cancelled meanwhile.
+        """Evaluate ``K`` (runs, s): the problem's columns (``cost``, ``diverged``, metrics).
 
-        ``on_chunk`` receives full rows (stage, run, levels, gains, metrics).
+        Raises :class:`Cancelled` if cancelled meanwhile. ``on_chunk`` receives full rows
+        (stage, run, levels, gains, metrics, feasible).
         """
-        t0 = time.perf_counter()
         K = self.problem.check_gains(K)
+        first = 2 + self.problem.space.s * (1 if levels is None else 2)  # cost's column
+        parts = self._chunks(K, stage, levels)
+        return pd.concat([p[list(p.columns[first:-1])] for p in parts], ignore_index=True)
+
+    def _chunks(self, K: np.ndarray, stage: int, levels: np.ndarray | None,
+                ) -> list[pd.DataFrame]:
+        """Full rows of ``K``, chunk by chunk; raises :class:`Cancelled` with those done."""
         edges = list(range(0, len(K), self.chunk))
         parts = [K[a:a + self.chunk] for a in edges]
+        frames: list[pd.DataFrame] = []
 
-        def got(k: int, frame: pd.DataFrame) -> pd.DataFrame:
+        def got(k: int, out: dict[str, np.ndarray]) -> None:
             a = edges[k]
-            lev = None if levels is None else levels[a:a + len(frame)]
-            return self._got(frame, stage, parts[k], lev)
+            lev = None if levels is None else levels[a:a + len(out["cost"])]
+            frames.append(self._got(out, stage, parts[k], lev))
 
-        frames = []
         try:
             if self.executor is None:
                 for k, part in enumerate(parts):
                     self._check_cancel()
-                    frames.append(got(k, self.problem.evaluate(part)))
+                    got(k, self._timed(self.problem.evaluate_columns, part))
             else:
-                futures = [self.executor.submit(self.problem.evaluate, part) for part in parts]
+                futures = [self.executor.submit(self.problem.evaluate_columns, part)
+                           for part in parts]
                 try:
                     for k, fut in enumerate(futures):
                         self._check_cancel()
-                        frames.append(got(k, fut.result()))
+                        got(k, self._timed(fut.result))
                 finally:
                     for f in futures:
                         f.cancel()
         except Cancelled:
             raise Cancelled(pd.concat(frames, ignore_index=True) if frames else None) from None
+        return frames
+
+    def _timed(self, fn: Callable, *args: Any) -> dict[str, np.ndarray]:
+        """``fn(*args)``, its wall time added to :attr:`seconds` (the evaluation's time)."""
+        t0 = time.perf_counter()
+        try:
+            return fn(*args)
         finally:
             self.seconds += time.perf_counter() - t0
-        return pd.concat(frames, ignore_index=True)
 
     def _check_cancel(self) -> None:
         if self.cancel is not None and self.cancel.is_set():
@@ -159,49 +173,50 @@ class Evaluator:
               levels: np.ndarray | None = None) -> pd.DataFrame | None:
         """Evaluate one stage and append its rows to ``frames``.
 
-        Returns the stage's full rows (stage, run, levels, gains, cost, metrics: what is
-        appended), or None if the search was cancelled (the rows done before the
-        cancellation are appended all the same).
+        Returns the stage's full rows (stage, run, levels, gains, cost, diverged, metrics,
+        feasible: what is appended), or None if the search was cancelled (the rows done
+        before the cancellation are appended all the same).
         """
-        names = self.problem.space.names
         try:
-            out = self(K, stage, levels)
+            parts = self._chunks(self.problem.check_gains(K), stage, levels)
         except Cancelled as exc:
-            m = len(exc.partial)
-            if m:
-                frames.append(_stage_frame(stage, K[:m], names, exc.partial,
-                                           None if levels is None else levels[:m]))
+            if len(exc.partial):
+                frames.append(exc.partial)
             return None
-        frames.append(_stage_frame(stage, K, names, out, levels))
+        frames.append(parts[0] if len(parts) == 1 else pd.concat(parts, ignore_index=True))
         return frames[-1]
 
-    def _got(self, frame: pd.DataFrame, stage: int, K: np.ndarray,
+    def _got(self, out: dict[str, np.ndarray], stage: int, K: np.ndarray,
              levels: np.ndarray | None) -> pd.DataFrame:
+        """The full rows of one evaluated chunk; progress and ``on_chunk`` told."""
         first = self.done + 1
-        self.done += len(frame)
-        cost = frame["cost"].to_numpy()[_holds(frame, self.constraints)]
+        self.done += len(K)
+        rows = _stage_frame(stage, first, K, self.problem.space.names, out, levels,
+                            self.constraints)
+        cost = out["cost"][rows["feasible"].to_numpy()]
         if cost.size:
             self.best = min(self.best, float(cost.min()))
         if self.on_chunk is not None:
-            rows = _stage_frame(stage, K, self.problem.space.names, frame, levels)
-            rows["run"] = np.arange(first, first + len(rows))
             self.on_chunk(rows)
         if self.on_progress is not None:
             self.on_progress(self.done, self.total, self.best)
-        return frame
+        return rows
 
 
-def _holds(frame: pd.DataFrame, constraints: Sequence[Constraint]) -> np.ndarray:
+Columns = pd.DataFrame | Mapping[str, np.ndarray]
+
+
+def _holds(frame: Columns, constraints: Sequence[Constraint]) -> np.ndarray:
     """Boolean per row: every constraint holds (NaN, a diverged run, never does)."""
-    ok = np.ones(len(frame), dtype=bool)
+    ok = np.ones(len(frame["cost"]), dtype=bool)
     for c in constraints:
         ok &= c.holds(frame)
     return ok
 
 
-def _feasible(frame: pd.DataFrame, constraints: Sequence[Constraint]) -> np.ndarray:
+def _feasible(frame: Columns, constraints: Sequence[Constraint]) -> np.ndarray:
     """Boolean per row: not diverged, and every constraint holds."""
-    return ~frame["diverged"].to_numpy(dtype=bool) & _holds(frame, constraints)
+    return ~np.asarray(frame["diverged"], dtype=bool) & _holds(frame, constraints)
 
 
 def _order(cost: np.ndarray, feasible: np.ndarray) -> np.ndarray:
@@ -220,18 +235,24 @@ def _rank(runs: pd.DataFrame, constraints: Sequence[Constraint]) -> pd.DataFrame
     return runs
 
 
-def _stage_frame(stage: int, K: np.ndarray, names: list[str], out: pd.DataFrame,
-                 levels: np.ndarray | None) -> pd.DataFrame:
-    cols: dict[str, Any] = {"stage": np.full(len(K), stage), "run": 0}
+def _stage_frame(stage: int, first: int, K: np.ndarray, names: list[str],
+                 out: dict[str, np.ndarray], levels: np.ndarray | None,
+                 constraints: Sequence[Constraint]) -> pd.DataFrame:
+    """Full rows: stage, run (from ``first``), levels, gains, the problem's columns, feasible.
+
+    One DataFrame made from one dict of columns: the cheapest way pandas offers.
+    """
+    m = len(K)
+    cols: dict[str, Any] = {"stage": np.full(m, stage), "run": np.arange(first, first + m)}
     if levels is not None:
         for i, n in enumerate(names):
             cols[f"level_{n}"] = levels[:, i]
     for i, n in enumerate(names):
         cols[n] = K[:, i]
-    clash = sorted(set(cols) & set(out.columns))
+    clash = sorted((set(cols) | {"feasible"}) & set(out))
     if clash:
         raise ValueError(f"the problem's result columns {clash} have the names of gains or "
-                         "report columns (stage, run, level_<gain>); rename them")
-    for c in out.columns:  # one frame built from columns: cheaper than a concat per stage
-        cols[c] = out[c].to_numpy()
+                         "report columns (stage, run, level_<gain>, feasible); rename them")
+    cols.update(out)
+    cols["feasible"] = _feasible(out, constraints)
     return pd.DataFrame(cols)

@@ -12,7 +12,7 @@ import pandas as pd
 
 from udviz._validation import check_int
 from udviz.problems import Problem
-from udviz.search.evaluation import Constraint, Evaluator, _feasible, _rank, parse_constraint
+from udviz.search.evaluation import Constraint, Evaluator, _rank, parse_constraint
 from udviz.search.protocol import MAX_BUDGET, Batch, History, SearchMethod
 from udviz.search.registry import MethodSpec, method_spec
 from udviz.search.result import SearchResult
@@ -94,9 +94,6 @@ def search(problem: Problem, method: str | MethodSpec | SearchMethod, size: int,
             if rows is None:
                 cancelled = True
                 break
-            rows = rows.copy()
-            rows["run"] = np.arange(len(history) + 1, len(history) + len(rows) + 1)
-            rows["feasible"] = _feasible(rows, constraints)
             history.add(batch.K, rows["cost"].to_numpy(), rows["feasible"].to_numpy(),
                         batch.stage)
             method.tell(batch, rows)

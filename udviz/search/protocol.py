@@ -92,26 +92,35 @@ class History:
     def __init__(self, s: int) -> None:
         self._s = s
         self._n = 0
-        self._parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = [
-            (np.empty((0, s)), np.empty(0), np.empty(0, dtype=bool), np.empty(0, dtype=int))]
-        self._joined: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        # columns grown by doubling (appending a stage is amortised O(its runs)); the
+        # properties are read-only views of the filled part
+        self._K = np.empty((16, s))
+        self._cost = np.empty(16)
+        self._feasible = np.empty(16, dtype=bool)
+        self._stage = np.empty(16, dtype=int)
 
     def add(self, K: np.ndarray, cost: np.ndarray, feasible: np.ndarray,
             stage: int) -> None:
         """Append evaluated runs (called by the orchestrator)."""
-        K = np.array(K, dtype=float).reshape(-1, self._s)
-        self._parts.append((K, np.array(cost, dtype=float), np.array(feasible, dtype=bool),
-                            np.full(len(K), stage, dtype=int)))
-        self._n += len(K)
-        self._joined = None
+        K = np.asarray(K, dtype=float).reshape(-1, self._s)
+        a, b = self._n, self._n + len(K)
+        if b > len(self._cost):
+            size = max(b, 2 * len(self._cost))
+            for name in ("_K", "_cost", "_feasible", "_stage"):
+                old = getattr(self, name)
+                new = np.empty((size, *old.shape[1:]), dtype=old.dtype)
+                new[:a] = old[:a]
+                setattr(self, name, new)
+        self._K[a:b] = K
+        self._cost[a:b] = cost
+        self._feasible[a:b] = feasible
+        self._stage[a:b] = stage
+        self._n = b
 
-    def _arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        if self._joined is None:
-            joined = tuple(np.concatenate(col) for col in zip(*self._parts, strict=True))
-            for a in joined:
-                a.setflags(write=False)
-            self._joined = joined  # type: ignore[assignment]
-        return self._joined  # type: ignore[return-value]
+    def _view(self, a: np.ndarray) -> np.ndarray:
+        v = a[:self._n]
+        v.setflags(write=False)
+        return v
 
     def __len__(self) -> int:
         return self._n
@@ -119,22 +128,22 @@ class History:
     @property
     def K(self) -> np.ndarray:
         """Gains of every run so far, shape (runs, s), read-only."""
-        return self._arrays()[0]
+        return self._view(self._K)
 
     @property
     def cost(self) -> np.ndarray:
         """Cost of every run (``inf`` for a diverged run), read-only."""
-        return self._arrays()[1]
+        return self._view(self._cost)
 
     @property
     def feasible(self) -> np.ndarray:
         """Whether each run kept every constraint and did not diverge, read-only."""
-        return self._arrays()[2]
+        return self._view(self._feasible)
 
     @property
     def stage(self) -> np.ndarray:
         """Stage number of each run, read-only."""
-        return self._arrays()[3]
+        return self._view(self._stage)
 
     def best(self) -> int:
         """Position (0-based) of the best run: feasible first, then cost, then run order.

@@ -433,7 +433,7 @@ def _best_fit(Z: np.ndarray, targets: np.ndarray, w: np.ndarray,
     already run, so the region's UD points take over).
     """
     with np.errstate(over="ignore", invalid="ignore"):
-        fits = [_quadratic.fit(Z, t, w, ridge=ridge) for t in targets]
+        fits = _quadratic.fit_many(Z, targets, w, ridge=ridge)
     fits = [f for f in fits if np.all(np.isfinite(f[0])) and np.all(np.isfinite(f[1]))]
     if not fits:
         s = Z.shape[1]
