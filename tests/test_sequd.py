@@ -146,7 +146,9 @@ def test_default_stage_sizes_follow_the_gains():
         assert (m.info()["n_first"], m.info()["n_per_stage"]) == (first, per)
     m = SequentialUD()
     m.start(ParameterSpace([Factor(f"x{i}", 0, 1) for i in range(6)]), 101, 0)
-    assert m.info()["n_first"] == 25  # a quarter of a small budget
+    assert m.info()["n_first"] == 33  # a third of a small budget
+    m.start(ParameterSpace([Factor(f"x{i}", 0, 1) for i in range(12)]), 301, 0)
+    assert m.info()["n_first"] == 100
 
 
 def test_deterministic_for_a_seed_and_seed_matters():

@@ -56,7 +56,7 @@ def fit_many(Z: np.ndarray, Y: np.ndarray, w: np.ndarray, *, ridge: float = 1e-2
     for t in range(len(Y)):
         H = np.zeros((s, s))
         H[i, j] = theta[1 + s:, t]
-        r = float(r2[t]) if np.isfinite(r2[t]) else -np.inf  # an overflowed fit: never the better
+        r = float(r2[t]) if np.isfinite(r2[t]) else -np.inf  # overflowed: never the better
         out.append((theta[1:1 + s, t], H + H.T, r))  # a z_k^2 coefficient c is H_kk = 2c
     return out
 

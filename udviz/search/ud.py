@@ -111,7 +111,7 @@ class SequentialUD(SearchMethod):
     Parameters
     ----------
     n_first : int, optional
-        Runs of the first, global stage. Default ``min(10 s, budget // 4, 100)``, at
+        Runs of the first, global stage. Default ``min(10 s, budget // 3, 100)``, at
         least ``2 s + 2``, for ``s`` gains: enough for global coverage (a costly basin
         is not mistaken for the best one), little enough to leave most runs to zoom in.
     n_per_stage : int, optional
@@ -190,7 +190,7 @@ class SequentialUD(SearchMethod):
         budget = check_size("budget", total, s)
         first = self.n_first
         if first is None:
-            first = min(budget, max(2 * s + 2, min(10 * s, budget // 4, 100)))
+            first = min(budget, max(2 * s + 2, min(10 * s, budget // 3, 100)))
         self._first = check_int("n_first", check_size("n_first", first, s), maximum=budget)
         if self.n_per_stage is None:  # the default, cut to a small budget
             self._per_stage = max(3, min(max(4, s // 2 + 2), budget))
