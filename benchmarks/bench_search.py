@@ -18,9 +18,9 @@ included. It prints markdown tables:
 * a summary over the suite: per problem and budget, sequential UD's median gap, whether it
   is at most the median of every peer, each peer's median gap (W: sequential UD at least
   as good, L: worse), the peers that beat it and by how much;
-* sequential UD's overhead ``(total - evaluation) / total`` from its timings (median over
-  seeds); UD vs GA wall time at equal budget; udviz's best against the paper's gains;
-  the latency of cancelling a background run.
+* sequential UD's overhead ``(total - evaluation) / total`` from its timings, and
+  CMA-ES's beside it (median over seeds); UD vs GA wall time at equal budget; udviz's
+  best against the paper's gains; the latency of cancelling a background run.
 
 The best known cost of a problem is its exact minimum for the test functions, otherwise
 the best of long pycma CMA-ES runs (:func:`best_known`), cached in ``best_known.json``
@@ -499,11 +499,13 @@ def print_summary(problems: list[str], methods: list[str], budgets: list[int], t
 
 
 def print_overhead(problems: list[str], budgets: list[int], table: dict) -> None:
-    print("\n## Sequential UD's overhead: (total - evaluation) / total, median over seeds\n")
-    print("| problem | " + " | ".join(f"budget {b}" for b in budgets) + " |")
-    print("|---" * (1 + len(budgets)) + "|")
+    """Sequential UD's overhead, and CMA-ES's measured the same way (where it ran)."""
+    methods = [m for m in ("sequd", "cmaes") if any(k[2] == m for k in table)]
+    print("\n## Overhead: (total - evaluation) / total, median over seeds\n")
+    print("| problem | " + " | ".join(f"{m} {b}" for m in methods for b in budgets) + " |")
+    print("|---" * (1 + len(methods) * len(budgets)) + "|")
     for name in problems:
-        cs = [table.get((name, b, "sequd")) for b in budgets]
+        cs = [table.get((name, b, m)) for m in methods for b in budgets]
         print(f"| {name} | " + " | ".join("-" if c is None or math.isnan(c.overhead)
                                           else f"{100 * c.overhead:.1f}%" for c in cs) + " |")
 
