@@ -705,7 +705,7 @@ class TuneApp(pn.viewable.Viewer):
         """
         from udviz.problems import problem_spec
 
-        problem = problem_spec(self.state.problem).make()
+        problem = problem_spec(self.state.problem).default
         middle = [(f.low + f.high) / 2 for f in problem.space.factors]
         self._make_responses(problem.simulate(np.array([middle])))
         self._response_views.show(None, [])

@@ -122,9 +122,10 @@ class Evaluator:
         (stage, run, levels, gains, metrics, feasible).
         """
         K = self.problem.check_gains(K)
-        first = 2 + self.problem.space.s * (1 if levels is None else 2)  # cost's column
-        parts = self._chunks(K, stage, levels)
-        return pd.concat([p[list(p.columns[first:-1])] for p in parts], ignore_index=True)
+        rows = pd.concat(self._chunks(K, stage, levels), ignore_index=True)
+        names = self.problem.space.names
+        report = {"stage", "run", "feasible", *names, *(f"level_{n}" for n in names)}
+        return rows[[c for c in rows.columns if c not in report]]
 
     def _chunks(self, K: np.ndarray, stage: int, levels: np.ndarray | None,
                 ) -> list[pd.DataFrame]:
@@ -224,11 +225,9 @@ def _order(cost: np.ndarray, feasible: np.ndarray) -> np.ndarray:
     return np.lexsort((np.arange(len(cost)), cost, ~np.asarray(feasible, dtype=bool)))
 
 
-def _rank(runs: pd.DataFrame, constraints: Sequence[Constraint]) -> pd.DataFrame:
-    """Add ``feasible`` and ``rank`` (feasible first, then cost, then run order)."""
-    feasible = _feasible(runs, constraints)
-    runs["feasible"] = feasible
-    order = _order(runs["cost"].to_numpy(), feasible)
+def _rank(runs: pd.DataFrame) -> pd.DataFrame:
+    """Add ``rank`` to full rows (feasible first, then cost, then run order)."""
+    order = _order(runs["cost"].to_numpy(), runs["feasible"].to_numpy())
     rank = np.empty(len(runs), dtype=int)
     rank[order] = np.arange(1, len(runs) + 1)
     runs["rank"] = rank

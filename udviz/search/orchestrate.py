@@ -182,7 +182,7 @@ def _finish(problem: Problem, frames: list[pd.DataFrame], constraints: list[Cons
             else pd.DataFrame(columns=["stage", "run", *problem.space.names, "cost",
                                        "diverged"]))
     runs["run"] = np.arange(1, len(runs) + 1)
-    runs = _rank(runs, constraints) if len(runs) else runs.assign(feasible=[], rank=[])
+    runs = _rank(runs) if len(runs) else runs.assign(feasible=[], rank=[])
     info = {"problem": problem.name, "problem_options": problem.options,
             "ranges": {f.name: [f.low, f.high] for f in problem.space.factors},
             **(problem.uncertainty.describe() if problem.uncertainty is not None else {}),
