@@ -22,13 +22,18 @@ one, so "before" and "after" come from one run on one machine.
    n (the helicopter, the paper's UD, n = 101 to 451), press Run at once; the time from
    each one's click to its own results (its table caption counts its own n), the widget
    latency meanwhile in a ninth, idle session, and the server's peak memory (VmHWM). Then
-   the same with one of the eight running a 20,000-run sequential UD on the quadrotor:
-   the other seven must still get their results while it runs.
+   the same with one of the eight running a 20,000-run sequential UD on the quadrotor,
+   started first (the other seven press Run once it has 200 runs): the seven must still
+   get their results while it runs. The eight sessions' browser runs in a CPU cgroup of
+   the least weight (``--runners-compete``: on equal terms): on a lab's server each
+   user's browser draws on the user's own machine, and the server and the measuring
+   browser should not lose the cores to eight pages drawing on this one.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import socket
 import statistics
@@ -112,6 +117,10 @@ RESULTS_SHOWN = f"""([n]) => {{
   const status = ({DEEP_TEXT})(['.udviz-status']).trim();
   return status.startsWith('done') && caption.includes('Every run: ' + n + ' runs.')
          && ({FIND})('.bk-Canvas') !== null;
+}}"""
+RUNS_DONE = f"""([n]) => {{
+  const m = ({DEEP_TEXT})(['.udviz-status']).match(/(\\d+)\\/\\d+ runs/);
+  return m !== null && parseInt(m[1]) >= n;
 }}"""
 ALERT_HAS = f"""([needle, present]) => {{
   const t = ({DEEP_TEXT})(['.udviz-errors']);
@@ -272,6 +281,7 @@ def latency_rows(browser, url: str) -> list:
 
 LOAD_SIZES = (101, 151, 201, 251, 301, 351, 401, 451)
 LONG_BUDGET = 20_000
+LONG_STARTED = 200  # runs of the long search done before the others press Run
 
 
 def cpu_s(pid: int) -> float:
@@ -320,17 +330,62 @@ async def _async_page(browser, url):
     return page
 
 
-async def _load(url: str, pid: int, long_search: bool) -> dict:
-    """One load run: 8 sessions press Run at once (one of them the long search)."""
+@contextlib.contextmanager
+def background_chromium():
+    """A Chromium launcher whose processes all run in a CPU cgroup of the least weight.
+
+    Yields the launcher's path, or None where no cgroup can be made (not root, no CPU
+    controller): then the browser competes on equal terms. In the cgroup the browser
+    gets a core only when the server and the measuring browser leave one. Niceness or
+    SCHED_IDLE would not do: Chromium puts its processes in sessions of their own, and
+    Linux's autogroups then give each session an equal share whatever its tasks' policy.
+    """
+    v2 = Path("/sys/fs/cgroup/cgroup.controllers")
+    if v2.exists() and "cpu" in v2.read_text().split():
+        group, knob, value = Path(f"/sys/fs/cgroup/udviz-bench-{os.getpid()}"), "cpu.weight", "1"
+    else:
+        group = Path(f"/sys/fs/cgroup/cpu/udviz-bench-{os.getpid()}")
+        knob, value = "cpu.shares", "2"
+    try:
+        group.mkdir()
+        (group / knob).write_text(value)
+    except OSError:
+        if group.exists():
+            group.rmdir()
+        yield None
+        return
+    launcher = Path(tempfile.mkdtemp(prefix="udviz-bg-")) / "chromium"
+    launcher.write_text(f'#!/bin/sh\necho $$ > {group}/cgroup.procs\nexec {CHROMIUM} "$@"\n')
+    launcher.chmod(0o755)
+    try:
+        yield str(launcher)
+    finally:
+        deadline = time.monotonic() + 30  # the browser's processes are ending
+        while (group / "cgroup.procs").read_text().strip() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        try:
+            group.rmdir()
+        except OSError:
+            print(f"(could not remove the cgroup {group})", file=sys.stderr)
+
+
+async def _load(url: str, pid: int, long_search: bool, launcher: str | None) -> dict:
+    """One load run: 8 sessions press Run at once (one of them the long search).
+
+    The eight sessions that run live in one Chromium (started by ``launcher``, None: the
+    plain one), the idle session that measures the latency in another.
+    """
     import asyncio
 
     from playwright.async_api import async_playwright
 
     async with async_playwright() as p:
-        browser = await p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        browser = await p.chromium.launch(executable_path=launcher or CHROMIUM,
+                                          args=ARGS)
+        watcher = await p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         # opened one after another (what is measured is pressing Run at once)
-        pages = [await _async_page(browser, url) for _ in range(len(LOAD_SIZES) + 1)]
-        idle, runners = pages[-1], pages[:-1]
+        runners = [await _async_page(browser, url) for _ in range(len(LOAD_SIZES))]
+        idle = await _async_page(watcher, url)
         for k, (page, n) in enumerate(zip(runners, LOAD_SIZES, strict=True)):
             if long_search and k == 0:
                 await page.get_by_label("Problem", exact=True).select_option("quadrotor")
@@ -348,9 +403,19 @@ async def _load(url: str, pid: int, long_search: bool) -> dict:
         await _async_latency(idle, 20, timeout_ms=300_000)
         before, cpu0, wall0 = memory_mib(pid), cpu_s(pid), time.perf_counter()
         starts = {}
-        for k, page in enumerate(runners):
-            await page.get_by_role("button", name="Run", exact=True).click()
+
+        async def press(k: int) -> None:
+            # (a browser in the background may take seconds to take a click)
+            await runners[k].get_by_role("button", name="Run", exact=True).click(
+                timeout=300_000)
             starts[k] = time.perf_counter()
+
+        if long_search:  # the long search runs first, then the seven press Run at once
+            await press(0)
+            await runners[0].wait_for_function(RUNS_DONE, arg=[LONG_STARTED], polling=500,
+                                               timeout=300_000)
+        await asyncio.gather(*(press(k) for k in range(len(runners))
+                               if not (long_search and k == 0)))
         waited = [k for k in range(len(runners)) if not (long_search and k == 0)]
         ends: dict[int, float] = {}
 
@@ -379,22 +444,35 @@ async def _load(url: str, pid: int, long_search: bool) -> dict:
         after, cpu1, wall1 = memory_mib(pid), cpu_s(pid), time.perf_counter()
         alive = True
         await browser.close()
+        await watcher.close()
     return {"times": [ends[k] - starts[k] for k in waited], "latency": lat,
             "before": before, "after": after,
             "cpu": cpu1 - cpu0, "wall": wall1 - wall0, "long": long_status, "alive": alive}
 
 
-def load_rows(url: str, proc: subprocess.Popen) -> list[tuple[str, dict]]:
-    """The two load runs on one served dashboard."""
+def load_rows(url: str, proc: subprocess.Popen, background: bool = True
+              ) -> list[tuple[str, dict]]:
+    """The two load runs on one served dashboard.
+
+    With ``background``, the eight sessions' browser runs in the background
+    (:func:`background_chromium`): on a lab's server each user's browser draws on the
+    user's own machine, and here it takes only what the server leaves.
+    """
     import asyncio
 
     rows = []
-    for name, long_search in (("8 sessions press Run at once", False),
-                              ("7 of them, beside a 20,000-run quadrotor sequential UD",
-                               True)):
-        out = asyncio.run(_load(url, proc.pid, long_search))
-        out["alive"] = proc.poll() is None
-        rows.append((name, out))
+    with contextlib.ExitStack() as stack:
+        launcher = stack.enter_context(background_chromium()) if background else None
+        if background and launcher is None:
+            print("(no cgroup could be made: the eight sessions' browser competes with the "
+                  "server for the cores)", file=sys.stderr)
+        where = "in the background" if launcher else "competing with the server"
+        for name, long_search in (("8 sessions press Run at once", False),
+                                  ("7 of them, beside a 20,000-run quadrotor sequential UD",
+                                   True)):
+            out = asyncio.run(_load(url, proc.pid, long_search, launcher))
+            out["alive"] = proc.poll() is None
+            rows.append((f"{name} (their browser {where})", out))
     return rows
 
 
@@ -413,7 +491,8 @@ def print_load(rows: list[tuple[str, dict]]) -> None:
               f"{out['cpu']:.0f} s / {out['wall']:.0f} s |")
     for name, out in rows:
         if out["long"] is not None:
-            print(f"\n(the long search when the others had their results: {out['long']!r})")
+            print(f"\n(the long search, as its page showed it when the others had their "
+                  f"results: {out['long']!r})")
         print(f"({name}: the server {'stayed up' if out['alive'] else 'DIED'})")
 
 
@@ -425,9 +504,15 @@ def main() -> None:
     ap.add_argument("--only", choices=["results", "latency", "load"], default=None,
                     help="measure only the run-to-results times, the widget latency or "
                          "many users at once")
+    ap.add_argument("--runners-compete", action="store_true",
+                    help="in the load runs, the browser of the eight sessions that run "
+                         "competes for the cores on equal terms (by default it runs in a "
+                         "CPU cgroup of the least weight: its drawing takes what the "
+                         "server and the measuring browser leave, as if on the users' own "
+                         "machines)")
     args = ap.parse_args()
     if args.only == "load":
-        print_load(serve_load())
+        print_load(serve_load(not args.runners_compete))
         return
     from playwright.sync_api import sync_playwright
 
@@ -479,14 +564,14 @@ def main() -> None:
                   f"{med / base:.2f} x |")
     for name, (_, lat) in results.items():
         print(f"\n({name}: status when the latency runs ended: {lat[3][1]!r})")
-    print_load(serve_load())
+    print_load(serve_load(not args.runners_compete))
 
 
-def serve_load() -> list[tuple[str, dict]]:
+def serve_load(runners_idle: bool = True) -> list[tuple[str, dict]]:
     """The load runs on a fresh server of this revision."""
     proc, url = serve(ROOT)
     try:
-        return load_rows(url, proc)
+        return load_rows(url, proc, runners_idle)
     finally:
         proc.terminate()
         proc.wait(timeout=20)

@@ -1,7 +1,10 @@
 """The dashboard's classes without a browser: parameters, validation, run, cancel."""
 
 import math
+import os
+import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -71,6 +74,25 @@ def test_new_run_is_refused_while_one_is_going_and_cancel_keeps_partial():
     s.wait(120)
     assert s.status == "cancelled"
     assert 0 < len(s.result.runs) < 1001
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread niceness: Linux")
+def test_searches_run_below_the_servers_priority():
+    import udviz.app.state as state_module
+
+    s = TuneState(problem="quadrotor", method="sequd", budget=20000)
+    before = {t.native_id for t in threading.enumerate()}
+    assert s.run()
+    try:
+        new = [t for t in threading.enumerate()
+               if t.name == "udviz-search" and t.native_id not in before]
+        assert len(new) == 1
+        me = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+        assert os.getpriority(os.PRIO_PROCESS, new[0].native_id) == \
+            min(me + state_module.SEARCH_NICE, 19) > me
+    finally:
+        s.cancel()
+        s.wait(120)
 
 
 def test_failed_search_is_a_message_not_a_crash(request):

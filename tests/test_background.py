@@ -1,3 +1,6 @@
+import os
+import re
+import sys
 import threading
 from concurrent.futures import ProcessPoolExecutor
 
@@ -86,3 +89,34 @@ def test_dask_local_cluster_gives_the_in_process_results():
         assert len(client.scheduler_info()["workers"]) == 2
         remote = sequential_ud(p, 60, n_per_stage=20, executor=client, chunk=4)
     pd.testing.assert_frame_equal(local.runs, remote.runs)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread niceness: Linux")
+def test_nice_lowers_the_worker_thread_priority_alone():
+    seen = []
+
+    def progress(*_):  # called in the worker thread
+        seen.append((threading.get_native_id(),
+                     os.getpriority(os.PRIO_PROCESS, threading.get_native_id())))
+
+    main = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+    result = start(sphere_problem(), "ud", 11, on_progress=progress, nice=7).result(60)
+    assert len(result.runs) == 11
+    assert seen and {tid for tid, _ in seen} != {threading.get_native_id()}
+    assert {prio for _, prio in seen} == {min(main + 7, 19)}  # raised by 7, at most 19
+    # the calling thread keeps its priority, and a run without nice runs at it
+    assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == main
+    seen.clear()
+    start(sphere_problem(), "ud", 11, on_progress=progress).result(60)
+    assert {prio for _, prio in seen} == {main}
+
+
+@pytest.mark.parametrize(("nice", "message"), [
+    (-1, "nice must be >= 0, got -1"),
+    (20, "nice must be <= 19, got 20"),
+    (2.0, "nice must be an integer, got 2.0 (float)"),
+    (True, "nice must be an integer, got True (bool)"),
+])
+def test_bad_nice_is_refused(nice, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        start(sphere_problem(), "ud", 11, nice=nice)

@@ -56,6 +56,9 @@ MAX_DASHBOARD_SAMPLES = 100
 MAX_TABLE_COLUMNS = 16
 #: Default range of an uncertain plant parameter, factors of its nominal value.
 DEFAULT_FACTORS = (0.8, 1.2)
+#: Niceness of the searches the dashboard starts (``udviz.search.run.start``'s ``nice``):
+#: the server's event loop, which answers every session's page, takes the CPU first.
+SEARCH_NICE = 10
 
 
 def method_labels() -> dict[str, str]:
@@ -506,7 +509,7 @@ class TuneState(param.Parameterized):
         self._problem = problem
         self._run = start(problem, self.method, size, seed=self.seed,
                           constraints=self._constraint_texts() or None,
-                          on_done=on_done, **self._method_options())
+                          on_done=on_done, nice=SEARCH_NICE, **self._method_options())
         return True
 
     def cancel(self) -> None:
@@ -593,7 +596,7 @@ class TuneState(param.Parameterized):
         m, self._compare_queue = self._compare_queue[0], self._compare_queue[1:]
         self._compare_method = m
         self._compare_run = start(self._compare_problem, m, self._compare_budget,
-                                  seed=self.seed)
+                                  seed=self.seed, nice=SEARCH_NICE)
 
     def poll_comparison(self) -> None:
         """Pull finished comparison results and start the next method (call it periodically)."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -9,7 +11,7 @@ from typing import Any
 
 import pandas as pd
 
-from udviz._validation import check_real
+from udviz._validation import check_int, check_real
 from udviz.problems import Problem
 from udviz.search.orchestrate import check_hooks
 from udviz.search.orchestrate import search as _orchestrate
@@ -31,8 +33,9 @@ class SearchRun:
 
     def __init__(self, search: Callable[..., SearchResult], args: tuple, kwargs: dict,
                  on_progress: Callable | None, on_chunk: Callable | None,
-                 on_done: Callable | None) -> None:
+                 on_done: Callable | None, nice: int = 0) -> None:
         self._search = search
+        self._nice = nice
         self._args = args
         self._kwargs = kwargs
         self._user_progress = on_progress
@@ -63,6 +66,12 @@ class SearchRun:
             self._user_chunk(frame)
 
     def _main(self) -> None:
+        if self._nice and sys.platform.startswith("linux"):
+            # Linux keeps a niceness per thread; threads this one starts (the compiled
+            # simulator's workers) inherit it.
+            tid = threading.get_native_id()
+            os.setpriority(os.PRIO_PROCESS, tid,
+                           min(os.getpriority(os.PRIO_PROCESS, tid) + self._nice, 19))
         try:
             result = self._search(*self._args, **self._kwargs, cancel=self._cancel,
                                   on_progress=self._progress_cb, on_chunk=self._chunk_cb)
@@ -139,7 +148,7 @@ def _timeout(timeout: object) -> float | None:
 
 def start(search: Callable[..., SearchResult] | Problem, *args: Any,
           on_progress: Callable | None = None, on_chunk: Callable | None = None,
-          on_done: Callable | None = None, **kwargs: Any) -> SearchRun:
+          on_done: Callable | None = None, nice: int = 0, **kwargs: Any) -> SearchRun:
     """Run a search in a worker thread and return at once.
 
     Two forms:
@@ -167,6 +176,13 @@ def start(search: Callable[..., SearchResult] | Problem, *args: Any,
         ``on_chunk(frame)`` with each chunk of rows, in the worker thread.
     on_done : callable, optional
         ``on_done(run)`` when it ends, in the worker thread.
+    nice : int
+        How much to raise the worker thread's niceness above the calling thread's, 0 to
+        19, as the ``nice`` command does (default 0; the result is at most 19, the
+        lowest priority): the rest of the process, such as a web server's event loop,
+        then takes the CPU first, the search the cores left. Linux keeps a niceness per
+        thread (and the compiled simulator's worker threads inherit it); on other
+        systems the worker runs at the process's priority whatever ``nice`` says.
 
     Returns
     -------
@@ -175,8 +191,10 @@ def start(search: Callable[..., SearchResult] | Problem, *args: Any,
     Raises
     ------
     ValueError
-        If ``cancel`` is passed, or ``search`` is neither a Problem nor callable.
+        If ``cancel`` is passed, ``nice`` is not an integer in [0, 19], or ``search`` is
+        neither a Problem nor callable.
     """
+    nice = check_int("nice", nice, minimum=0, maximum=19)
     for name in ("cancel",):
         if name in kwargs:
             raise ValueError(f"{name} is supplied by start(); use SearchRun.cancel()")
@@ -191,6 +209,6 @@ def start(search: Callable[..., SearchResult] | Problem, *args: Any,
     if search is _orchestrate and len(args) + ("method" in kwargs) + ("size" in kwargs) < 3:
         raise ValueError("start(problem, method, size, ...) needs a method and a size, e.g. "
                          "start(problem, 'sequd', 601)")
-    run = SearchRun(search, args, kwargs, on_progress, on_chunk, on_done)
+    run = SearchRun(search, args, kwargs, on_progress, on_chunk, on_done, nice)
     run._thread.start()
     return run
