@@ -564,14 +564,15 @@ def main() -> None:
                   f"{med / base:.2f} x |")
     for name, (_, lat) in results.items():
         print(f"\n({name}: status when the latency runs ended: {lat[3][1]!r})")
-    print_load(serve_load(not args.runners_compete))
+    if args.only is None:
+        print_load(serve_load(not args.runners_compete))
 
 
-def serve_load(runners_idle: bool = True) -> list[tuple[str, dict]]:
-    """The load runs on a fresh server of this revision."""
+def serve_load(background: bool = True) -> list[tuple[str, dict]]:
+    """The load runs on a fresh server of this revision (see :func:`load_rows`)."""
     proc, url = serve(ROOT)
     try:
-        return load_rows(url, proc, runners_idle)
+        return load_rows(url, proc, background)
     finally:
         proc.terminate()
         proc.wait(timeout=20)
