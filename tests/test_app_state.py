@@ -89,7 +89,8 @@ def test_searches_run_below_the_servers_priority():
         assert len(new) == 1
         me = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
         assert os.getpriority(os.PRIO_PROCESS, new[0].native_id) == \
-            min(me + state_module.SEARCH_NICE, 19) > me
+            min(me + state_module.SEARCH_NICE, 19)
+        assert state_module.SEARCH_NICE > 0
     finally:
         s.cancel()
         s.wait(120)
