@@ -410,13 +410,12 @@ async def _load(url: str, pid: int, long_search: bool, launcher: str | None) -> 
                 timeout=300_000)
             starts[k] = time.perf_counter()
 
+        waited = [k for k in range(len(runners)) if not (long_search and k == 0)]
         if long_search:  # the long search runs first, then the seven press Run at once
             await press(0)
             await runners[0].wait_for_function(RUNS_DONE, arg=[LONG_STARTED], polling=500,
                                                timeout=300_000)
-        await asyncio.gather(*(press(k) for k in range(len(runners))
-                               if not (long_search and k == 0)))
-        waited = [k for k in range(len(runners)) if not (long_search and k == 0)]
+        await asyncio.gather(*(press(k) for k in waited))
         ends: dict[int, float] = {}
 
         async def results(k: int) -> None:

@@ -87,6 +87,10 @@ def test_searches_run_below_the_servers_priority():
         new = [t for t in threading.enumerate()
                if t.name == "udviz-search" and t.native_id not in before]
         assert len(new) == 1
+        deadline = time.monotonic() + 120
+        while s.progress[0] == 0 and time.monotonic() < deadline:  # it has started
+            time.sleep(0.05)
+            s.poll()
         me = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
         assert os.getpriority(os.PRIO_PROCESS, new[0].native_id) == \
             min(me + state_module.SEARCH_NICE, 19)

@@ -66,13 +66,13 @@ class SearchRun:
             self._user_chunk(frame)
 
     def _main(self) -> None:
-        if self._nice and sys.platform.startswith("linux"):
-            # Linux keeps a niceness per thread; threads this one starts (the compiled
-            # simulator's workers) inherit it.
-            tid = threading.get_native_id()
-            os.setpriority(os.PRIO_PROCESS, tid,
-                           min(os.getpriority(os.PRIO_PROCESS, tid) + self._nice, 19))
         try:
+            if self._nice and sys.platform.startswith("linux"):
+                # Linux keeps a niceness per thread; threads this one starts (the compiled
+                # simulator's workers) inherit it.
+                tid = threading.get_native_id()
+                os.setpriority(os.PRIO_PROCESS, tid,
+                               min(os.getpriority(os.PRIO_PROCESS, tid) + self._nice, 19))
             result = self._search(*self._args, **self._kwargs, cancel=self._cancel,
                                   on_progress=self._progress_cb, on_chunk=self._chunk_cb)
             with self._lock:
