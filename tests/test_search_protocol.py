@@ -71,8 +71,9 @@ class Sweep(SearchMethod):
         return Batch(self.space.scale(sweep_points(j, self.space.s, self.seed)), self._stage)
 
     def tell(self, batch, rows):
-        assert len(rows) == len(batch)
-        self.told.append(rows)
+        # one numpy array per column, each of the batch's length
+        assert all(isinstance(v, np.ndarray) and len(v) == len(batch) for v in rows.values())
+        self.told.append(pd.DataFrame(rows))
 
     def info(self):
         return {"batches": self._stage, "told": sum(len(r) for r in self.told)}

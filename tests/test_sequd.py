@@ -130,6 +130,9 @@ def test_stages_budget_and_no_repeats():
     np.testing.assert_allclose(first[p.space.names].to_numpy(dtype=float),
                                p.space.candidates(d).to_numpy())
     np.testing.assert_array_equal(first[[f"level_{n}" for n in p.space.names]], d.table)
+    # the later stages have no design levels: NaN there, the columns after run as in stage 1
+    assert runs.loc[runs.stage > 1, [f"level_{n}" for n in p.space.names]].isna().all().all()
+    assert list(runs.columns[:3]) == ["stage", "run", f"level_{p.space.names[0]}"]
     stages = runs["stage"].to_numpy()
     assert np.all(np.diff(stages) >= 0) and stages.max() == r.info["stages"]
     assert r.info["n_first"] == 20 and r.info["n_per_stage"] == 5

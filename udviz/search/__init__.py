@@ -19,7 +19,14 @@ from udviz.search.ga import AdaptiveGA
 from udviz.search.neldermead import NelderMead
 from udviz.search.optuna_tpe import OptunaTPE
 from udviz.search.orchestrate import search
-from udviz.search.protocol import Batch, History, MissingDependencyError, SearchMethod, SizeKind
+from udviz.search.protocol import (
+    Batch,
+    History,
+    MissingDependencyError,
+    Rows,
+    SearchMethod,
+    SizeKind,
+)
 from udviz.search.registry import (
     METHODS,
     MethodSpec,
@@ -48,6 +55,7 @@ __all__ = [
     "NelderMead",
     "OptunaTPE",
     "QuasiRandom",
+    "Rows",
     "SearchMethod",
     "SearchResult",
     "SearchRun",

@@ -9,9 +9,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import pandas as pd
 
 from udviz.search.evaluation import Constraint
+from udviz.search.protocol import Rows
 
 __all__ = ["BROKEN", "DIVERGED", "penalised", "violations"]
 
@@ -23,7 +23,7 @@ BROKEN = 1e15
 _MOST = 1e14
 
 
-def violations(rows: pd.DataFrame, constraints: Sequence[Constraint]) -> np.ndarray:
+def violations(rows: Rows, constraints: Sequence[Constraint]) -> np.ndarray:
     """Constraint values, shape (runs, constraints): > 0 exactly where one does not hold.
 
     ``metric - bound`` for ``<=`` and ``<``, ``bound - metric`` for ``>=`` and ``>``
@@ -31,10 +31,10 @@ def violations(rows: pd.DataFrame, constraints: Sequence[Constraint]) -> np.ndar
     strict bound met with equality gives the smallest positive float and a NaN metric
     (a diverged run) ``1e30``. This is optuna's convention for ``Trial.set_constraint``.
     """
-    out = np.zeros((len(rows), len(constraints)))
+    out = np.zeros((len(rows["cost"]), len(constraints)))
     for j, c in enumerate(constraints):
         holds = c.holds(rows)  # raises, naming the metric, if the problem has no such column
-        v = rows[c.metric].to_numpy(dtype=float)
+        v = np.asarray(rows[c.metric], dtype=float)
         with np.errstate(invalid="ignore"):
             g = v - c.bound if c.op in ("<=", "<") else c.bound - v
         g = np.where(np.isnan(g), DIVERGED, np.clip(g, -DIVERGED, DIVERGED))
@@ -42,7 +42,7 @@ def violations(rows: pd.DataFrame, constraints: Sequence[Constraint]) -> np.ndar
     return out
 
 
-def penalised(rows: pd.DataFrame, constraints: Sequence[Constraint]) -> np.ndarray:
+def penalised(rows: Rows, constraints: Sequence[Constraint]) -> np.ndarray:
     """Finite values to minimise, in the order of the report's ranking.
 
     The cost for a run that keeps every constraint, ``BROKEN * (1 + v) + cost`` for one
@@ -52,7 +52,7 @@ def penalised(rows: pd.DataFrame, constraints: Sequence[Constraint]) -> np.ndarr
     Nelder-Mead back into the feasible region (a flat penalty would leave it minimising
     the cost wherever it started).
     """
-    cost = rows["cost"].to_numpy(dtype=float)
+    cost = np.asarray(rows["cost"], dtype=float)
     broken = np.minimum(np.maximum(violations(rows, constraints), 0.0).sum(axis=1), _MOST)
     value = np.where(broken > 0, BROKEN * (1.0 + broken) + cost, cost)
     return np.where(np.isfinite(cost), value, DIVERGED)

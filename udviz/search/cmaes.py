@@ -9,12 +9,11 @@ from types import ModuleType
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from udviz._validation import check_int, check_real
 from udviz.search._penalty import penalised
 from udviz.search.evaluation import Constraint
-from udviz.search.protocol import Batch, History, SearchMethod
+from udviz.search.protocol import Batch, History, Rows, SearchMethod
 from udviz.space import ParameterSpace
 
 __all__ = ["CMAES"]
@@ -141,12 +140,12 @@ class CMAES(SearchMethod):
         x = np.clip(np.array(self._pending, dtype=float), 0.0, 1.0)
         return Batch(self.space.scale(x), self._gen)
 
-    def tell(self, batch: Batch, rows: pd.DataFrame) -> None:
+    def tell(self, batch: Batch, rows: Rows) -> None:
         """Tell CMA-ES the generation's values (not if the budget cut it short)."""
         asked, self._pending = self._pending, None
         if asked is None:
             raise RuntimeError("tell() without a pending ask()")
-        if len(rows) < len(asked):  # cut to the budget: the last generation
+        if len(rows["cost"]) < len(asked):  # cut to the budget: the last generation
             self._finished = True
             return
         self._es.tell(asked, penalised(rows, self.constraints).tolist())

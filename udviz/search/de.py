@@ -13,13 +13,12 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import pandas as pd
 from scipy.optimize import differential_evolution
 
 from udviz._validation import check_int
 from udviz.search._inverted import InvertedLoop
 from udviz.search.evaluation import Constraint, _holds
-from udviz.search.protocol import Batch, History, SearchMethod
+from udviz.search.protocol import Batch, History, Rows, SearchMethod
 from udviz.space import ParameterSpace
 
 __all__ = ["DifferentialEvolution"]
@@ -79,15 +78,15 @@ class DifferentialEvolution(SearchMethod):
         self._pending = population
         return Batch(population, self._gen)
 
-    def tell(self, batch: Batch, rows: pd.DataFrame) -> None:
+    def tell(self, batch: Batch, rows: Rows) -> None:
         """Send the population's costs back to scipy (not if the budget cut it short)."""
         asked, self._pending = self._pending, None
         if asked is None:
             raise RuntimeError("tell() without a pending ask()")
-        if len(rows) < len(asked):  # cut to the budget: scipy must not go on
+        if len(rows["cost"]) < len(asked):  # cut to the budget: scipy must not go on
             self._loop.finished = True
             return
-        cost = rows["cost"].to_numpy(dtype=float)
+        cost = np.asarray(rows["cost"], dtype=float)
         ok = _holds(rows, self.constraints)  # not rows["feasible"]: diverged runs get 1e30 only
         self._loop.reply(np.where(np.isfinite(cost), cost, 1e30) + np.where(ok, 0.0, 1e15))
 

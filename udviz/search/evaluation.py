@@ -67,11 +67,14 @@ def parse_constraint(text: str | Constraint) -> Constraint:
 
 
 class Cancelled(Exception):
-    """Raised inside a search when its cancel event is set; carries the rows done."""
+    """Raised inside a search when its cancel event is set; carries the rows done.
 
-    def __init__(self, partial: pd.DataFrame | None = None) -> None:
+    ``partial`` holds them as full rows, one numpy array per column (empty if none).
+    """
+
+    def __init__(self, partial: dict[str, np.ndarray] | None = None) -> None:
         super().__init__("cancelled")
-        self.partial = partial if partial is not None else pd.DataFrame()
+        self.partial: dict[str, np.ndarray] = partial if partial is not None else {}
 
 
 class Evaluator:
@@ -122,17 +125,17 @@ class Evaluator:
         (stage, run, levels, gains, metrics, feasible).
         """
         K = self.problem.check_gains(K)
-        rows = pd.concat(self._chunks(K, stage, levels), ignore_index=True)
+        rows = join_columns(self._chunks(K, stage, levels))
         names = self.problem.space.names
         report = {"stage", "run", "feasible", *names, *(f"level_{n}" for n in names)}
-        return rows[[c for c in rows.columns if c not in report]]
+        return pd.DataFrame({c: v for c, v in rows.items() if c not in report})
 
     def _chunks(self, K: np.ndarray, stage: int, levels: np.ndarray | None,
-                ) -> list[pd.DataFrame]:
+                ) -> list[dict[str, np.ndarray]]:
         """Full rows of ``K``, chunk by chunk; raises :class:`Cancelled` with those done."""
         edges = list(range(0, len(K), self.chunk))
         parts = [K[a:a + self.chunk] for a in edges]
-        frames: list[pd.DataFrame] = []
+        frames: list[dict[str, np.ndarray]] = []
 
         def got(k: int, out: dict[str, np.ndarray]) -> None:
             a = edges[k]
@@ -155,7 +158,7 @@ class Evaluator:
                     for f in futures:
                         f.cancel()
         except Cancelled:
-            raise Cancelled(pd.concat(frames, ignore_index=True) if frames else None) from None
+            raise Cancelled(join_columns(frames) if frames else None) from None
         return frames
 
     def _timed(self, fn: Callable, *args: Any) -> dict[str, np.ndarray]:
@@ -170,38 +173,54 @@ class Evaluator:
         if self.cancel is not None and self.cancel.is_set():
             raise Cancelled
 
-    def stage(self, frames: list[pd.DataFrame], stage: int, K: np.ndarray,
-              levels: np.ndarray | None = None) -> pd.DataFrame | None:
+    def stage(self, frames: list[dict[str, np.ndarray]], stage: int, K: np.ndarray,
+              levels: np.ndarray | None = None) -> dict[str, np.ndarray] | None:
         """Evaluate one stage and append its rows to ``frames``.
 
         Returns the stage's full rows (stage, run, levels, gains, cost, diverged, metrics,
-        feasible: what is appended), or None if the search was cancelled (the rows done
-        before the cancellation are appended all the same).
+        feasible: what is appended), one numpy array per column, or None if the search
+        was cancelled (the rows done before the cancellation are appended all the same).
+        Columns, not a DataFrame: a search of many small stages would spend as long
+        building frames as simulating; the report is one DataFrame made at the end.
         """
         try:
             parts = self._chunks(self.problem.check_gains(K), stage, levels)
         except Cancelled as exc:
-            if len(exc.partial):
+            if exc.partial:
                 frames.append(exc.partial)
             return None
-        frames.append(parts[0] if len(parts) == 1 else pd.concat(parts, ignore_index=True))
+        frames.append(join_columns(parts))
         return frames[-1]
 
     def _got(self, out: dict[str, np.ndarray], stage: int, K: np.ndarray,
-             levels: np.ndarray | None) -> pd.DataFrame:
+             levels: np.ndarray | None) -> dict[str, np.ndarray]:
         """The full rows of one evaluated chunk; progress and ``on_chunk`` told."""
         first = self.done + 1
         self.done += len(K)
-        rows = _stage_frame(stage, first, K, self.problem.space.names, out, levels,
-                            self.constraints)
-        cost = out["cost"][rows["feasible"].to_numpy()]
+        rows = _stage_columns(stage, first, K, self.problem.space.names, out, levels,
+                              self.constraints)
+        cost = out["cost"][rows["feasible"]]
         if cost.size:
             self.best = min(self.best, float(cost.min()))
         if self.on_chunk is not None:
-            self.on_chunk(rows)
+            self.on_chunk(pd.DataFrame(rows))
         if self.on_progress is not None:
             self.on_progress(self.done, self.total, self.best)
         return rows
+
+
+def join_columns(parts: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Rows given as column mappings, joined in order into one mapping.
+
+    Columns are kept in the order they first appear; a part without one of them (the
+    later stages have no ``level_`` columns) gets NaN there, as ``pandas.concat`` does.
+    """
+    if len(parts) == 1:
+        return dict(parts[0])
+    names = list(dict.fromkeys(c for p in parts for c in p))
+    sizes = [len(next(iter(p.values()))) if p else 0 for p in parts]
+    return {c: np.concatenate([p[c] if c in p else np.full(m, np.nan)
+                               for p, m in zip(parts, sizes, strict=True)]) for c in names}
 
 
 Columns = pd.DataFrame | Mapping[str, np.ndarray]
@@ -234,15 +253,16 @@ def _rank(runs: pd.DataFrame) -> pd.DataFrame:
     return runs
 
 
-def _stage_frame(stage: int, first: int, K: np.ndarray, names: list[str],
-                 out: dict[str, np.ndarray], levels: np.ndarray | None,
-                 constraints: Sequence[Constraint]) -> pd.DataFrame:
+def _stage_columns(stage: int, first: int, K: np.ndarray, names: list[str],
+                   out: dict[str, np.ndarray], levels: np.ndarray | None,
+                   constraints: Sequence[Constraint]) -> dict[str, np.ndarray]:
     """Full rows: stage, run (from ``first``), levels, gains, the problem's columns, feasible.
 
-    One DataFrame made from one dict of columns: the cheapest way pandas offers.
+    One numpy array per column, in the report's column order.
     """
     m = len(K)
-    cols: dict[str, Any] = {"stage": np.full(m, stage), "run": np.arange(first, first + m)}
+    cols: dict[str, np.ndarray] = {"stage": np.full(m, stage),
+                                   "run": np.arange(first, first + m)}
     if levels is not None:
         for i, n in enumerate(names):
             cols[f"level_{n}"] = levels[:, i]
@@ -254,4 +274,4 @@ def _stage_frame(stage: int, first: int, K: np.ndarray, names: list[str],
                          "report columns (stage, run, level_<gain>, feasible); rename them")
     cols.update(out)
     cols["feasible"] = _feasible(out, constraints)
-    return pd.DataFrame(cols)
+    return cols

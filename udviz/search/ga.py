@@ -6,11 +6,10 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from udviz._validation import check_int, check_real
 from udviz.search.evaluation import Constraint
-from udviz.search.protocol import Batch, History, SearchMethod
+from udviz.search.protocol import Batch, History, Rows, SearchMethod
 from udviz.space import ParameterSpace
 
 __all__ = ["AdaptiveGA"]
@@ -73,9 +72,9 @@ class AdaptiveGA(SearchMethod):
         ints = B.reshape(len(B), self.space.s, self.bits) @ self._weights
         return lows + (highs - lows) * ints / (2.0**self.bits - 1)
 
-    def _fitness(self, rows: pd.DataFrame) -> np.ndarray:
-        cost = rows["cost"].to_numpy(dtype=float)
-        ok = np.isfinite(cost) & rows["feasible"].to_numpy(dtype=bool)
+    def _fitness(self, rows: Rows) -> np.ndarray:
+        cost = np.asarray(rows["cost"], dtype=float)
+        ok = np.isfinite(cost) & np.asarray(rows["feasible"], dtype=bool)
         if ok.any():
             self._shift = min(self._shift, float(cost[ok].min()))
         return np.where(ok, 1.0 / (1.0 + np.where(ok, cost - self._shift, 0.0)), 0.0)
@@ -120,14 +119,14 @@ class AdaptiveGA(SearchMethod):
         self._pending = B
         return Batch(self._decode(B), self._gen)
 
-    def tell(self, batch: Batch, rows: pd.DataFrame) -> None:
+    def tell(self, batch: Batch, rows: Rows) -> None:
         """Score the generation; keep the best individual if every child is worse."""
         Fc = self._fitness(rows)
         C = self._pending
         if self._gen == 1:
             self._B, self._F = C, Fc
             return
-        if len(rows) < self.population:  # cut to the budget: the last generation
+        if len(rows["cost"]) < self.population:  # cut to the budget: the last generation
             return
         best_old = int(np.argmax(self._F))
         if self._F[best_old] > Fc.max():  # keep the best individual

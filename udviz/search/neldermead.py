@@ -13,14 +13,13 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import pandas as pd
 from scipy.optimize import minimize
 
 from udviz._validation import check_bool
 from udviz.search._inverted import InvertedLoop
 from udviz.search._penalty import penalised
 from udviz.search.evaluation import Constraint
-from udviz.search.protocol import Batch, History, SearchMethod
+from udviz.search.protocol import Batch, History, Rows, SearchMethod
 from udviz.space import ParameterSpace
 
 __all__ = ["NelderMead"]
@@ -137,12 +136,12 @@ class NelderMead(SearchMethod):
         self._pending = True
         return Batch(self.space.scale(np.clip(x, 0.0, 1.0)[None, :]), self._stage)
 
-    def tell(self, batch: Batch, rows: pd.DataFrame) -> None:
+    def tell(self, batch: Batch, rows: Rows) -> None:
         """Send the run's value back to scipy."""
         if not self._pending:
             raise RuntimeError("tell() without a pending ask()")
         self._pending = False
-        if len(rows) < 1:  # cut to the budget (an empty batch is never evaluated)
+        if len(rows["cost"]) < 1:  # cut to the budget (an empty batch is never evaluated)
             self._loop.finished = True
             return
         self._loop.reply(float(penalised(rows, self.constraints)[0]))

@@ -13,12 +13,11 @@ from types import ModuleType
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from udviz._validation import check_int
 from udviz.search._penalty import DIVERGED, violations
 from udviz.search.evaluation import Constraint
-from udviz.search.protocol import Batch, History, MissingDependencyError, SearchMethod
+from udviz.search.protocol import Batch, History, MissingDependencyError, Rows, SearchMethod
 from udviz.space import ParameterSpace
 
 __all__ = ["OptunaTPE"]
@@ -134,16 +133,16 @@ class OptunaTPE(SearchMethod):
         self._round += 1
         return Batch(np.array([[t.params[g] for g in names] for t in trials]), self._round)
 
-    def tell(self, batch: Batch, rows: pd.DataFrame) -> None:
+    def tell(self, batch: Batch, rows: Rows) -> None:
         """Tell optuna each trial's value (``1e30`` if diverged) and constraint values."""
         trials, self._pending = self._pending, None
         if trials is None:
             raise RuntimeError("tell() without a pending ask()")
-        cost = rows["cost"].to_numpy(dtype=float)
+        cost = np.asarray(rows["cost"], dtype=float)
         values = np.where(np.isfinite(cost), cost, DIVERGED)
         g = violations(rows, self.constraints)
         with _quiet(self._optuna):
-            for i, trial in enumerate(trials[:len(rows)]):  # the rest were cut: left running
+            for i, trial in enumerate(trials[:len(cost)]):  # the rest were cut: left running
                 for j, c in enumerate(self.constraints):
                     trial.set_constraint(f"{j}:{c}", float(g[i, j]))
                 self._study.tell(trial, float(values[i]))

@@ -12,7 +12,7 @@ import pandas as pd
 
 from udviz._validation import check_int
 from udviz.problems import Problem
-from udviz.search.evaluation import Constraint, Evaluator, _rank, parse_constraint
+from udviz.search.evaluation import Constraint, Evaluator, _rank, join_columns, parse_constraint
 from udviz.search.protocol import MAX_BUDGET, Batch, History, SearchMethod
 from udviz.search.registry import MethodSpec, method_spec
 from udviz.search.result import SearchResult
@@ -80,7 +80,7 @@ def search(problem: Problem, method: str | MethodSpec | SearchMethod, size: int,
         t0 = time.perf_counter()
         ev = Evaluator(problem, size, executor=executor, chunk=chunk, on_progress=on_progress,
                        on_chunk=on_chunk, cancel=cancel, constraints=constraints)
-        frames: list[pd.DataFrame] = []
+        frames: list[dict[str, np.ndarray]] = []
         history = History(problem.space.s)
         cancelled = False
         while len(history) < size:
@@ -94,7 +94,7 @@ def search(problem: Problem, method: str | MethodSpec | SearchMethod, size: int,
             if rows is None:
                 cancelled = True
                 break
-            history.add(batch.K, rows["cost"].to_numpy(), rows["feasible"].to_numpy(),
+            history.add(batch.K, rows["cost"], rows["feasible"],
                         batch.stage)
             method.tell(batch, rows)
         extra = method.info()
@@ -103,7 +103,8 @@ def search(problem: Problem, method: str | MethodSpec | SearchMethod, size: int,
     info = {"method": method.name, method.size: size, **extra}
     info.update({"method": method.name, method.size: size, "seed": seed})  # these win
     if "stages" in info:  # the stages evaluated (a cancelled search asked for one more)
-        info["stages"] = max((int(f["stage"].max()) for f in frames if len(f)), default=0)
+        info["stages"] = max((int(f["stage"].max()) for f in frames if len(f["stage"])),
+                             default=0)
     done = len(history)
     info["stopped"] = None if done >= size or cancelled else (
         f"{method.name} stopped after {done} of {size} runs: "
@@ -173,12 +174,13 @@ def _checked(batch: Batch, method: SearchMethod, s: int) -> Batch:
     return batch
 
 
-def _finish(problem: Problem, frames: list[pd.DataFrame], constraints: list[Constraint],
+def _finish(problem: Problem, frames: list[dict[str, np.ndarray]],
+            constraints: list[Constraint],
             info: dict, t_start: float, t_design: float, evaluator: Evaluator,
             cancelled: bool) -> SearchResult:
     from udviz import __version__
 
-    runs = (pd.concat(frames, ignore_index=True) if frames
+    runs = (pd.DataFrame(join_columns(frames)) if frames
             else pd.DataFrame(columns=["stage", "run", *problem.space.names, "cost",
                                        "diverged"]))
     runs["run"] = np.arange(1, len(runs) + 1)

@@ -14,12 +14,11 @@ executors, progress, cancellation, constraints, ranking and the report. One sear
 from __future__ import annotations
 
 import abc
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-import pandas as pd
 
 from udviz._validation import check_int
 from udviz.search.evaluation import Constraint, _order
@@ -27,7 +26,7 @@ from udviz.search.evaluation import Constraint, _order
 if TYPE_CHECKING:
     from udviz.space import ParameterSpace
 
-__all__ = ["Batch", "History", "MissingDependencyError", "SearchMethod", "SizeKind",
+__all__ = ["Batch", "History", "MissingDependencyError", "Rows", "SearchMethod", "SizeKind",
            "check_size"]
 
 class MissingDependencyError(ImportError):
@@ -36,6 +35,10 @@ class MissingDependencyError(ImportError):
 
 #: What the run count of a method is: the UD's ``n`` or a ``budget``.
 SizeKind = Literal["n", "budget"]
+
+#: The rows of an evaluated batch as :meth:`SearchMethod.tell` gets them: one numpy array
+#: per column, each of the batch's length (``pandas.DataFrame(rows)`` makes a frame).
+Rows = Mapping[str, np.ndarray]
 
 
 @dataclass(frozen=True, eq=False)
@@ -214,16 +217,19 @@ class SearchMethod(abc.ABC):
         A batch larger than the runs left is cut to them by the orchestrator.
         """
 
-    def tell(self, batch: Batch, rows: pd.DataFrame) -> None:  # noqa: B027 (optional hook)
+    def tell(self, batch: Batch, rows: Rows) -> None:  # noqa: B027 (optional hook)
         """Learn the results of ``batch``.
 
         Parameters
         ----------
         batch : Batch
             The batch as evaluated (cut to the budget left, if it was too large).
-        rows : pandas.DataFrame
-            One row per run of ``batch``: ``stage``, ``run``, levels, gains, ``cost``,
-            ``diverged``, the metrics and ``feasible``.
+        rows : mapping of str to numpy.ndarray
+            The batch's runs, one array per column, in the batch's order: ``stage``,
+            ``run``, levels, gains, ``cost``, ``diverged``, the metrics and
+            ``feasible`` (``len(rows["cost"])`` runs). Columns rather than a DataFrame:
+            a search of many small batches would spend as long building frames as
+            simulating; ``pandas.DataFrame(rows)`` makes one where it helps.
         """
 
     def info(self) -> dict[str, Any]:

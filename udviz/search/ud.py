@@ -8,7 +8,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from udviz._validation import check_bool, check_choice, check_int, check_real
 from udviz.design import METHODS as DESIGN_METHODS
@@ -16,7 +15,7 @@ from udviz.design import UniformDesign, max_factors, uniform_design
 from udviz.search import _quadratic
 from udviz.search._penalty import violations
 from udviz.search.evaluation import Constraint, _order
-from udviz.search.protocol import Batch, History, SearchMethod, check_size
+from udviz.search.protocol import Batch, History, Rows, SearchMethod, check_size
 from udviz.space import ParameterSpace
 
 __all__ = ["SequentialUD", "UniformDesignSearch"]
@@ -376,7 +375,7 @@ class SequentialUD(SearchMethod):
             points.extend(np.clip(c + r * (2.0 * P - 1.0), 0.0, 1.0))
         return np.array(points).reshape(-1, s)
 
-    def tell(self, batch: Batch, rows: pd.DataFrame) -> None:
+    def tell(self, batch: Batch, rows: Rows) -> None:
         """Keep the constraints' values of the runs (for their metamodels)."""
         if self.constraints:
             self._violations.append(violations(rows, self.constraints))
