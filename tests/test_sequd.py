@@ -7,7 +7,7 @@ import pytest
 from scipy.optimize import minimize
 
 from udviz import Factor, ParameterSpace, Problem
-from udviz.design import uniform_design
+from udviz.design import UniformDesign, uniform_design
 from udviz.search import SequentialUD, search
 from udviz.search import _quadratic as quad
 
@@ -126,10 +126,21 @@ def test_stages_budget_and_no_repeats():
     assert len(np.unique(gains.round(12), axis=0)) == len(runs)  # no run repeated
     first = runs[runs.stage == 1]
     assert len(first) == 20
-    d = uniform_design(20, 3)
+    # stage 1: the stored U_20(20^3) with its columns permuted and reflected by the seed
+    levels = first[[f"level_{n}" for n in p.space.names]].to_numpy().astype(int)
     np.testing.assert_allclose(first[p.space.names].to_numpy(dtype=float),
-                               p.space.candidates(d).to_numpy())
-    np.testing.assert_array_equal(first[[f"level_{n}" for n in p.space.names]], d.table)
+                               p.space.candidates(levels).to_numpy())
+    stored = uniform_design(20, 3).table
+    matched = []
+    for col in levels.T:
+        hits = [j for j in range(3) if np.array_equal(col, stored[:, j])
+                or np.array_equal(col, 21 - stored[:, j])]
+        assert len(hits) == 1
+        matched.append(hits[0])
+    assert sorted(matched) == [0, 1, 2]
+    # the same discrepancy as the stored table (computed afresh from the run's levels)
+    assert UniformDesign(levels, "glp").cd2_squared == pytest.approx(
+        uniform_design(20, 3).cd2_squared, rel=1e-12)
     # the later stages have no design levels: NaN there, the columns after run as in stage 1
     assert runs.loc[runs.stage > 1, [f"level_{n}" for n in p.space.names]].isna().all().all()
     assert list(runs.columns[:3]) == ["stage", "run", f"level_{p.space.names[0]}"]
@@ -161,6 +172,9 @@ def test_deterministic_for_a_seed_and_seed_matters():
     c = search(p, "sequd", 120, seed=4).runs
     assert a.equals(b)
     assert not a[p.space.names].equals(c[p.space.names])
+    # the seed orients the first stage's table too: another seed, another first design
+    first = [r.loc[r.stage == 1, p.space.names].to_numpy() for r in (a, c)]
+    assert len(first[0]) == len(first[1]) and not np.allclose(first[0], first[1])
 
 
 def test_diverged_runs_are_left_out_of_the_model():

@@ -71,7 +71,12 @@ MAX_REGIONS = 100
 class SequentialUD(SearchMethod):
     """Sequential uniform design: a UD over the ranges, then UD trust regions with a metamodel.
 
-    Stage 1 is a UD of ``n_first`` runs over the full ranges (global coverage). With
+    Stage 1 is a UD of ``n_first`` runs over the full ranges (global coverage): the
+    U_n(n^s) table of :func:`udviz.uniform_design` with its columns permuted and reflected
+    (level ``l`` to ``n + 1 - l``) by the seed. Every such orientation has the table's
+    centred L2 discrepancy, and each seed starts from its own (as scrambling makes a
+    quasi-Monte Carlo design per seed in :mod:`scipy.stats.qmc`): seeds are independent
+    tries, and a result does not hang on how one table happens to lie on a cost. With
     ``probe``, stage 2 is one run: the minimiser over the ranges of a quadratic
     metamodel of stage 1 (where the trend of the whole design points to). Then ``regions``
     trust regions start at the best runs that lie apart (each differs from the others
@@ -199,7 +204,10 @@ class SequentialUD(SearchMethod):
         self._lows, self._highs = space.lows, space.highs
         self._stage, self._cd2_first, self._ended = 0, None, None
         self._seen: set[tuple[float, ...]] = set()
-        self._rng = np.random.default_rng(seed)
+        # the first table's orientation and the later stages draw from streams of their own
+        orient, stages = np.random.SeedSequence(seed).spawn(2)
+        self._orient = np.random.default_rng(orient)
+        self._rng = np.random.default_rng(stages)
         self._regions: list[_Region] = []
         # Successive halving of the regions: with R regions, the worst one stops after
         # 1/(R - 1), 2/(R - 1), ... of the first half of the later runs.
@@ -236,7 +244,8 @@ class SequentialUD(SearchMethod):
         s = self.space.s
         if self._stage == 0:
             t0 = time.perf_counter()
-            d = uniform_design(self._first, s, method=self.design, seed=self.seed)
+            d = _oriented(uniform_design(self._first, s, method=self.design, seed=self.seed),
+                          self._orient)
             self.design_seconds += time.perf_counter() - t0
             self._cd2_first = d.cd2_squared
             self._stage = 1
@@ -484,6 +493,21 @@ def _minimize_within(g: np.ndarray, H: np.ndarray, lo: np.ndarray, hi: np.ndarra
             Hp += 2 * weight * np.outer(a, a)
         z, _ = _quadratic.minimize_box(gp, Hp, lo, hi)
     return z
+
+
+def _oriented(d: UniformDesign, rng: np.random.Generator) -> UniformDesign:
+    """``d`` with its columns permuted and reflected (level ``l`` to ``n + 1 - l``) by ``rng``.
+
+    Both keep the centred L2 discrepancy (Hickernell 1998: it depends on each
+    coordinate's distance to the centre and on the distances between runs, coordinate by
+    coordinate, and is a product over the columns).
+    """
+    order = rng.permutation(d.s)
+    table = d.table[:, order]  # a copy
+    flip = rng.random(d.s) < 0.5
+    table[:, flip] = d.n + 1 - table[:, flip]
+    return UniformDesign(table, d.method, None, d.cd2_squared,
+                         {**d.details, "columns": order.tolist(), "reflected": flip.tolist()})
 
 
 def _stage_design(n: int, s: int, rng: np.random.Generator) -> np.ndarray:
