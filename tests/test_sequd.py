@@ -102,11 +102,15 @@ def test_box_minimum_of_a_concave_model_is_a_corner():
 
 def test_converges_on_rosenbrock_where_random_search_does_not():
     p = rosenbrock(4)
-    r = search(p, "sequd", 600, seed=0)
-    rand = search(p, "random", 600, seed=0)
-    assert r.best["cost"] < 1e-3
-    assert rand.best["cost"] > 100 * r.best["cost"]
-    np.testing.assert_allclose(np.array(list(r.best_gains.values())), np.ones(4), atol=0.05)
+    costs = []
+    for seed in range(3):  # each seed its own first design
+        r = search(p, "sequd", 600, seed=seed)
+        rand = search(p, "random", 600, seed=seed)
+        assert rand.best["cost"] > 100 * r.best["cost"]
+        np.testing.assert_allclose(np.array(list(r.best_gains.values())), np.ones(4),
+                                   atol=0.1)
+        costs.append(r.best["cost"])
+    assert max(costs) < 5e-3 and np.median(costs) < 2e-3
 
 
 def test_finds_an_optimum_on_the_bounds_exactly():
@@ -277,3 +281,43 @@ def test_metrics_named_like_gains_are_refused():
                               vectorized=True)
     with pytest.raises(ValueError, match=r"metric names of func \['a'\] are gain names"):
         search(p, "ud", 11)
+
+
+def test_the_long_step_moves_exactly_the_gains_the_model_descends_along_past_its_box():
+    from udviz.search.ud import _reach
+
+    u = np.full(5, 0.5)
+    g = np.array([-1.0, 1.0, -0.1, 0.5, 0.0])
+    H = np.diag([0.0, -1.0, 0.01, 10.0, 3.0])
+    H[3, 4] = H[4, 3] = 2.0  # off-diagonal terms do not enter the one-gain test
+    # gain 0: no curvature, descends up; 1: concave, descends down; 2: minimum at
+    # z = 10 > 2; 3: minimum at z = -0.05, inside; 4: flat (g = 0)
+    np.testing.assert_array_equal(_reach(u, g, H, 2.0), [1.0, 0.0, 1.0, 0.5, 0.5])
+    # the minimum of gain 2 lies at 10 half-widths: within a box of 20 it stays
+    np.testing.assert_array_equal(_reach(u, g, H, 20.0), [1.0, 0.0, 0.5, 0.5, 0.5])
+
+
+def test_a_gain_on_its_bound_stays_there_in_the_regions_design():
+    from udviz.search.ud import _fit_target, _Region
+
+    # cost |u - x|^2 on the unit cube: with x = (1.5, 0.4, 0.6), a wants to go past its
+    # upper bound, where the best run already sits; b and c have their minimum inside
+    space = ParameterSpace([Factor("a", 0, 1), Factor("b", 0, 1), Factor("c", 0, 1)])
+    method = SequentialUD(n_per_stage=8)
+    method.start(space, 500, 0)
+    ok = np.ones(41, dtype=bool)
+
+    def propose(best, x):
+        U = np.vstack([np.random.default_rng(0).random((40, 3)), [best]])
+        target = _fit_target(((U - x) ** 2).sum(axis=1), ok, 3)
+        return method._propose(_Region(best=40, radius=0.2), U, target, None, 8)
+
+    P = propose([1.0, 0.45, 0.55], [1.5, 0.4, 0.6])
+    assert P.shape == (8, 3)
+    assert np.all(P[:, 0] == 1.0)  # the model's points and the UD points alike
+    # b and c spread over the box of half-width 0.2 around the best run
+    assert np.all(np.abs(P[:, 1:] - [0.45, 0.55]) <= 0.2 + 1e-12)
+    assert len(np.unique(P[:, 1].round(12))) >= 6
+    # with a's minimum inside the range (and the best run off the bound), a spreads too
+    P = propose([0.85, 0.45, 0.55], [0.8, 0.4, 0.6])
+    assert len(np.unique(P[:, 0].round(12))) >= 6

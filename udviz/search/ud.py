@@ -90,10 +90,19 @@ class SequentialUD(SearchMethod):
       constraints, keeping to the side of their linear metamodels where they hold (the
       classical UD workflow's "fit a metamodel, optimise it, confirm", Fang, Li and
       Sudjianto 2006, ch. 7);
+    - without constraints, a long step: the wider minimiser with every gain along which
+      the metamodel has no minimum within twice the box (no curvature, or a slope that
+      outruns it) moved to the bound of its range it descends to. Optimal gains often
+      sit on a bound (three of the helicopter's six best known gains, six of the
+      quadrotor's twelve); a trust region creeping there along a shallow slope would spend many
+      stages on it. Gains in a curved valley stay where the metamodel has them;
     - the rest a stored UD table laid over the box (its columns reflected and permuted
       for each region and stage by the seed, which keeps its discrepancy; uniform random
       points where the runs are too few for a table of ``s`` columns) and cut to the
-      ranges, so runs on a bound, where optimal gains often sit, are tried.
+      ranges, so runs on a bound are tried. A gain whose best run sits on a bound the
+      metamodel would take it beyond stays on that bound in these points (an active
+      bound, as in bound-constrained trust-region methods): the table spreads the
+      points over the gains still free.
 
     A region whose stage improved on its best run moves there and, if the move reached
     ``0.8 r``, doubles ``r`` (at most 0.5); otherwise ``r`` is multiplied by ``shrink``
@@ -367,7 +376,8 @@ class SequentialUD(SearchMethod):
         d = np.max(np.abs(U - c), axis=1) / r
         w = np.exp(-self._falloff * np.maximum(d - 1.0, 0.0) ** 2)
         use = np.isfinite(target[0]) & (w > 1e-3)
-        points = []
+        points: list[np.ndarray] = []
+        held = np.zeros(s, dtype=bool)
         if model and use.sum() > s + 1:
             g, H = _best_fit((U[use] - c) / r, target[:, use], w[use], self._ridge)
             limits = [] if V is None else _linear_limits((U - c) / r, V, w)
@@ -377,11 +387,18 @@ class SequentialUD(SearchMethod):
                 u = np.clip(c + r * _minimize_within(g, H, lo_k, hi_k, limits), 0.0, 1.0)
                 if not any(np.max(np.abs(u - q)) <= 1e-9 for q in points):
                     points.append(u)
+            # gains on a bound that the model would take further out stay there
+            held = ((c >= 1.0) & (g < 0)) | ((c <= 0.0) & (g > 0))
+            if not limits:
+                far = _reach(u, g, H, self._scales[-1])
+                if not any(np.max(np.abs(far - q)) <= 1e-9 for q in points):
+                    points.insert(0, far)
         points = points[:m]
         n = m - len(points)
         if n > 0:
-            P = _stage_design(n, s, self._rng)
-            points.extend(np.clip(c + r * (2.0 * P - 1.0), 0.0, 1.0))
+            P = np.clip(c + r * (2.0 * _stage_design(n, s, self._rng) - 1.0), 0.0, 1.0)
+            P[:, held] = c[held]
+            points.extend(P)
         return np.array(points).reshape(-1, s)
 
     def tell(self, batch: Batch, rows: Rows) -> None:
@@ -448,6 +465,23 @@ def _best_fit(Z: np.ndarray, targets: np.ndarray, w: np.ndarray,
         return np.zeros(s), np.zeros((s, s))
     g, H, _ = max(fits, key=lambda f: f[2])
     return g, H
+
+
+def _reach(u: np.ndarray, g: np.ndarray, H: np.ndarray, scale: float) -> np.ndarray:
+    """``u`` with each gain the model descends along past ``scale`` half-widths on its bound.
+
+    Along gain ``i`` alone the model is ``g_i z + H_ii z^2 / 2`` (region coordinates);
+    where it has no minimum (``H_ii <= 0``) or one beyond ``scale`` (``|g_i / H_ii| >
+    scale``), the gain goes to the bound of its range it descends to (``g_i < 0``: the
+    upper). Optimal gains often sit on a bound a trust region would need many stages to
+    reach; gains in a curved valley (large ``H_ii``) stay where ``u`` has them.
+    """
+    d = np.diag(H)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        far = (g != 0) & ((d <= 0) | (np.abs(g / d) > scale))
+    out = u.copy()
+    out[far] = np.where(g[far] < 0, 1.0, 0.0)
+    return out
 
 
 def _linear_limits(Z: np.ndarray, V: np.ndarray,
