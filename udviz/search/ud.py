@@ -94,8 +94,9 @@ class SequentialUD(SearchMethod):
       the metamodel has no minimum within twice the box (no curvature, or a slope that
       outruns it) moved to the bound of its range it descends to. Optimal gains often
       sit on a bound (three of the helicopter's six best known gains, six of the
-      quadrotor's twelve); a trust region creeping there along a shallow slope would spend many
-      stages on it. Gains in a curved valley stay where the metamodel has them;
+      quadrotor's twelve), and a trust region creeping there along a shallow slope
+      would spend many stages on it. Gains in a curved valley stay where the metamodel
+      has them;
     - the rest a stored UD table laid over the box (its columns reflected and permuted
       for each region and stage by the seed, which keeps its discrepancy; uniform random
       points where the runs are too few for a table of ``s`` columns) and cut to the
@@ -387,8 +388,9 @@ class SequentialUD(SearchMethod):
                 u = np.clip(c + r * _minimize_within(g, H, lo_k, hi_k, limits), 0.0, 1.0)
                 if not any(np.max(np.abs(u - q)) <= 1e-9 for q in points):
                     points.append(u)
-            # gains on a bound that the model would take further out stay there
-            held = ((c >= 1.0) & (g < 0)) | ((c <= 0.0) & (g > 0))
+            # gains on a bound (to rounding: gains -> unit cube) that the model would take
+            # further out stay there
+            held = ((c >= 1.0 - 1e-12) & (g < 0)) | ((c <= 1e-12) & (g > 0))
             if not limits:
                 far = _reach(u, g, H, self._scales[-1])
                 if not any(np.max(np.abs(far - q)) <= 1e-9 for q in points):
