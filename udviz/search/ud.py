@@ -531,17 +531,29 @@ def _minimize_within(g: np.ndarray, H: np.ndarray, lo: np.ndarray, hi: np.ndarra
     return z
 
 
+def _permute_reflect(A: np.ndarray, top: float, rng: np.random.Generator,
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``A``'s columns permuted, then each reflected (``x`` to ``top - x``) with chance 1/2.
+
+    For a design (levels with ``top = n + 1``, or points in the unit cube with ``top =
+    1``) both keep the centred L2 discrepancy (Hickernell 1998: it depends on each
+    coordinate's distance to the centre and on the distances between runs, coordinate by
+    coordinate, and is a product over the columns). Returns the new array (a copy), the
+    permutation and the reflected columns.
+    """
+    order = rng.permutation(A.shape[1])
+    out = A[:, order]  # a copy
+    flip = rng.random(A.shape[1]) < 0.5
+    out[:, flip] = top - out[:, flip]
+    return out, order, flip
+
+
 def _oriented(d: UniformDesign, rng: np.random.Generator) -> UniformDesign:
     """``d`` with its columns permuted and reflected (level ``l`` to ``n + 1 - l``) by ``rng``.
 
-    Both keep the centred L2 discrepancy (Hickernell 1998: it depends on each
-    coordinate's distance to the centre and on the distances between runs, coordinate by
-    coordinate, and is a product over the columns).
+    The same CD2 (:func:`_permute_reflect`); the orientation is kept in ``details``.
     """
-    order = rng.permutation(d.s)
-    table = d.table[:, order]  # a copy
-    flip = rng.random(d.s) < 0.5
-    table[:, flip] = d.n + 1 - table[:, flip]
+    table, order, flip = _permute_reflect(d.table, d.n + 1, rng)
     return UniformDesign(table, d.method, None, d.cd2_squared,
                          {**d.details, "columns": order.tolist(), "reflected": flip.tolist()})
 
@@ -549,12 +561,9 @@ def _oriented(d: UniformDesign, rng: np.random.Generator) -> UniformDesign:
 def _stage_design(n: int, s: int, rng: np.random.Generator) -> np.ndarray:
     """A stored ``n``-run UD in the unit cube, columns permuted and reflected by ``rng``.
 
-    Permuting and reflecting columns keeps a design's centred L2 discrepancy; the table
-    is read from the stored ones (optimised once and cached where none is stored).
+    The same CD2 as the table (:func:`_permute_reflect`); the table is read from the
+    stored ones (optimised once and cached where none is stored).
     """
     if n == 1 or s > max_factors(n):  # too few runs for s distinct columns (and a
         return rng.random((n, s))       # one-run "design" would be the centre, which has run)
-    P = uniform_design(n, s, method="auto", seed=0).points[:, rng.permutation(s)]
-    flip = rng.random(s) < 0.5
-    P[:, flip] = 1.0 - P[:, flip]
-    return P
+    return _permute_reflect(uniform_design(n, s, method="auto", seed=0).points, 1.0, rng)[0]
