@@ -172,6 +172,16 @@ def use_ud(page):
     page.get_by_label("Method", exact=True).select_option(label="UD (the paper)")
 
 
+def pick_problem(page, name, last_gain):
+    """Select problem ``name`` and wait until its form shows (its gain ``last_gain``'s row).
+
+    The new problem's gain rows move the buttons below them: a click sent before they are
+    drawn can land beside its button.
+    """
+    page.get_by_label("Problem", exact=True).select_option(name)
+    page.get_by_label(f"{last_gain} min", exact=True).wait_for(timeout=30_000)
+
+
 def set_number(page, label, value):
     box = page.get_by_label(label, exact=True)
     box.fill(str(value))
@@ -315,7 +325,7 @@ def test_run_plots_table_and_download(page, tmp_path):
 
 
 def test_cancel_a_long_run(page):
-    page.get_by_label("Problem", exact=True).select_option("quadrotor")
+    pick_problem(page, "quadrotor", "k12")
     page.get_by_label("Method", exact=True).select_option(label="Sequential UD")
     set_number(page, "Budget (runs)", 3000)  # about 30 s of work: long enough to cancel
     wait_enabled(page).click()
@@ -345,7 +355,7 @@ def test_comparison_view(page):
 
 def test_widgets_answer_during_a_run_in_this_and_another_session(page, server):
     other = open_page(page.context.browser, server)
-    page.get_by_label("Problem", exact=True).select_option("quadrotor")
+    pick_problem(page, "quadrotor", "k12")
     page.get_by_label("Method", exact=True).select_option(label="Sequential UD")
     set_number(page, "Budget (runs)", 30000)  # long enough to be running throughout
     wait_enabled(page).click()
@@ -432,8 +442,7 @@ def test_3d_tab_each_session_its_own_machine_through_the_pages_origin(browser, s
         pg.goto(origin + "/tune")
         pg.wait_for_selector("text=Gain ranges", timeout=60_000)
         if machine == "quadrotor":
-            pg.get_by_label("Problem", exact=True).select_option("quadrotor")
-            pg.get_by_label("k12 min", exact=True).wait_for(timeout=30_000)
+            pick_problem(pg, "quadrotor", "k12")
         pages[machine] = pg
     for machine, pg in pages.items():
         run_ud(pg, 31)
