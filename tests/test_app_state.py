@@ -379,6 +379,53 @@ def test_metric_views_sort_by_value_or_keep_run_order():
     assert (cost.shown()["bottom"] == bars["top"].min() / 2).all()
 
 
+def _extent(values, log):
+    v = np.asarray(values, dtype=float).ravel()
+    v = v[np.isfinite(v) & (v > 0)] if log else v[np.isfinite(v)]
+    return v.min(), v.max()
+
+
+def test_every_figure_of_runs_frames_its_runs_on_axes_the_server_sets():
+    """Fixed axes from the server, not fitted by the page: every run drawn (and each
+    constraint line) lies inside them, 5 % of the width (in decades on a log axis) to
+    spare on each side, and the reset tool goes back to them."""
+    from bokeh.models import Range1d
+
+    app = _searched(method="ud", n=61, constraints="overshoot_ele<=5")
+    for tab in FIGURE_TABS:
+        _open(app, tab)
+    checked = 0
+    for tab in ("Gains", "Results", "Trade-offs"):
+        for view in _run_figures(app, tab):
+            fig, data = view.figure, view.shown()
+            for rng, scale, columns in (
+                    (fig.x_range, fig.x_scale, ["x0", "x1"] if "x0" in data else
+                     [getattr(view, "x", "x")]),
+                    (fig.y_range, fig.y_scale, ["bottom", "top"] if "top" in data else
+                     [getattr(view, "y", "cost")])):
+                assert isinstance(rng, Range1d), (tab, type(rng))
+                assert (rng.reset_start, rng.reset_end) == (rng.start, rng.end)
+                log = type(scale).__name__ == "LogScale"
+                values = data[columns].to_numpy()
+                if isinstance(view, figures.ParetoFigure) and rng is fig.y_range:
+                    values = np.append(values, 5.0)  # the constraint's line
+                low, high = _extent(values, log)
+                if "top" in data and rng is fig.y_range:  # bars stand on the axis
+                    assert rng.start == (data["bottom"].min() if log else 0.0)
+                    assert high < rng.end
+                    continue
+                if log:
+                    spare = np.log10(high / low) * 0.05
+                    np.testing.assert_allclose(np.log10([rng.start, rng.end]),
+                                               [np.log10(low) - spare, np.log10(high) + spare])
+                else:
+                    spare = (high - low) * 0.05
+                    np.testing.assert_allclose([rng.start, rng.end],
+                                               [low - spare, high + spare])
+                checked += 1
+    assert checked == 6 * 2 + 5 + 2  # the gains' both axes, the bars' x, the trade-off's
+
+
 def test_the_trade_off_view_draws_the_front_and_the_constraints():
     from udviz.app import views
     from udviz.search import parse_constraint

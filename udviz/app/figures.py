@@ -8,6 +8,10 @@ styled by its own columns. :meth:`RunFigure.show` gives the base new runs and
 :meth:`RunFigure.mark` the marks new ticks, both by assigning new columns to their data
 sources: an update makes no Bokeh model, so the page gets a patch of the new columns
 alone, and the server's cost of an update grows with the runs, not with the page.
+The axes of the figures of runs are fixed ranges the server sets from the data it sends
+(:func:`_span`), not ranges the page fits: a fitted range is sent back by the page on
+every update (a message per axis for the server to apply), and its fit makes the page lay
+the figures out twice.
 
 What each figure draws is computed by :mod:`udviz.app.views` (DataFrames); here it is
 only placed. Every figure is a session's own: a Bokeh model belongs to one document.
@@ -27,7 +31,6 @@ from bokeh.models import (
     BoxSelectTool,
     ColorBar,
     ColumnDataSource,
-    DataRange1d,
     FactorRange,
     HoverTool,
     LassoSelectTool,
@@ -69,6 +72,34 @@ def _cost_range(cost: np.ndarray) -> tuple[float, float]:
         return 1.0, 10.0
     low, high = float(cost.min()), float(cost.max())
     return (low / 2, low * 2) if low == high else (low, high)
+
+
+def _span(values: Any, *, log: bool = False, pad: float = 0.05) -> tuple[float, float]:
+    """An axis' extent over ``values``, widened by ``pad`` of its width on each side.
+
+    The finite values count (the positive ones on a log axis, where the width is in
+    decades). Without such values, (0, 1) (or (1, 10) on a log axis); a single value gets +-1 (or a
+    factor of 2) around it.
+    """
+    v = np.asarray(values, dtype=float).ravel()
+    v = v[np.isfinite(v) & (v > 0)] if log else v[np.isfinite(v)]
+    if not len(v):
+        return (1.0, 10.0) if log else (0.0, 1.0)
+    low, high = float(v.min()), float(v.max())
+    if log:
+        if low == high:
+            return low / 2, high * 2
+        widen = (high / low) ** pad
+        return low / widen, high * widen
+    if low == high:
+        return low - 1.0, high + 1.0
+    return low - pad * (high - low), high + pad * (high - low)
+
+
+def _fix(rng: Range1d, extent: tuple[float, float]) -> None:
+    """Set a fixed range to ``extent``, its reset (the reset tool) too."""
+    start, end = extent
+    rng.update(start=start, end=end, reset_start=start, reset_end=end)
 
 
 class RunFigure:
@@ -286,7 +317,7 @@ class PairFigure(RunFigure, _Coloured):
         units = units or {}
         fig = figure(width=size + 110, height=size, tools=_TOOLS, toolbar_location="above",
                      title=f"{pair[0]} against {pair[1]}",
-                     x_range=DataRange1d(), y_range=DataRange1d())
+                     x_range=Range1d(0, 1), y_range=Range1d(0, 1))
         for axis, g in ((fig.xaxis, pair[0]), (fig.yaxis, pair[1])):
             axis.axis_label = f"{g} ({units[g]})" if units.get(g) else g
         base = ColumnDataSource(data=_columns(views.pair_data(None, self.pair)))
@@ -308,6 +339,9 @@ class PairFigure(RunFigure, _Coloured):
             data = data[data["cost"] > 0]
         self._colour_by(colour, data["cost"].to_numpy(dtype=float))
         self._show_base(data)
+        every = views.pair_data(runs, self.pair)  # the diverged runs' gains too
+        _fix(self.figure.x_range, _span(every["x"]))
+        _fix(self.figure.y_range, _span(every["y"]))
 
     def mark(self, runs: pd.DataFrame | None, picked: list[int], **_: Any) -> None:
         """Mark the best run and the ``picked`` runs among ``runs``."""
@@ -327,6 +361,7 @@ class GainFigure(RunFigure):
                  width: int = 250, height: int = 200) -> None:
         self.gain = gain
         fig = figure(width=width, height=height, y_axis_type="log", tools=_TOOLS,
+                     x_range=Range1d(0, 1), y_range=Range1d(1, 10),
                      toolbar_location="above", title=f"cost against {gain}",
                      x_axis_label=f"{gain} ({unit})" if unit else gain, y_axis_label="cost")
         base = ColumnDataSource(data=_columns(views.gain_data(None, gain)))
@@ -340,8 +375,11 @@ class GainFigure(RunFigure):
     def show(self, runs: pd.DataFrame | None, *, trends: dict | None = None,
              **_: Any) -> None:
         """Draw ``runs`` (the runs so far)."""
-        self._show_base(views.gain_data(runs, self.gain))
+        data = views.gain_data(runs, self.gain)
+        self._show_base(data)
         self.trend.data = _columns(views.trend_line((trends or {}).get(self.gain)))
+        _fix(self.figure.x_range, _span(data["x"]))
+        _fix(self.figure.y_range, _span(data["cost"], log=True))
 
     def mark(self, runs: pd.DataFrame | None, picked: list[int], **_: Any) -> None:
         """Mark the best run and the ``picked`` runs among ``runs``."""
@@ -393,6 +431,7 @@ class MetricFigure(RunFigure):
                  height: int = 220) -> None:
         self.column, self.logy = column, logy
         fig = figure(width=width, height=height, y_axis_type="log" if logy else "linear",
+                     x_range=Range1d(0, 1), y_range=Range1d(1, 10) if logy else Range1d(0, 1),
                      tools=_TOOLS, toolbar_location="above", title=title or column,
                      x_axis_label=f"runs by {column}, lowest first", y_axis_label=column)
         base = ColumnDataSource(data=_columns(views.metric_bars(None, column, logy=logy)))
@@ -407,7 +446,15 @@ class MetricFigure(RunFigure):
 
     def show(self, runs: pd.DataFrame | None, *, order: str = "value", **_: Any) -> None:
         """Draw ``runs`` (the runs so far)."""
-        self._show_base(views.metric_bars(runs, self.column, order=order, logy=self.logy))
+        bars = views.metric_bars(runs, self.column, order=order, logy=self.logy)
+        self._show_base(bars)
+        _fix(self.figure.x_range, _span(bars[["x0", "x1"]].to_numpy()))
+        # the bars stand on their base: no room below it (a linear axis: below 0 if any is)
+        low, high = _span(bars[["bottom", "top"]].to_numpy(), log=self.logy)
+        if len(bars):
+            low = float(bars["bottom"].min()) if self.logy else \
+                min(low, 0.0) if float(bars["top"].min()) < 0 else 0.0
+        _fix(self.figure.y_range, (low, high))
         self.figure.xaxis.axis_label = (f"runs by {self.column}, lowest first"
                                         if order == "value" else "run")
 
@@ -429,9 +476,12 @@ class ParetoFigure(RunFigure):
     def __init__(self, x: str, y: str, *, on_select: Callable | None = None,
                  width: int = 640, height: int = 420) -> None:
         self.x, self.y = x, y
+        self._log = views.log_metric(x), views.log_metric(y)
         fig = figure(width=width, height=height, tools=_TOOLS, toolbar_location="above",
-                     x_axis_type="log" if views.log_metric(x) else "linear",
-                     y_axis_type="log" if views.log_metric(y) else "linear",
+                     x_axis_type="log" if self._log[0] else "linear",
+                     y_axis_type="log" if self._log[1] else "linear",
+                     x_range=Range1d(*_span([], log=self._log[0])),
+                     y_range=Range1d(*_span([], log=self._log[1])),
                      title=f"Trade-off: {y} against {x} (both lower is better)",
                      x_axis_label=x, y_axis_label=y)
         base = ColumnDataSource(data=_columns(views.pareto_points(None, x, y)))
@@ -464,6 +514,11 @@ class ParetoFigure(RunFigure):
         self._show_marks(marks)
         self.vlines.data = {"x": np.asarray(vlines, dtype=float)}
         self.hlines.data = {"y": np.asarray(hlines, dtype=float)}
+        # the runs and the constraints' lines in view
+        for rng, column, lines, log in ((self.figure.x_range, self.x, vlines, self._log[0]),
+                                        (self.figure.y_range, self.y, hlines, self._log[1])):
+            shown = np.asarray(self.base.data.get(column, []), dtype=float)
+            _fix(rng, _span(np.concatenate([shown, np.asarray(lines, dtype=float)]), log=log))
 
 
 class ResponseFigures:
