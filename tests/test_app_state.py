@@ -608,6 +608,30 @@ def test_comparison_runs_every_method_on_the_same_budget():
     assert len(app._compare_table.value) == 3
 
 
+@pytest.mark.parametrize("params", [{"method": "ud", "n": 31},
+                                    {"method": "sequd", "budget": 40},
+                                    {"method": "ud", "n": 31, "uncertain": ["Kf"]}])
+def test_the_run_tables_columns_stay_when_the_runs_arrive(params):
+    """The page's table is made once per form: rows of other kinds than its empty
+    columns' would change its configuration (each column's sorting) and make the page
+    build the table anew."""
+    from bokeh.document import Document
+
+    app = TuneApp(state=TuneState(**params))
+    model = app._table.get_root(Document())
+    config, columns = dict(model.configuration), [c.id for c in model.columns]
+    assert all(c.get("sorter") in {"number", "boolean"} for c in config["columns"][1:])
+    app.run()
+    app.state.wait(120)
+    app._refresh()
+    assert len(app._table.value) == len(app.state.runs) > 0
+    assert dict(model.configuration) == config
+    assert [c.id for c in model.columns] == columns
+    kinds = app.state.table_frame().dtypes.map(lambda d: d.kind in "iuf" or d.kind)
+    assert kinds.to_dict() == app.state.runs[list(kinds.index)].dtypes.map(
+        lambda d: d.kind in "iuf" or d.kind).to_dict()
+
+
 def test_the_run_table_shows_gains_and_key_metrics_and_the_report_keeps_all():
     s = TuneState(problem="quadrotor", method="ud", n=31)
     s.run()

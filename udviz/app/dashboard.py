@@ -14,7 +14,6 @@ from pathlib import Path
 
 import holoviews as hv
 import numpy as np
-import pandas as pd
 import panel as pn
 import param
 from bokeh.layouts import gridplot
@@ -585,9 +584,10 @@ class TuneApp(pn.viewable.Viewer):
         s = self.state
         if not force and (s.running or s.runs is not None):
             return
-        columns = s.table_columns()
+        empty = s.table_frame()
+        columns = list(empty.columns)
         if columns == self._table_columns:
-            self._table.value = pd.DataFrame(columns=columns)
+            self._table.value = empty
             return
         gains = set(s.ranges)
         # metrics to 3 decimals (powers of ten below 1e-2 and from 1e4), gains to at most
@@ -600,7 +600,7 @@ class TuneApp(pn.viewable.Viewer):
                       for c in columns if c not in _WHOLE}
         self._table.param.update(formatters=formatters,
                                  widths={c: w for c, w in _NARROW.items() if c in columns},
-                                 value=pd.DataFrame(columns=columns))
+                                 value=empty)
         self._table_columns = columns
 
     def _best_text(self) -> str:

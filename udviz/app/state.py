@@ -713,6 +713,15 @@ class TuneState(param.Parameterized):
         room = max(0, MAX_TABLE_COLUMNS - len(head) - len(gains))
         return head + gains + metrics[:room]
 
+    def table_frame(self) -> pd.DataFrame:
+        """The run table with no rows: :meth:`table_columns`, each of the runs' kind.
+
+        The flag ``feasible`` is boolean, the others numbers (the page's table makes its
+        columns' sorting from their kinds: rows of another kind would make it anew).
+        """
+        return pd.DataFrame({c: pd.Series(dtype=bool if c == "feasible" else float)
+                             for c in self.table_columns()})
+
     def simulate_runs(self, rows: list[int]) -> Any:
         """Trajectories of the given 0-based rows of :attr:`runs` (for the response view)."""
         if self.runs is None or not rows:
