@@ -204,24 +204,23 @@ def matrix_points(runs: pd.DataFrame | None, gains: list[str], ranges: dict, *,
         return _empty(_MATRIX_COLS)
     keep = ~_finite(runs, "cost") if diverged else _finite(runs, "cost")
     r = runs[keep]
-    if r.empty:
-        return _empty(_MATRIX_COLS)
     s = len(gains)
-    unit = {}
-    for g in gains:
-        lo, hi = (float(v) for v in ranges[g])
-        unit[g] = (r[g].to_numpy(dtype=float) - lo) / (hi - lo if hi > lo else 1.0)
-    stage = r["stage"].to_numpy() if "stage" in r else np.zeros(len(r), dtype=int)
-    parts = []
-    for i in range(1, s):
-        for j in range(i):
-            parts.append(pd.DataFrame({
-                "X": j + _PAD + unit[gains[j]] * (1 - 2 * _PAD),
-                "Y": s - 1 - i + _PAD + unit[gains[i]] * (1 - 2 * _PAD),
-                "run": r["run"].to_numpy(), "cost": r["cost"].to_numpy(dtype=float),
-                "stage": stage, "x": r[gains[j]].to_numpy(dtype=float),
-                "y": r[gains[i]].to_numpy(dtype=float)}))
-    return pd.concat(parts, ignore_index=True) if parts else _empty(_MATRIX_COLS)
+    if r.empty or s < 2:
+        return _empty(_MATRIX_COLS)
+    low = np.array([float(ranges[g][0]) for g in gains])
+    high = np.array([float(ranges[g][1]) for g in gains])
+    value = r[gains].to_numpy(dtype=float)  # runs x gains
+    unit = (value - low) / np.where(high > low, high - low, 1.0)
+    rows, cols = np.tril_indices(s, -1)  # the cells below the diagonal, row by row
+    m = len(r)
+    stage = r["stage"].to_numpy() if "stage" in r else np.zeros(m, dtype=int)
+    return pd.DataFrame({
+        "X": (cols[:, None] + _PAD + unit[:, cols].T * (1 - 2 * _PAD)).ravel(),
+        "Y": ((s - 1 - rows)[:, None] + _PAD + unit[:, rows].T * (1 - 2 * _PAD)).ravel(),
+        "run": np.tile(r["run"].to_numpy(), len(rows)),
+        "cost": np.tile(r["cost"].to_numpy(dtype=float), len(rows)),
+        "stage": np.tile(stage, len(rows)),
+        "x": value[:, cols].T.ravel(), "y": value[:, rows].T.ravel()})
 
 
 def matrix_pairs(gains: list[str]) -> list[tuple[str, str]]:
@@ -242,10 +241,12 @@ def design_matrix_marks(runs: pd.DataFrame | None, gains: list[str], ranges: dic
         :func:`point_marks` of the ticked runs and the best run, in every cell.
     """
     shown = compact_runs(runs, gains)
-    points = matrix_points(runs, gains, ranges)  # the best and ticked runs are always there
+    best = best_run(runs)
+    marked = runs if runs is None else runs[runs["run"].isin([*picked, best])]
+    points = matrix_points(marked, gains, ranges)  # drawn whether the matrix shows them
     gone = matrix_points(shown, gains, ranges, diverged=True)[["X", "Y", "run"]]
     return gone.assign(mark="diverged"), point_marks(
-        points, ["X", "Y"], best_run(runs), picked, big=12 if len(gains) <= 6 else 8)
+        points, ["X", "Y"], best, picked, big=12 if len(gains) <= 6 else 8)
 
 
 def pair_data(runs: pd.DataFrame | None, pair: tuple[str, str]) -> pd.DataFrame:
