@@ -317,7 +317,8 @@ def test_the_compact_matrix_draws_the_best_runs_and_an_even_sample_of_the_others
     gaps = np.diff(others)  # the rest evenly over the others, in run order
     assert gaps.max() <= 2 * gaps.min() + 2 and others[0] <= 5 and others[-1] >= 1990
     assert views.compact_runs(runs, gains[:6]) is runs  # six gains: every run
-    assert len(views.compact_runs(runs.iloc[:300], gains)) == 300
+    few = views.MAX_COMPACT_RUNS
+    assert len(views.compact_runs(runs.iloc[:few], gains)) == few  # up to the most: all
     matrix = figures.DesignMatrix(gains)
     matrix.show(runs, ranges={g: (0, 1) for g in gains})
     assert f"{views.MAX_COMPACT_RUNS} of 2000 runs" in matrix.figure.title.text

@@ -193,12 +193,17 @@ def _point_marks(fig: Any, x: str, y: str, source: ColumnDataSource) -> None:
 class _Coloured:
     """Points coloured by cost on a log scale (with a colour bar) or by stage."""
 
-    def _mappers(self) -> dict:
-        """The colour mappers; the glyph's colours, by cost at first."""
+    def _mappers(self, *, outline: bool = True) -> dict:
+        """The colour mappers; the glyph's colours, by cost at first.
+
+        ``outline``: the points' outlines in their colour too (else fill alone: half the
+        drawing, for the matrix's many small points).
+        """
         self._by_cost = LogColorMapper(palette=Viridis256, low=1.0, high=10.0)
         self._by_stage = LinearColorMapper(palette=Category10_10, low=0.5, high=10.5)
+        self._outline = outline
         spec = {"field": "cost", "transform": self._by_cost}
-        return {"fill_color": spec, "line_color": spec}
+        return {"fill_color": spec, "line_color": spec if outline else None}
 
     def _colour_glyph(self, fig: Any, renderer: Any) -> None:
         self._glyph = renderer.glyph
@@ -212,7 +217,9 @@ class _Coloured:
         if colour != self._colour:
             mapper = self._by_cost if colour == "cost" else self._by_stage
             spec = {"field": colour, "transform": mapper}
-            self._glyph.fill_color = self._glyph.line_color = spec
+            self._glyph.fill_color = spec
+            if self._outline:
+                self._glyph.line_color = spec
             self._bar.color_mapper = mapper
             self._bar.title = "cost (log scale)" if colour == "cost" else "stage"
             self._colour = colour
@@ -259,8 +266,11 @@ class DesignMatrix(RunFigure, _Coloured):
                  text_baseline="middle", text_color="#777777",
                  text_font_size="8pt" if s > 6 else "10pt")
         base = ColumnDataSource(data=_columns(views.matrix_points(None, gains, {})))
+        # fill alone (no outline), and for the compact matrix's 2-pixel points squares:
+        # each update draws every point of every cell
         r = fig.scatter("X", "Y", source=base, size=4 if s <= 6 else 2, fill_alpha=0.85,
-                        line_alpha=0.85, **self._mappers())
+                        marker="circle" if s <= 6 else "square",
+                        **self._mappers(outline=False))
         self._colour_glyph(fig, r)
         super().__init__(fig, base, r, on_select,
                          [("run", "@run"), ("cost", "@cost"), ("stage", "@stage"),
@@ -291,7 +301,10 @@ class DesignMatrix(RunFigure, _Coloured):
         if colour == "cost":
             data = data[data["cost"] > 0]
         self._colour_by(colour, data["cost"].to_numpy(dtype=float))
-        self._show_base(data)
+        # single precision to the page (a pixel is 1e-3 of a cell, the tooltips show 7
+        # digits): half the bytes of the largest message a search sends
+        self._show_base(data.astype(dict.fromkeys(["X", "Y", "cost", "x", "y"], np.float32)
+                                    | dict.fromkeys(["run", "stage"], np.int32)))
         of = f", {len(shown)} of {len(runs)} runs" if shown is not runs else ""
         self.figure.title.text = ("Design: each gain against each other gain (colour: "
                                   + ("stage" if colour == "stage" else "cost, log scale")
