@@ -514,8 +514,16 @@ def test_step_marks_match_an_independent_reading_of_the_response():
         assert list(panel["settle_band"].data["y1"]) == [m["band"][1]]
         assert list(panel["peak"].data["t"]) == [m["t_peak"]]
         assert list(panel["settle"].data["x"]) == [m["settling_time"]]
-        np.testing.assert_array_equal(panel["lines"][0].data["y"], traj.outputs[0, :, j])
-        np.testing.assert_array_equal(panel["reference"].data["y"], traj.references[0, :, j])
+        # to the page in single precision, on axes that hold all of it
+        line, ref = traj.outputs[0, :, j], traj.references[0, :, j]
+        np.testing.assert_array_equal(panel["lines"][0].data["y"], line.astype(np.float32))
+        np.testing.assert_array_equal(panel["reference"].data["y"], ref.astype(np.float32))
+        fig = panel["figure"]
+        assert (fig.x_range.start, fig.x_range.end) == (traj.t[0], traj.t[-1])
+        low = min(line.min(), ref.min(), m["band"][0])
+        high = max(line.max(), ref.max(), m["band"][1], m["y_peak"])
+        np.testing.assert_allclose([fig.y_range.start, fig.y_range.end],
+                                   [low - 0.05 * (high - low), high + 0.05 * (high - low)])
         assert f"{m['overshoot']:.1f} % over" in panel["figure"].title.text
     # an input has no step: no marks
     assert "peak" not in responses._panels[len(traj.output_names)]
@@ -845,11 +853,14 @@ def test_the_envelope_bounds_the_nominal_response_at_every_sample(robust_run):
         j = p["j"]
         for k in range(len(rows)):  # each run: its band over the variants and its line
             np.testing.assert_array_equal(p["bands"][k].data["low"],
-                                          getattr(env, f"{kind}_low")[k, :, j])
+                                          getattr(env, f"{kind}_low")[k, :, j].astype("f4"))
             np.testing.assert_array_equal(p["bands"][k].data["high"],
-                                          getattr(env, f"{kind}_high")[k, :, j])
+                                          getattr(env, f"{kind}_high")[k, :, j].astype("f4"))
             np.testing.assert_array_equal(p["lines"][k].data["y"],
-                                          getattr(nominal, kind)[k, :, j])
+                                          getattr(nominal, kind)[k, :, j].astype("f4"))
+            # the band in view
+            assert p["figure"].y_range.start < getattr(env, f"{kind}_low")[k, :, j].min()
+            assert p["figure"].y_range.end > getattr(env, f"{kind}_high")[k, :, j].max()
         assert all(len(b.data["t"]) == 0 for b in p["bands"][len(rows):])  # no other
     assert {f"run {int(s.runs.iloc[r]['run'])} (nominal, band)" for r in rows} <= \
         _legend(app)

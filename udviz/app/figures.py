@@ -575,6 +575,7 @@ class ResponseFigures:
     def _panel(name: str, unit: str, j: int, output: bool, width: int,
                height: int) -> dict:
         fig = figure(width=width, height=height, title=name if output else f"input {name}",
+                     x_range=Range1d(0, 1), y_range=Range1d(0, 1),
                      x_axis_label="t (s)", y_axis_label=f"{name} ({unit})" if unit else name,
                      tools="pan,wheel_zoom,box_zoom,reset,save", toolbar_location="above")
         panel: dict[str, Any] = {"figure": fig, "j": j, "output": output, "name": name,
@@ -638,19 +639,30 @@ class ResponseFigures:
                 f" ({', '.join(div)})" if div else "")
         empty_line = {"t": [], "y": []}
         empty_band = {"t": [], "low": [], "high": []}
+
+        def single(a: Any) -> np.ndarray:  # to the page in single precision: half the bytes
+            return np.asarray(a, dtype=np.float32)
+
+        t = single(traj.t) if traj is not None else None
+        t_band = single(envelope.t) if envelope is not None else None
         for p in self._panels:
             j, output = p["j"], p["output"]
             kind = "outputs" if output else "inputs"
             values = getattr(traj, kind) if traj is not None else None
             slot_items = p["items"][1:] if output else p["items"]
+            drawn = []  # every value drawn: the axes are set to them
             for k in range(self.SLOTS):
                 shown = traj is not None and k < len(labels)
-                p["lines"][k].data = {"t": traj.t, "y": values[k, :, j]} if shown \
+                p["lines"][k].data = {"t": t, "y": single(values[k, :, j])} if shown \
                     else empty_line
+                if shown:
+                    drawn.append(values[k, :, j])
                 if shown and envelope is not None:
-                    p["bands"][k].data = {"t": envelope.t,
-                                          "low": getattr(envelope, f"{kind}_low")[k, :, j],
-                                          "high": getattr(envelope, f"{kind}_high")[k, :, j]}
+                    low = getattr(envelope, f"{kind}_low")[k, :, j]
+                    high = getattr(envelope, f"{kind}_high")[k, :, j]
+                    p["bands"][k].data = {"t": t_band, "low": single(low),
+                                          "high": single(high)}
+                    drawn += [low, high]
                 else:
                     p["bands"][k].data = empty_band
                 item = slot_items[k]
@@ -660,8 +672,10 @@ class ResponseFigures:
                         " (nominal, band)" if envelope is not None else ""))
             title = p["name"] if output else f"input {p['name']}"
             if output:
-                p["reference"].data = {"t": traj.t, "y": traj.references[0, :, j]} \
+                p["reference"].data = {"t": t, "y": single(traj.references[0, :, j])} \
                     if traj is not None else empty_line
+                if traj is not None:
+                    drawn.append(traj.references[0, :, j])
                 m = marks.get(p["name"])
                 if m is not None:
                     ts = m["settling_time"]
@@ -673,8 +687,14 @@ class ResponseFigures:
                     if m is not None else empty_line
                 p["settle"].data = {"x": [m["settling_time"]]} \
                     if m is not None and math.isfinite(m["settling_time"]) else {"x": []}
+                if m is not None:
+                    drawn.append([*m["band"], m["y_peak"]])
+            fig = p["figure"]
+            if traj is not None:
+                _fix(fig.x_range, (float(traj.t[0]), float(traj.t[-1])))
+                _fix(fig.y_range, _span(np.concatenate([np.ravel(v) for v in drawn])))
             if note:
                 title += f" ({note})"
             if traj is None and p is self._panels[0]:
                 title = "Responses: no run yet"
-            p["figure"].title.text = title
+            fig.title.text = title
