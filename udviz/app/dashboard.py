@@ -20,7 +20,7 @@ from bokeh.layouts import gridplot
 from bokeh.models.widgets.tables import NumberFormatter, ScientificFormatter
 
 from udviz.app import figures, views
-from udviz.app.state import TuneState, method_labels
+from udviz.app.state import WHOLE_COLUMNS, TuneState, method_labels
 
 __all__ = ["TuneApp"]
 
@@ -57,8 +57,6 @@ _TABLE_CSS = """
 """
 #: The columns of small integers narrow.
 _NARROW = {"stage": 48, "run": 48, "rank": 52, "feasible": 64, "diverged_variants": 70}
-#: The run table's columns of whole numbers and flags (no number format).
-_WHOLE = {"stage", "run", "rank", "feasible", "worst_variant", "diverged_variants"}
 
 
 def _machine_key(machine) -> str:
@@ -590,14 +588,16 @@ class TuneApp(pn.viewable.Viewer):
             self._table.value = empty
             return
         gains = set(s.ranges)
-        # metrics to 3 decimals (powers of ten below 1e-2 and from 1e4), gains to at most
+        # counts and run numbers whole (blank while missing), metrics to 3 decimals
+        # (powers of ten below 1e-2 and from 1e4), gains to at most
         # 3; new Bokeh models each time, as a model belongs to one session's document
         # (one shared by all would keep every closed session's table alive through its
         # change callbacks)
-        formatters = {c: (NumberFormatter(format="0.[000]") if c in gains else
+        formatters = {c: (NumberFormatter(format="0", nan_format="") if c in WHOLE_COLUMNS
+                          else NumberFormatter(format="0.[000]") if c in gains else
                           ScientificFormatter(precision=3, power_limit_low=-2,
                                               power_limit_high=4))
-                      for c in columns if c not in _WHOLE}
+                      for c in columns if c != "feasible"}
         self._table.param.update(formatters=formatters,
                                  widths={c: w for c, w in _NARROW.items() if c in columns},
                                  value=empty)

@@ -54,6 +54,8 @@ MAX_DASHBOARD_RUNS = 1001
 MAX_DASHBOARD_SAMPLES = 100
 #: Most columns of the run table (it then fits the page at 1280 px).
 MAX_TABLE_COLUMNS = 16
+#: The run table's columns of whole numbers (the rank is empty while the search runs).
+WHOLE_COLUMNS = ("stage", "run", "rank", "worst_variant", "diverged_variants")
 #: Default range of an uncertain plant parameter, factors of its nominal value.
 DEFAULT_FACTORS = (0.8, 1.2)
 #: Niceness of the searches the dashboard starts (``udviz.search.run.start``'s ``nice``):
@@ -716,10 +718,12 @@ class TuneState(param.Parameterized):
     def table_frame(self) -> pd.DataFrame:
         """The run table with no rows: :meth:`table_columns`, each of the runs' kind.
 
-        The flag ``feasible`` is boolean, the others numbers (the page's table makes its
-        columns' sorting from their kinds: rows of another kind would make it anew).
+        The flag ``feasible`` is boolean, the counts and numbers of :data:`WHOLE_COLUMNS`
+        integers, the others floats (the page's table makes its columns' sorting and
+        formats from their kinds: rows of another kind would make it anew).
         """
-        return pd.DataFrame({c: pd.Series(dtype=bool if c == "feasible" else float)
+        return pd.DataFrame({c: pd.Series(dtype=bool if c == "feasible" else
+                                          "int64" if c in WHOLE_COLUMNS else float)
                              for c in self.table_columns()})
 
     def simulate_runs(self, rows: list[int]) -> Any:
