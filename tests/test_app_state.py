@@ -1015,6 +1015,27 @@ def test_a_dropped_session_is_freed_with_all_it_showed():
     assert [ref() for pair in apps for ref in pair] == [None] * 4
 
 
+def test_the_first_runs_are_drawn_a_second_into_the_search(monkeypatch):
+    from udviz.app import dashboard
+
+    monkeypatch.setattr(dashboard, "_FIGURE_S", 3600.0)  # the second, made an hour
+    app = TuneApp(state=TuneState(problem="quadrotor", method="sequd", budget=30_000))
+    app.run()
+    try:
+        deadline = time.monotonic() + 60
+        while not (app.state.poll() or app.state.runs is not None):
+            assert time.monotonic() < deadline, "no runs came in"
+            time.sleep(0.05)
+        app._refresh()
+        assert app.state.running and app._latest is None  # runs in, not yet drawn
+        monkeypatch.setattr(dashboard, "_FIGURE_S", 0.0)  # the second has passed
+        app._refresh()
+        assert app._latest is app.state.runs
+    finally:
+        app.state.cancel()
+        app.state.wait(60)
+
+
 def test_interim_updates_of_all_sessions_share_one_budget():
     from udviz.app import dashboard
 

@@ -471,6 +471,10 @@ class TuneApp(pn.viewable.Viewer):
         self._run.disabled = True
         self._cancel.disabled = False
         self._download.disabled = True
+        # The first runs are drawn a second into the search, not as soon as they come: a
+        # search shorter than that shows its results at once, without the page still
+        # drawing an interim update when they arrive.
+        self._shown_at = time.monotonic()
         if self._periodic is None and pn.state.curdoc is not None:
             self._periodic = pn.state.add_periodic_callback(self._tick, period=_POLL_MS)
 
