@@ -344,6 +344,19 @@ def test_twelve_gains_show_the_chosen_pair_large_and_a_compact_matrix():
     assert len(app._views["Design"]) == 1
 
 
+def test_the_pair_views_axes_hold_every_run_the_diverged_ones_too():
+    runs = pd.DataFrame({"k1": [1.0, 2.0, 9.0], "k2": [5.0, 6.0, -4.0],
+                         "cost": [1.0, 2.0, np.inf], "run": [1, 2, 3], "stage": 1})
+    pair = figures.PairFigure(("k1", "k2"))
+    pair.show(runs)
+    pair.mark(runs, [])
+    assert list(pair.diverged.data["run"]) == [3]  # drawn as a cross
+    np.testing.assert_allclose([pair.figure.x_range.start, pair.figure.x_range.end],
+                               [1 - 0.4, 9 + 0.4])
+    np.testing.assert_allclose([pair.figure.y_range.start, pair.figure.y_range.end],
+                               [-4 - 0.5, 6 + 0.5])
+
+
 def test_metric_views_sort_by_value_or_keep_run_order():
     from udviz.app import views
 

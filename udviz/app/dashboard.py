@@ -593,10 +593,9 @@ class TuneApp(pn.viewable.Viewer):
             return
         gains = set(s.ranges)
         # counts and run numbers whole (blank while missing), metrics to 3 decimals
-        # (powers of ten below 1e-2 and from 1e4), gains to at most
-        # 3; new Bokeh models each time, as a model belongs to one session's document
-        # (one shared by all would keep every closed session's table alive through its
-        # change callbacks)
+        # (powers of ten below 1e-2 and from 1e4), gains to at most 3; new Bokeh models
+        # each time, as a model belongs to one session's document (one shared by all
+        # would keep every closed session's table alive through its change callbacks)
         formatters = {c: (NumberFormatter(format="0", nan_format="") if c in WHOLE_COLUMNS
                           else NumberFormatter(format="0.[000]") if c in gains else
                           ScientificFormatter(precision=3, power_limit_low=-2,

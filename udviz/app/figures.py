@@ -96,6 +96,11 @@ def _span(values: Any, *, log: bool = False, pad: float = 0.05) -> tuple[float, 
     return low - pad * (high - low), high + pad * (high - low)
 
 
+def _single(values: Any) -> np.ndarray:
+    """``values`` in single precision, as the largest data go to the page (half the bytes)."""
+    return np.asarray(values, dtype=np.float32)
+
+
 def _fix(rng: Range1d, extent: tuple[float, float]) -> None:
     """Set a fixed range to ``extent``, its reset (the reset tool) too."""
     start, end = extent
@@ -201,7 +206,6 @@ class _Coloured:
         """
         self._by_cost = LogColorMapper(palette=Viridis256, low=1.0, high=10.0)
         self._by_stage = LinearColorMapper(palette=Category10_10, low=0.5, high=10.5)
-        self._outline = outline
         spec = {"field": "cost", "transform": self._by_cost}
         return {"fill_color": spec, "line_color": spec if outline else None}
 
@@ -218,7 +222,7 @@ class _Coloured:
             mapper = self._by_cost if colour == "cost" else self._by_stage
             spec = {"field": colour, "transform": mapper}
             self._glyph.fill_color = spec
-            if self._outline:
+            if self._glyph.line_color is not None:  # outlined: the outline follows
                 self._glyph.line_color = spec
             self._bar.color_mapper = mapper
             self._bar.title = "cost (log scale)" if colour == "cost" else "stage"
@@ -352,9 +356,9 @@ class PairFigure(RunFigure, _Coloured):
             data = data[data["cost"] > 0]
         self._colour_by(colour, data["cost"].to_numpy(dtype=float))
         self._show_base(data)
-        every = views.pair_data(runs, self.pair)  # the diverged runs' gains too
-        _fix(self.figure.x_range, _span(every["x"]))
-        _fix(self.figure.y_range, _span(every["y"]))
+        for rng, gain in zip((self.figure.x_range, self.figure.y_range), self.pair,
+                             strict=True):  # every run's gains: the diverged ones' too
+            _fix(rng, _span(runs[gain] if runs is not None else []))
 
     def mark(self, runs: pd.DataFrame | None, picked: list[int], **_: Any) -> None:
         """Mark the best run and the ``picked`` runs among ``runs``."""
@@ -464,9 +468,10 @@ class MetricFigure(RunFigure):
         _fix(self.figure.x_range, _span(bars[["x0", "x1"]].to_numpy()))
         # the bars stand on their base: no room below it (a linear axis: below 0 if any is)
         low, high = _span(bars[["bottom", "top"]].to_numpy(), log=self.logy)
-        if len(bars):
-            low = float(bars["bottom"].min()) if self.logy else \
-                min(low, 0.0) if float(bars["top"].min()) < 0 else 0.0
+        if len(bars) and self.logy:
+            low = float(bars["bottom"].min())
+        elif len(bars) and bars["top"].min() >= 0:
+            low = 0.0
         _fix(self.figure.y_range, (low, high))
         self.figure.xaxis.axis_label = (f"runs by {self.column}, lowest first"
                                         if order == "value" else "run")
@@ -640,11 +645,8 @@ class ResponseFigures:
         empty_line = {"t": [], "y": []}
         empty_band = {"t": [], "low": [], "high": []}
 
-        def single(a: Any) -> np.ndarray:  # to the page in single precision: half the bytes
-            return np.asarray(a, dtype=np.float32)
-
-        t = single(traj.t) if traj is not None else None
-        t_band = single(envelope.t) if envelope is not None else None
+        t = _single(traj.t) if traj is not None else None
+        t_band = _single(envelope.t) if envelope is not None else None
         for p in self._panels:
             j, output = p["j"], p["output"]
             kind = "outputs" if output else "inputs"
@@ -653,15 +655,15 @@ class ResponseFigures:
             drawn = []  # every value drawn: the axes are set to them
             for k in range(self.SLOTS):
                 shown = traj is not None and k < len(labels)
-                p["lines"][k].data = {"t": t, "y": single(values[k, :, j])} if shown \
+                p["lines"][k].data = {"t": t, "y": _single(values[k, :, j])} if shown \
                     else empty_line
                 if shown:
                     drawn.append(values[k, :, j])
                 if shown and envelope is not None:
                     low = getattr(envelope, f"{kind}_low")[k, :, j]
                     high = getattr(envelope, f"{kind}_high")[k, :, j]
-                    p["bands"][k].data = {"t": t_band, "low": single(low),
-                                          "high": single(high)}
+                    p["bands"][k].data = {"t": t_band, "low": _single(low),
+                                          "high": _single(high)}
                     drawn += [low, high]
                 else:
                     p["bands"][k].data = empty_band
@@ -672,7 +674,7 @@ class ResponseFigures:
                         " (nominal, band)" if envelope is not None else ""))
             title = p["name"] if output else f"input {p['name']}"
             if output:
-                p["reference"].data = {"t": t, "y": single(traj.references[0, :, j])} \
+                p["reference"].data = {"t": t, "y": _single(traj.references[0, :, j])} \
                     if traj is not None else empty_line
                 if traj is not None:
                     drawn.append(traj.references[0, :, j])
