@@ -10,6 +10,7 @@ from udviz import Factor, ParameterSpace, Problem
 from udviz.design import UniformDesign, uniform_design
 from udviz.search import SequentialUD, search
 from udviz.search import _quadratic as quad
+from udviz.search.ud import _Region
 
 
 def rosenbrock(d: int = 4) -> Problem:
@@ -41,8 +42,9 @@ def test_fit_recovers_a_quadratic_exactly():
     g = rng.normal(size=s)
     Z = rng.uniform(-1, 1, size=(60, s))
     y = 3.0 + Z @ g + 0.5 * np.einsum("ni,ij,nj->n", Z, H, Z)
-    g_fit, H_fit, r2 = quad.fit(Z, y, np.ones(len(Z)), ridge=0.0)
+    g_fit, H_fit, r2, q2 = quad.fit(Z, y, np.ones(len(Z)), ridge=0.0)
     assert r2 == pytest.approx(1.0)
+    assert q2 == pytest.approx(1.0)  # an exact model predicts every left-out point
     np.testing.assert_allclose(g_fit, g, atol=1e-8)
     np.testing.assert_allclose(H_fit, H, atol=1e-8)
 
@@ -55,7 +57,7 @@ def test_one_solve_for_several_targets_fits_each_as_lstsq_does():
     w = rng.uniform(0.2, 1.0, size=40)
     i, j = np.triu_indices(3)
     A = np.hstack([np.ones((40, 1)), Z, Z[:, i] * Z[:, j]])
-    for (g, H, r2), y in zip(quad.fit_many(Z, Y, w, ridge=0.0), Y, strict=True):
+    for (g, H, r2, _), y in zip(quad.fit_many(Z, Y, w, ridge=0.0), Y, strict=True):
         theta = np.linalg.lstsq(A * np.sqrt(w)[:, None], y * np.sqrt(w), rcond=None)[0]
         np.testing.assert_allclose(g, theta[1:4], atol=1e-7)
         np.testing.assert_allclose(np.diag(H), 2 * theta[4:][i == j], atol=1e-7)
@@ -65,11 +67,60 @@ def test_one_solve_for_several_targets_fits_each_as_lstsq_does():
         assert quad.fit(Z, y, w, ridge=0.0)[2] == pytest.approx(r2, abs=1e-12)
 
 
+@pytest.mark.parametrize("terms", ["full", "separable"])
+def test_left_out_fit_is_the_refit_without_the_point(terms):
+    # q2 from the leverages against refitting the weighted ridge quadratic without each run
+    rng = np.random.default_rng(7)
+    n, s, ridge = 30, 3, 1e-2
+    Z = rng.uniform(-1, 1, size=(n, s))
+    y = np.cos(Z).sum(axis=1) + Z[:, 0] * Z[:, 1] + 0.05 * rng.normal(size=n)
+    w = rng.uniform(0.3, 1.0, size=n)
+    i, j = np.triu_indices(s) if terms == "full" else (np.arange(s), np.arange(s))
+    A = np.hstack([np.ones((n, 1)), Z, Z[:, i] * Z[:, j]])
+    pen = np.r_[np.zeros(1 + s), np.full(len(i), ridge * w.sum())]
+    left_out = np.empty(n)
+    for k in range(n):
+        keep = np.arange(n) != k
+        Ak, wk = A[keep], w[keep]
+        M = (Ak * wk[:, None]).T @ Ak + np.diag(pen)  # the full data's penalty, as documented
+        theta = np.linalg.solve(M, (Ak * wk[:, None]).T @ y[keep])
+        left_out[k] = y[k] - A[k] @ theta
+    mean = w @ y / w.sum()
+    expected = 1 - w @ left_out**2 / (w @ (y - mean) ** 2)
+    got = quad.fit(Z, y, w, ridge=ridge, terms=terms)
+    assert got.q2 == pytest.approx(expected, rel=1e-6)
+    assert got.q2 < got.r2
+
+
+def test_separable_fit_is_lstsq_on_the_squares_and_has_no_cross_terms():
+    rng = np.random.default_rng(3)
+    Z = rng.uniform(-1, 1, size=(25, 4))
+    y = 2.0 + Z @ [1.0, -1.0, 0.5, 0.0] + (Z**2) @ [3.0, 1.0, 0.0, 2.0] + Z[:, 0] * Z[:, 3]
+    g, H, r2, _ = quad.fit(Z, y, np.ones(25), ridge=0.0, terms="separable")
+    theta = np.linalg.lstsq(np.hstack([np.ones((25, 1)), Z, Z**2]), y, rcond=None)[0]
+    np.testing.assert_allclose(g, theta[1:5], atol=1e-8)
+    np.testing.assert_allclose(H, np.diag(2 * theta[5:]), atol=1e-8)
+    assert r2 < 1.0  # the cross term it cannot fit
+
+
+def test_left_out_fit_prefers_the_separable_model_where_runs_are_few():
+    # 12 gains, 40 runs of a separable bowl with noise: the 91-coefficient quadratic
+    # interpolates (r2 near 1) but predicts left-out runs worse than the 25-coefficient one
+    rng = np.random.default_rng(5)
+    Z = rng.uniform(-1, 1, size=(40, 12))
+    y = ((Z - 0.3) ** 2).sum(axis=1) + 0.05 * rng.normal(size=40)
+    full = quad.fit(Z, y, np.ones(40), ridge=1e-6)
+    separable = quad.fit(Z, y, np.ones(40), ridge=1e-6, terms="separable")
+    assert full.r2 > separable.r2
+    assert separable.q2 > full.q2
+    np.testing.assert_allclose(np.diag(separable.H), 2.0, atol=0.3)
+
+
 def test_ridge_shrinks_only_the_curvature():
     rng = np.random.default_rng(2)
     Z = rng.uniform(-1, 1, size=(8, 3))  # fewer points than the 10 coefficients
     y = 1.0 + Z @ np.array([1.0, -2.0, 0.5])  # a plane
-    g, H, _ = quad.fit(Z, y, np.ones(8), ridge=1e-2)
+    g, H, *_ = quad.fit(Z, y, np.ones(8), ridge=1e-2)
     np.testing.assert_allclose(g, [1.0, -2.0, 0.5], atol=1e-6)
     assert np.abs(H).max() < 1e-6
 
@@ -263,6 +314,29 @@ def test_a_converged_region_restarts_in_another_basin(monkeypatch):
     monkeypatch.setattr(SequentialUD, "_converged_radius", 0.0)  # never restart
     stuck = search(p, SequentialUD(regions=1, probe=False, n_first=20), 300, seed=0)
     assert stuck.best["cost"] == pytest.approx(0.02, abs=1e-9)
+
+
+def test_each_restart_looks_twice_as_far_from_where_regions_converged():
+    # Runs on a line from the converged point u = 0: the first restart takes the best run
+    # more than 0.1 away, the next (the region converged at 0 again) more than 0.2, then 0.4
+    space = ParameterSpace([Factor("a", 0, 1), Factor("b", 0, 1)])
+    method = SequentialUD(regions=1)
+    method.start(space, 100, 0)
+    U = np.column_stack([np.linspace(0.0, 1.0, 21), np.zeros(21)])  # steps of 0.05
+    order = np.arange(21)  # the nearer, the better
+    region = _Region(best=0, radius=1e-5)
+    starts = []
+    for _ in range(4):
+        region.best = 0  # converged at u = 0 again
+        method._restart(region, U, order)
+        starts.append(U[region.best, 0])
+        assert region.radius == method.radius
+    np.testing.assert_allclose(starts, [0.15, 0.25, 0.45, 0.85])
+    # with no run that far the gap halves until one is found
+    method._converged = [np.zeros(2)] * 6  # a gap of 3.2, cut to the whole range, then 0.5
+    region.best = 0
+    method._restart(region, U, order)
+    assert U[region.best, 0] == pytest.approx(0.55)
 
 
 def test_a_flat_cost_still_spends_the_whole_budget():

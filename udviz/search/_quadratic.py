@@ -7,35 +7,69 @@ gains scaled to the unit cube, so a region is the box ``[-1, 1]^s`` cut to the r
 from __future__ import annotations
 
 import functools
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-__all__ = ["fit", "fit_many", "minimize_box"]
+__all__ = ["TERMS", "Fit", "fit", "fit_many", "minimize_box"]
 
 
-@functools.lru_cache(maxsize=32)
-def _pairs(s: int) -> tuple[np.ndarray, np.ndarray]:
-    return np.triu_indices(s)
+#: The quadratics :func:`fit_many` can fit: every second-order term, or the squares only.
+TERMS = ("full", "separable")
+
+
+class Fit(NamedTuple):
+    """A fitted quadratic ``c + g.z + z.H.z / 2`` and how well it fits.
+
+    ``r2`` is the weighted coefficient of determination; ``q2`` the same with each
+    point's residual left out of its own fit (the PRESS statistic, Allen 1974): a
+    quadratic with more coefficients than the points determine has ``r2`` near 1 and a
+    low ``q2``. Either is ``-inf`` where the algebra overflowed.
+    """
+
+    g: np.ndarray
+    H: np.ndarray
+    r2: float
+    q2: float
+
+
+@functools.lru_cache(maxsize=64)
+def _pairs(s: int, terms: str) -> tuple[np.ndarray, np.ndarray]:
+    if terms == "full":
+        return np.triu_indices(s)
+    k = np.arange(s)
+    return k, k
 
 
 def fit(Z: np.ndarray, y: np.ndarray, w: np.ndarray, *, ridge: float = 1e-2,
-        ) -> tuple[np.ndarray, np.ndarray, float]:
-    """Weighted least-squares quadratic ``y ~ c + g.z + z.H.z / 2``; returns ``(g, H, r2)``.
+        terms: str = "full") -> Fit:
+    """Weighted least-squares quadratic ``y ~ c + g.z + z.H.z / 2`` (a :class:`Fit`).
 
-    The ``(s + 1)(s + 2) / 2`` coefficients are fitted with weights ``w`` and a ridge
-    penalty ``ridge * sum(w)`` on the second-order ones only, so that with fewer points
-    than coefficients the fit is the smoothest quadratic through them (the constant and
-    gradient are not shrunk). ``r2`` is the weighted coefficient of determination.
+    ``terms="full"`` fits all ``(s + 1)(s + 2) / 2`` coefficients, ``"separable"`` the
+    ``2 s + 1`` of a quadratic without cross terms (``H`` diagonal). They are fitted with
+    weights ``w`` and a ridge penalty ``ridge * sum(w)`` on the second-order ones only,
+    so that with fewer points than coefficients the fit is the smoothest quadratic
+    through them (the constant and gradient are not shrunk).
+
+    References
+    ----------
+    .. [1] D. M. Allen, "The relationship between variable selection and data
+       augmentation and a method for prediction", Technometrics 16(1), 1974.
     """
-    return fit_many(Z, np.asarray(y, dtype=float)[None], w, ridge=ridge)[0]
+    return fit_many(Z, np.asarray(y, dtype=float)[None], w, ridge=ridge, terms=terms)[0]
 
 
 def fit_many(Z: np.ndarray, Y: np.ndarray, w: np.ndarray, *, ridge: float = 1e-2,
-             ) -> list[tuple[np.ndarray, np.ndarray, float]]:
-    """:func:`fit` of each row of ``Y`` (targets, n) at the same points: one solve for all."""
+             terms: str = "full") -> list[Fit]:
+    """:func:`fit` of each row of ``Y`` (targets, n) at the same points: one solve for all.
+
+    The left-out residuals are exact, not refits: ``e_i / (1 - h_i)`` with ``h_i = w_i
+    a_i^T M^-1 a_i`` the leverage of point ``i`` under the penalised normal matrix
+    ``M`` (Sherman-Morrison; the penalty stays in every left-out fit).
+    """
     n, s = Z.shape
-    i, j = _pairs(s)
+    i, j = _pairs(s, terms)
     A = np.empty((n, 1 + s + len(i)))
     A[:, 0] = 1.0
     A[:, 1:1 + s] = Z
@@ -45,19 +79,23 @@ def fit_many(Z: np.ndarray, Y: np.ndarray, w: np.ndarray, *, ridge: float = 1e-2
     penalty = np.zeros(A.shape[1])
     penalty[1 + s:] = ridge * w.sum()
     M[np.diag_indices_from(M)] += penalty + 1e-10 * (1.0 + np.abs(np.diag(M)))
-    with np.errstate(over="ignore", invalid="ignore"):
-        theta = np.linalg.solve(M, Aw.T @ Y.T)  # (coefficients, targets)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        P = np.linalg.solve(M, Aw.T)  # M^-1 A^T W: (coefficients, points)
+        theta = P @ Y.T  # (coefficients, targets)
         resid = Y.T - A @ theta
+        out_resid = resid / np.maximum(1.0 - np.einsum("ij,ji->i", A, P), 1e-6)[:, None]
         mean = (w @ Y.T) / w.sum()
         total = w @ (Y.T - mean) ** 2
-        r2 = np.where(total > 0, 1.0 - (w @ resid ** 2) / np.where(total > 0, total, 1.0),
-                      1.0)
+        scale = np.where(total > 0, total, 1.0)
+        r2 = np.where(total > 0, 1.0 - (w @ resid ** 2) / scale, 1.0)
+        q2 = np.where(total > 0, 1.0 - (w @ out_resid ** 2) / scale, 1.0)
     out = []
     for t in range(len(Y)):
         H = np.zeros((s, s))
         H[i, j] = theta[1 + s:, t]
-        r = float(r2[t]) if np.isfinite(r2[t]) else -np.inf  # overflowed: never the better
-        out.append((theta[1:1 + s, t], H + H.T, r))  # a z_k^2 coefficient c is H_kk = 2c
+        out.append(Fit(theta[1:1 + s, t], H + H.T,  # a z_k^2 coefficient c is H_kk = 2c
+                       float(r2[t]) if np.isfinite(r2[t]) else -np.inf,
+                       float(q2[t]) if np.isfinite(q2[t]) else -np.inf))
     return out
 
 

@@ -86,7 +86,10 @@ class SequentialUD(SearchMethod):
 
     - the minimisers, over the box and over the box twice as wide, of a quadratic
       metamodel fitted by weighted least squares to every run so far (weights fall off
-      outside the box), of the cost or of its log, whichever fits better; with
+      outside the box): full or separable (no cross terms), of the cost or of its log,
+      whichever predicts the runs left out of its own fit best (the PRESS statistic,
+      Allen 1974; a full quadratic in 12 gains has 91 coefficients, which the runs
+      near a region determine only late, the separable one 25); with
       constraints, keeping to the side of their linear metamodels where they hold (the
       classical UD workflow's "fit a metamodel, optimise it, confirm", Fang, Li and
       Sudjianto 2006, ch. 7);
@@ -112,8 +115,9 @@ class SequentialUD(SearchMethod):
     later runs, and so on, so that in the second half only the region holding the best
     run goes on. A region shrunk below 1e-4 of the ranges has converged: it starts again
     with half-width ``radius`` at the best run lying at least 0.1 of the ranges from
-    every converged and running region (a restart, as IPOP-CMA-ES restarts, Auger and
-    Hansen 2005), so that a budget left after a local minimum goes to another basin.
+    every converged and running region, twice as far at each later restart (a restart,
+    as IPOP-CMA-ES restarts with a doubled population, Auger and Hansen 2005), so that a
+    budget left after a local minimum goes to another basin.
     Gain vectors already run are not run again. Ranking, and so every "best", puts
     feasible runs first (:meth:`History.best`); the metamodel is fitted to the feasible
     runs when there are enough of them.
@@ -156,6 +160,8 @@ class SequentialUD(SearchMethod):
        2000.
     .. [4] A. Auger and N. Hansen, "A restart CMA evolution strategy with increasing
        population size", IEEE CEC 2005.
+    .. [5] D. M. Allen, "The relationship between variable selection and data
+       augmentation and a method for prediction", Technometrics 16(1), 1974.
     """
 
     name = "sequd"
@@ -327,14 +333,27 @@ class SequentialUD(SearchMethod):
         return np.clip(c + 0.5 * z, 0.0, 1.0)[None]  # rounding may step out by 1e-17
 
     def _restart(self, region: _Region, U: np.ndarray, order: np.ndarray) -> None:
-        """A converged region starts again at the best run away from every converged one."""
+        """A converged region starts again at the best run away from every converged one.
+
+        "Away" is ``_restart_gap`` of the ranges (max-norm) at the first restart and
+        twice as far at each later one (the whole range at most; nearer where no run is
+        that far): a restart that converged into a known basin again looks further
+        next time, as IPOP-CMA-ES doubles its population at each restart.
+        """
         self._converged.append(U[region.best].copy())
         region.radius = self.radius
-        others = [U[g.best] for g in self._regions if g is not region] + self._converged
-        for k in order:
-            if all(np.max(np.abs(U[k] - c)) > self._restart_gap for c in others):
-                region.best = int(k)
+        others = np.array([U[g.best] for g in self._regions if g is not region]
+                          + self._converged)
+        far = np.max(np.abs(U[order][:, None, :] - others[None]), axis=2).min(axis=1)
+        gap = min(self._restart_gap * 2.0 ** (len(self._converged) - 1), 1.0)
+        while True:
+            ok = np.flatnonzero(far > gap)
+            if len(ok):
+                region.best = int(order[ok[0]])
                 return
+            if gap <= self._restart_gap:
+                return
+            gap = max(gap / 2, self._restart_gap)
 
     def _open(self, U: np.ndarray, order: np.ndarray) -> list[_Region]:
         """The trust regions' starts: best runs no closer than 2 radius to each other."""
@@ -453,20 +472,28 @@ def _fit_target(cost: np.ndarray, feasible: np.ndarray, s: int) -> np.ndarray:
 
 def _best_fit(Z: np.ndarray, targets: np.ndarray, w: np.ndarray,
               ridge: float) -> tuple[np.ndarray, np.ndarray]:
-    """The quadratic of whichever target (cost or log cost) it fits better (weighted R^2).
+    """The quadratic that best predicts left-out runs: full or separable, cost or log cost.
 
-    A fit that is not finite (costs so large the algebra overflowed) is never taken; with
-    none left the model is flat (zero gradient and curvature: its minimiser is the centre,
-    already run, so the region's UD points take over).
+    Four fits (every second-order term or the squares only, of either target) are
+    compared by their weighted ``q2`` (:class:`udviz.search._quadratic.Fit`: ``R^2``
+    with each run left out of its own fit, the PRESS statistic), so that a full quadratic
+    is taken where the runs determine it and the separable one (``2 s + 1``
+    coefficients against ``(s + 1)(s + 2) / 2``) where they are too few or too spread.
+    A fit that is not finite (costs so large the algebra overflowed) is never taken;
+    with none left the model is flat (zero gradient and curvature: its minimiser is the
+    centre, already run, so the region's UD points take over).
     """
+    fits = []
     with np.errstate(over="ignore", invalid="ignore"):
-        fits = _quadratic.fit_many(Z, targets, w, ridge=ridge)
-    fits = [f for f in fits if np.all(np.isfinite(f[0])) and np.all(np.isfinite(f[1]))]
+        for terms in _quadratic.TERMS:
+            fits += _quadratic.fit_many(Z, targets, w, ridge=ridge, terms=terms)
+    fits = [f for f in fits if np.all(np.isfinite(f.g)) and np.all(np.isfinite(f.H))
+            and np.isfinite(f.q2)]
     if not fits:
         s = Z.shape[1]
         return np.zeros(s), np.zeros((s, s))
-    g, H, _ = max(fits, key=lambda f: f[2])
-    return g, H
+    best = max(fits, key=lambda f: f.q2)
+    return best.g, best.H
 
 
 def _reach(u: np.ndarray, g: np.ndarray, H: np.ndarray, scale: float) -> np.ndarray:
