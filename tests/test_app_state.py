@@ -315,7 +315,8 @@ def test_the_compact_matrix_draws_the_best_runs_and_an_even_sample_of_the_others
     assert set(best) <= set(shown["run"])
     others = np.sort(np.setdiff1d(shown["run"], best))
     gaps = np.diff(others)  # the rest evenly over the others, in run order
-    assert gaps.max() <= 2 * gaps.min() + 2 and others[0] <= 5 and others[-1] >= 1990
+    assert gaps.max() <= 2 * gaps.min() + 2  # from the first runs to the last
+    assert others[0] <= 5 and others[-1] >= 2000 - 2 * gaps.max()
     assert views.compact_runs(runs, gains[:6]) is runs  # six gains: every run
     few = views.MAX_COMPACT_RUNS
     assert len(views.compact_runs(runs.iloc[:few], gains)) == few  # up to the most: all
@@ -563,7 +564,7 @@ def test_which_gains_matter_ranks_by_the_chosen_measure():
 
 def test_the_best_run_and_its_bounds_are_said_beside_the_views():
     # a narrow range of k_ele_p: sequential UD's best sits on bounds
-    s = TuneState(method="sequd", budget=61)
+    s = TuneState(method="sequd", budget=101)
     s.ranges = {**s.ranges, "k_ele_p": [0.0, 2.0]}
     app = TuneApp(state=s)
     app.run()

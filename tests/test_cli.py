@@ -293,14 +293,14 @@ def test_the_summary_says_when_the_best_gains_sit_on_a_bound(capsys):
     from udviz.problems import problem_spec
     from udviz.search import search
 
-    argv = ["search", "helicopter", "--method", "sequd", "--budget", "61", "--quiet",
+    argv = ["search", "helicopter", "--method", "sequd", "--budget", "101", "--quiet",
             "--range", "k_ele_p=0:2"]
     assert main(argv) == 0
     out = capsys.readouterr().out
     # the same search in the library: its best gains on bounds, named in one note line
     ranges = {f.name: (f.low, f.high) for f in problem_spec("helicopter").space.factors}
     ranges["k_ele_p"] = (0.0, 2.0)
-    r = search(problem_spec("helicopter").make(ranges=ranges), "sequd", 61, seed=0)
+    r = search(problem_spec("helicopter").make(ranges=ranges), "sequd", 101, seed=0)
     on = r.best_on_bounds()
     assert on, "this search must end on a bound for the test to say anything"
     notes = [line for line in out.splitlines() if line.startswith("note: the best gains")]

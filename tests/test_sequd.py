@@ -208,7 +208,7 @@ def test_stages_budget_and_no_repeats():
 
 
 def test_default_stage_sizes_follow_the_gains():
-    for s, first, per in ((3, 30, 4), (6, 60, 5), (12, 100, 8)):
+    for s, first, per in ((3, 30, 4), (6, 60, 4), (12, 100, 4)):
         space = ParameterSpace([Factor(f"x{i}", 0, 1) for i in range(s)])
         m = SequentialUD()
         m.start(space, 601, 0)

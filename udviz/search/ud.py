@@ -134,7 +134,10 @@ class SequentialUD(SearchMethod):
         is not mistaken for the best one), little enough to leave most runs to zoom in.
     n_per_stage : int, optional
         Runs per region and stage, at least 3 (two metamodel points and one UD point);
-        default ``max(4, s // 2 + 2)``.
+        default 4 whatever the number of gains: more, smaller steps (chosen on the
+        benchmark suite: 4 against ``s // 2 + 2`` took the quadrotor's median over 20
+        seeds from 8.3 % to 5.0 % above its best known at 301 runs, and from 2.1 % to
+        0.84 % at 601).
     radius : float
         Starting half-width of a trust region, a fraction of each range, in (0, 0.5];
         default 0.1.
@@ -213,7 +216,7 @@ class SequentialUD(SearchMethod):
             first = min(budget, max(2 * s + 2, min(10 * s, budget // 3, 100)))
         self._first = check_int("n_first", check_size("n_first", first, s), maximum=budget)
         if self.n_per_stage is None:  # the default, cut to a small budget
-            self._per_stage = max(3, min(max(4, s // 2 + 2), budget))
+            self._per_stage = max(3, min(4, budget))
         else:
             self._per_stage = check_int("n_per_stage", self.n_per_stage, minimum=3,
                                         maximum=budget)
