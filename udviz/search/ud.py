@@ -349,14 +349,11 @@ class SequentialUD(SearchMethod):
                           + self._converged)
         far = np.max(np.abs(U[order][:, None, :] - others[None]), axis=2).min(axis=1)
         gap = min(self._restart_gap * 2.0 ** (len(self._converged) - 1), 1.0)
-        while True:
-            ok = np.flatnonzero(far > gap)
-            if len(ok):
-                region.best = int(order[ok[0]])
-                return
-            if gap <= self._restart_gap:
-                return
+        while gap > self._restart_gap and not (far > gap).any():
             gap = max(gap / 2, self._restart_gap)
+        ok = np.flatnonzero(far > gap)
+        if len(ok):  # else it starts again where it is
+            region.best = int(order[ok[0]])
 
     def _open(self, U: np.ndarray, order: np.ndarray) -> list[_Region]:
         """The trust regions' starts: best runs no closer than 2 radius to each other."""
