@@ -17,7 +17,8 @@ one, so "before" and "after" come from one run on one machine.
 2. **Widget latency.** The time from typing a bad horizon (Enter) until the inline message
    shows, and from typing a good one back until it is gone: in the session that runs a long search
    (the quadrotor, sequential UD, budget 3000), in a second session at the same time, and
-   with nothing running. The ratio to the idle figure is what the running search costs.
+   with nothing running: 20 edits each (:data:`LATENCY_SAMPLES`), each edit timed on its
+   own. The ratio to the idle figure is what the running search costs.
 3. **Many users** (``--only load``, and after the others): 8 sessions, each with its own
    n (the helicopter, the paper's UD, n = 101 to 451), press Run at once; the time from
    each one's click to its own results (its table caption counts its own n), the widget
@@ -196,27 +197,34 @@ def run_to_results(browser, url, problem: str, n: int, tab: str = "Results"
     return t1 - t0, search_s
 
 
-def widget_latency(page, horizon_ok: float) -> float:
-    """Seconds from Enter on a bad horizon to the message, and back (the mean of the two)."""
+def edit_latencies(page, horizon_ok: float) -> tuple[float, float]:
+    """Seconds from Enter on a bad horizon to the message, and from Enter on a good one
+    until it is gone."""
     t0 = set_number(page, "Horizon (s)", -1)
     t1 = wait_js(page, ALERT_HAS, ["horizon must be > 0", True], 10_000)
     t2 = set_number(page, "Horizon (s)", horizon_ok)
     t3 = wait_js(page, ALERT_HAS, ["horizon must be > 0", False], 10_000)
-    return ((t1 - t0) + (t3 - t2)) / 2
+    return t1 - t0, t3 - t2
+
+
+def widget_latency(page, horizon_ok: float) -> float:
+    """The mean of :func:`edit_latencies`."""
+    return sum(edit_latencies(page, horizon_ok)) / 2
 
 
 def latencies(page, horizon_ok: float, count: int = 5) -> list[float]:
-    """``count`` widget latencies; one that takes over 10 s counts as inf (and ends it)."""
+    """The latencies of ``count`` edits (a bad horizon, a good one, ...); one that takes
+    over 10 s counts as inf (and ends it)."""
     from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
-    out = []
-    for _ in range(count):
+    out: list[float] = []
+    while len(out) < count:
         try:
-            out.append(widget_latency(page, horizon_ok))
+            out.extend(edit_latencies(page, horizon_ok))
         except PlaywrightTimeout:
             out.append(float("inf"))
             break
-    return out
+    return out[:count]
 
 
 def problem_horizon(problem: str) -> float:
@@ -238,7 +246,13 @@ def measure(browser, url: str, repeats: int, tabs: list[str],
     ``tabs``: the views only this dashboard has, measured too (at n = 301 and 601).
     ``only``: "results" or "latency" to measure one of the two.
     """
-    run_to_results(browser, url, "helicopter", 61)  # warm the server's imports
+    # warm the server's imports and both plants' compiled code (a worktree's first
+    # quadrotor search compiles it for seconds: the latency runs would meet no update)
+    run_to_results(browser, url, "helicopter", 61)
+    run_to_results(browser, url, "quadrotor", 31)
+    page = start_long_search(browser, url, 150)  # and the latency runs' search
+    wait_js(page, STATUS_IS, ["done", 150])
+    page.close()
     rows = []
     if only == "latency":
         return rows, latency_rows(browser, url)
@@ -256,19 +270,33 @@ def measure(browser, url: str, repeats: int, tabs: list[str],
     return rows, latency_rows(browser, url)
 
 
-def latency_rows(browser, url: str) -> list:
-    """Widget latency idle, in the session running a long search, in another session."""
-    a, b = open_page(browser, url), open_page(browser, url)
-    idle = [widget_latency(b, 20) for _ in range(5)]
+def start_long_search(browser, url: str, budget: int):
+    """A new page running sequential UD on the quadrotor with ``budget`` runs."""
+    a = open_page(browser, url)
     a.get_by_label("Problem", exact=True).select_option("quadrotor")
     a.get_by_label("k12 min", exact=True).wait_for()
     a.get_by_label("Method", exact=True).select_option(label="Sequential UD")
-    set_number(a, "Budget (runs)", 3000)
+    set_number(a, "Budget (runs)", budget)
     a.get_by_role("button", name="Run", exact=True).click()
+    return a
+
+
+#: Edits timed in each case: a figure update of the running session's page blocks its
+#: input for a moment about once a second, and an edit takes about a tenth of a second,
+#: so 20 of them meet a few updates (5, as before, often met none).
+LATENCY_SAMPLES = 20
+
+
+def latency_rows(browser, url: str) -> list:
+    """Widget latency idle, in the session running a long search, in another session."""
+    b = open_page(browser, url)
+    idle = latencies(b, 20, LATENCY_SAMPLES)
+    a = start_long_search(browser, url, 3000)
     wait_js(a, STATUS_IS, ["running", None])
     # well into the run: some runs are in
     a.wait_for_function(f"""() => /running - [1-9]/.test(({DEEP_TEXT})(['.udviz-status']))""")
-    same, other = latencies(a, 50), latencies(b, 20)
+    same = latencies(a, 50, LATENCY_SAMPLES)
+    other = latencies(b, 20, LATENCY_SAMPLES)
     still = text(a, ".udviz-status")
     a.get_by_role("button", name="Cancel").click()
     a.close()

@@ -52,6 +52,28 @@ def test_bad_form_input_blocks_the_run(change, message):
     assert s.result is None
 
 
+def test_every_field_of_the_form_is_sent_to_the_session_at_once():
+    import panel as pn
+
+    app = TuneApp()
+    form, _ = app._parts()
+
+    def fields():
+        return [w for w in form.select(pn.widgets.Widget)
+                if not isinstance(w, (pn.widgets.Button, pn.indicators.Indicator))]
+
+    assert len(fields()) >= 20  # the form's fields, the gain ranges' 12 among them
+    assert all(w._debounce == 0 for w in fields()), [w.name for w in fields()
+                                                      if w._debounce != 0]
+    app.state.problem = "quadrotor"  # new range fields
+    app.state.uncertain = ["m", "l"]  # and the uncertainty's
+    floats = sum(isinstance(w, pn.widgets.FloatInput) for w in fields())
+    assert floats == 1 + 2 * 12 + 2 * 2  # the horizon, the ranges, the factors
+    assert all(w._debounce == 0 for w in fields())
+    # Panel's own default, which the form does without (it waits for more changes)
+    assert pn.widgets.FloatInput()._debounce == 50
+
+
 def test_run_poll_and_result_match_the_library():
     s = TuneState(method="ud", n=101)
     assert s.run() is True and s.status == "running"
@@ -279,16 +301,21 @@ def test_the_design_matrix_places_every_run_in_every_cell_by_its_gains():
     _open(app, "Design")
     matrix = app._views["Design"][0]
     crosses = [r for r in matrix.figure.renderers if r.data_source is matrix.diverged]
-    assert len(crosses) == 1 and crosses[0].glyph.marker == "x"
+    assert len(crosses) == 1 and crosses[0].glyph.marker == "x"  # (squares when compact)
     assert len(matrix.diverged.data["run"]) == len(diverged)
     # the figure draws every run with a positive cost in every cell, coloured by its cost
-    # on a log scale, the colour bar spanning the costs
+    # on a log scale, the colour bar spanning the costs out to quarter decades
     drawn = matrix.shown()
     assert len(drawn) == int((finite["cost"] > 0).sum()) * s * (s - 1) // 2
     assert matrix._glyph.fill_color.field == "cost"
     mapper = matrix._glyph.fill_color.transform
     assert type(mapper).__name__ == "LogColorMapper"
-    assert (mapper.low, mapper.high) == (drawn["cost"].min(), drawn["cost"].max())
+    lo, hi = float(drawn["cost"].min()), float(drawn["cost"].max())
+    np.testing.assert_allclose([mapper.low, mapper.high],
+                               [10 ** (np.floor(4 * np.log10(lo)) / 4),
+                                10 ** (np.ceil(4 * np.log10(hi)) / 4)])
+    assert mapper.low <= lo < mapper.low * 10 ** 0.25
+    assert mapper.high / 10 ** 0.25 < hi <= mapper.high
     # or by stage, on request
     app.state.colour_by = "stage"
     assert matrix._glyph.fill_color.field == "stage"
@@ -321,8 +348,11 @@ def test_the_compact_matrix_draws_the_best_runs_and_an_even_sample_of_the_others
     few = views.MAX_COMPACT_RUNS
     assert len(views.compact_runs(runs.iloc[:few], gains)) == few  # up to the most: all
     matrix = figures.DesignMatrix(gains)
+    matrix.show(runs.iloc[:1500], ranges={g: (0, 1) for g in gains})
+    title = matrix.figure.title.text
+    assert f"at most {views.MAX_COMPACT_RUNS} runs: the best fifth" in title
     matrix.show(runs, ranges={g: (0, 1) for g in gains})
-    assert f"{views.MAX_COMPACT_RUNS} of 2000 runs" in matrix.figure.title.text
+    assert matrix.figure.title.text == title  # the same words while runs come in
     assert len(matrix.shown()) == views.MAX_COMPACT_RUNS * 66
     assert set(matrix.shown()["run"]) == set(shown["run"])
 
@@ -356,6 +386,33 @@ def test_the_pair_views_axes_hold_every_run_the_diverged_ones_too():
                                [1 - 0.4, 9 + 0.4])
     np.testing.assert_allclose([pair.figure.y_range.start, pair.figure.y_range.end],
                                [-4 - 0.5, 6 + 0.5])
+    # with the search's ranges the frame holds them too: it stays put while runs come in
+    ranges = {"k1": (0.0, 10.0), "k2": (-2.0, 8.0)}
+    pair.show(runs, ranges=ranges)
+    np.testing.assert_allclose([pair.figure.x_range.start, pair.figure.x_range.end],
+                               [0 - 0.5, 10 + 0.5])
+    np.testing.assert_allclose([pair.figure.y_range.start, pair.figure.y_range.end],
+                               [-4 - 0.6, 8 + 0.6])  # the diverged run below the range
+    pair.show(runs.iloc[:2], ranges=ranges)
+    np.testing.assert_allclose([pair.figure.y_range.start, pair.figure.y_range.end],
+                               [-2 - 0.5, 8 + 0.5])
+
+
+def test_the_compact_matrix_draws_diverged_runs_as_grey_squares_of_its_own_size():
+    from udviz.app import views
+
+    gains = [f"k{i}" for i in range(1, 13)]
+    runs = pd.DataFrame(np.linspace(0.1, 0.9, 36).reshape(3, 12), columns=gains)
+    runs["cost"], runs["run"], runs["stage"] = [1.0, 2.0, np.inf], [1, 2, 3], 1
+    matrix = figures.DesignMatrix(gains)
+    matrix.show(runs, ranges={g: (0, 1) for g in gains})
+    matrix.mark(runs, [], ranges={g: (0, 1) for g in gains})
+    glyph = next(r.glyph for r in matrix.figure.renderers
+                 if r.data_source is matrix.diverged)
+    assert (glyph.marker, glyph.size, glyph.line_color) == ("square", 2, None)
+    assert glyph.fill_color == views._DIVERGED
+    assert list(matrix.diverged.data) == ["X", "Y", "run"]  # what the page needs, no more
+    assert list(matrix.diverged.data["run"]) == [3] * 66
 
 
 def test_metric_views_sort_by_value_or_keep_run_order():
@@ -549,6 +606,8 @@ def test_which_gains_matter_ranks_by_the_chosen_measure():
     app = _searched(method="ud", n=61)
     table = app.state.influence_table()
     assert table.attrs["method"] == "main_effect" and len(table) == 6
+    assert "Run a search" in app._influence_note.object  # ranked when its tab opens
+    _open(app, "Gains")
     assert "main effect" in app._influence_note.object
     assert f"**{table['gain'].iloc[0]}**" in app._influence_note.object
     app.state.influence_method = "src"

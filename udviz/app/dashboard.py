@@ -67,6 +67,17 @@ def _machine_key(machine) -> str:
                 type(machine).__name__)
 
 
+def _at_once(*widgets: pn.widgets.Widget) -> None:
+    """Send the ``widgets``' edits to the session at once.
+
+    Panel waits 50 ms after a widget's change for more changes to send with it
+    (``Syncable._debounce``); a form's field sends one value per edit, so the wait is
+    50 ms of widget latency for nothing.
+    """
+    for w in widgets:
+        w._debounce = 0
+
+
 class _TextOnly:
     """A text pane whose updates send its text alone.
 
@@ -125,6 +136,9 @@ class TuneApp(pn.viewable.Viewer):
             placeholder="mean, worst or a quantile like 0.9")
         self._uncertainty_note = _Text("", css_classes=["udviz-uncertainty-note"],
                                                   sizing_mode="stretch_width")
+        _at_once(self._problem, self._method, self._n, self._budget, self._stage,
+                 self._index, self._horizon, self._constraints, self._uncertain,
+                 self._samples, self._aggregate)
         self._run = pn.widgets.Button(label="Run", color="primary")
         self._cancel = pn.widgets.Button(label="Cancel", color="warning", disabled=True)
         self._run.on_click(lambda _: self.run())
@@ -165,6 +179,7 @@ class TuneApp(pn.viewable.Viewer):
         self._influence_note = _Text("", css_classes=["udviz-influence-note"],
                                                 height=100,
                                                 sizing_mode="stretch_width")
+        self._explain_influence()
         s.param.watch(self._explain_influence, "influence_method")
         s.param.watch(self._build_pareto, ["pareto_x", "pareto_y"])
         s.param.watch(lambda e: self._update(), ["colour_by", "order_by", "influence_method"])
@@ -267,6 +282,7 @@ class TuneApp(pn.viewable.Viewer):
             lo = pn.widgets.FloatInput(label=f"{name} min", value=low, width=110)
             hi = pn.widgets.FloatInput(label=f"max {units.get(name, '')}".strip(), value=high,
                                        width=110)
+            _at_once(lo, hi)
             for w in (lo, hi):
                 w.param.watch(lambda e, n=name, a=lo, b=hi: self._set_range(n, a, b), "value")
             rows.append(pn.Row(lo, hi))
@@ -281,6 +297,7 @@ class TuneApp(pn.viewable.Viewer):
             lo = pn.widgets.FloatInput(label=f"{name} low", value=low, step=0.05, width=110)
             hi = pn.widgets.FloatInput(label=f"{name} high", value=high, step=0.05,
                                        width=110)
+            _at_once(lo, hi)
             for w in (lo, hi):
                 w.param.watch(lambda e, n=name, a=lo, b=hi: self._set_factors(n, a, b),
                               "value")
@@ -428,6 +445,8 @@ class TuneApp(pn.viewable.Viewer):
         if fresh:
             data = {"trends": s.trends(), "influence": s.influence_table()} \
                 if tab == "Gains" and runs is not None else {}
+            if tab == "Gains":  # its note too (the ranking is made for this tab alone)
+                self._explain_influence()
             for view in shown:
                 view.show(runs, **options, **data)
         picked = list(s.picked)
@@ -566,7 +585,6 @@ class TuneApp(pn.viewable.Viewer):
                                     "them everywhere and see their responses. Design "
                                     "levels and every other metric are in the CSV report "
                                     "(Export).")
-            self._explain_influence()
             self._updated = True  # _tick times it, its message to the page included
             if s.result is not None and len(runs):
                 self._best_note.object = self._best_text()

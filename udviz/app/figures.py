@@ -65,13 +65,25 @@ def _columns(frame: pd.DataFrame) -> dict[str, np.ndarray | list]:
     return {c: frame[c].to_numpy() for c in frame.columns}
 
 
+#: Steps of the log colour scale, per decade.
+COLOUR_STEPS = 4
+
+
 def _cost_range(cost: np.ndarray) -> tuple[float, float]:
-    """The colour range of positive costs (a log colour bar needs one, runs or not)."""
+    """The colour range of positive costs (a log colour bar needs one, runs or not).
+
+    From the lowest cost down to a step of the scale to the highest up to one, the steps
+    :data:`COLOUR_STEPS` to a decade (``10 ** (k / 4)``). While a search runs its best
+    cost falls a little at each update: on a scale that stays put until the costs pass a
+    step the page redraws the points alone, where a new scale would recolour every
+    point of every cell and lay the colour bar out again (several times the work).
+    """
     cost = cost[np.isfinite(cost) & (cost > 0)]
     if not len(cost):
         return 1.0, 10.0
-    low, high = float(cost.min()), float(cost.max())
-    return (low / 2, low * 2) if low == high else (low, high)
+    k_low = math.floor(COLOUR_STEPS * math.log10(float(cost.min())))
+    k_high = max(math.ceil(COLOUR_STEPS * math.log10(float(cost.max()))), k_low + 1)
+    return 10.0 ** (k_low / COLOUR_STEPS), 10.0 ** (k_high / COLOUR_STEPS)
 
 
 def _span(values: Any, *, log: bool = False, pad: float = 0.05) -> tuple[float, float]:
@@ -279,9 +291,13 @@ class DesignMatrix(RunFigure, _Coloured):
         super().__init__(fig, base, r, on_select,
                          [("run", "@run"), ("cost", "@cost"), ("stage", "@stage"),
                           ("gains (x, y)", "@x, @y")])
-        self.diverged = ColumnDataSource(data={"X": [], "Y": [], "run": [], "mark": []})
-        fig.scatter("X", "Y", source=self.diverged, marker="x", color=views._DIVERGED,
-                    size=5)
+        self.diverged = ColumnDataSource(data={"X": [], "Y": [], "run": []})
+        # grey crosses; in the compact matrix grey squares like its other points (a
+        # cross is two strokes: the diverged runs of a first stage, in 66 cells, took
+        # most of the page's drawing)
+        fig.scatter("X", "Y", source=self.diverged, color=views._DIVERGED,
+                    **({"marker": "x", "size": 5} if s <= 6 else
+                       {"marker": "square", "size": 2, "line_color": None}))
         _point_marks(fig, "X", "Y", self.marks)
         self._ranges: dict | None = None
 
@@ -309,7 +325,9 @@ class DesignMatrix(RunFigure, _Coloured):
         # digits): half the bytes of the largest message a search sends
         self._show_base(data.astype(dict.fromkeys(["X", "Y", "cost", "x", "y"], np.float32)
                                     | dict.fromkeys(["run", "stage"], np.int32)))
-        of = f", {len(shown)} of {len(runs)} runs" if shown is not runs else ""
+        # the same words at every update (a new title lays the figure out again)
+        of = (f"; at most {views.MAX_COMPACT_RUNS} runs: the best fifth, then an even "
+              "sample of the others") if len(self.gains) > 6 else ""
         self.figure.title.text = ("Design: each gain against each other gain (colour: "
                                   + ("stage" if colour == "stage" else "cost, log scale")
                                   + of + ")")
@@ -318,7 +336,8 @@ class DesignMatrix(RunFigure, _Coloured):
              **_: Any) -> None:
         """Mark the best run and the ``picked`` runs among ``runs``."""
         gone, marks = views.design_matrix_marks(runs, self.gains, ranges, picked)
-        self.diverged.data = _columns(gone)
+        self.diverged.data = _columns(gone[["X", "Y", "run"]].astype(
+            {"X": np.float32, "Y": np.float32, "run": np.int32}))
         self._show_marks(marks)
 
 
@@ -349,16 +368,23 @@ class PairFigure(RunFigure, _Coloured):
                     size=5)
         _point_marks(fig, "x", "y", self.marks)
 
-    def show(self, runs: pd.DataFrame | None, *, colour: str = "cost", **_: Any) -> None:
-        """Draw ``runs`` (the runs so far)."""
+    def show(self, runs: pd.DataFrame | None, *, colour: str = "cost",
+             ranges: dict | None = None, **_: Any) -> None:
+        """Draw ``runs`` (the runs so far).
+
+        Each axis spans the gain's range in ``ranges`` (the search's: gain -> (low,
+        high)) and every run's value of it, the diverged runs' too: the frame of a search
+        then stays put while its runs come in (a new frame lays the figure out again).
+        """
         data = views.pair_data(runs, self.pair)
         if colour == "cost":
             data = data[data["cost"] > 0]
         self._colour_by(colour, data["cost"].to_numpy(dtype=float))
         self._show_base(data)
         for rng, gain in zip((self.figure.x_range, self.figure.y_range), self.pair,
-                             strict=True):  # every run's gains: the diverged ones' too
-            _fix(rng, _span(runs[gain] if runs is not None else []))
+                             strict=True):
+            values = [] if runs is None else list(runs[gain])
+            _fix(rng, _span(values + list((ranges or {}).get(gain, ()))))
 
     def mark(self, runs: pd.DataFrame | None, picked: list[int], **_: Any) -> None:
         """Mark the best run and the ``picked`` runs among ``runs``."""

@@ -167,7 +167,7 @@ _MATRIX_COLS = ["X", "Y", "run", "cost", "stage", "x", "y"]
 #: Most runs the compact matrix of more than six gains draws (66 cells of 12 gains hold
 #: every run each: 16,500 points, which the page draws anew on each update while a
 #: search runs in about a tenth of a second).
-MAX_COMPACT_RUNS = 250
+MAX_COMPACT_RUNS = 120
 
 
 def compact_runs(runs: pd.DataFrame | None, gains: list[str]) -> pd.DataFrame | None:
