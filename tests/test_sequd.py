@@ -151,6 +151,54 @@ def test_box_minimum_of_a_concave_model_is_a_corner():
     assert value == pytest.approx(g @ best + 0.5 * best @ H @ best)
 
 
+def narrow_valley() -> Problem:
+    """A valley 100 times narrower across ``a`` than along ``b``, curved: minimum 0."""
+    space = ParameterSpace([Factor("a", 0, 1), Factor("b", 0, 1), Factor("c", 0, 1)])
+
+    def f(K):
+        return (1e4 * (K[:, 0] - 0.3 - 0.05 * np.sin(3 * K[:, 1])) ** 2
+                + (K[:, 1] - 0.7) ** 2 + 0.1 * (K[:, 2] - 0.4) ** 4)
+
+    return Problem.from_function(f, space, name="valley", vectorized=True)
+
+
+def test_region_widths_move_halfway_to_equal_curvature():
+    from udviz.search.ud import _shaped
+
+    # curvatures 4, 1, 1/4 in the box's coordinates: widths 1/2, 1, 2 would equalise them
+    np.testing.assert_allclose(_shaped(np.ones(3), np.array([4.0, 1.0, 0.25]), 20.0),
+                               np.sqrt([0.5, 1.0, 2.0]))
+    # no curvature along a gain: the widest there; geometric mean 1; within [1/most, most]
+    w = _shaped(np.ones(3), np.array([4.0, -1.0, 1.0]), 20.0)
+    np.testing.assert_allclose(w, np.sqrt([0.5, 1.0, 1.0]) / 0.5 ** (1 / 6))
+    assert np.prod(w) == pytest.approx(1.0)
+    np.testing.assert_allclose(_shaped(np.ones(2), np.array([1e6, 1e-6]), 2.0), [0.5, 2.0])
+    # repeated on a fixed quadratic (curvature a_i along gain i), the widths go to
+    # a_i^(-1/2), scaled to geometric mean 1: the model's curvature the same along each
+    a, r = np.array([1e4, 1.0, 100.0]), 0.01
+    w = np.ones(3)
+    for _ in range(40):
+        w = _shaped(w, a * (r * w) ** 2, 1e3)
+    want = a ** -0.5 / np.exp(np.mean(np.log(a ** -0.5)))
+    np.testing.assert_allclose(w, want, rtol=1e-9)
+
+
+def test_a_narrow_valley_is_followed_by_a_region_longer_along_it():
+    p = narrow_valley()
+    for seed in range(3):
+        r = search(p, "sequd", 301, seed=seed)
+        assert r.best["cost"] < 1e-7
+        a, b, c = r.best_gains.values()
+        assert b == pytest.approx(0.7, abs=1e-3) and c == pytest.approx(0.4, abs=0.05)
+        assert a == pytest.approx(0.3 + 0.05 * np.sin(3 * b), abs=1e-5)
+    method = SequentialUD()
+    search(p, method, 301, seed=0)
+    (region,) = method._regions
+    # narrowest across the valley (a), longer along it (b), longest where the cost is
+    # flattest (c: a quartic)
+    assert region.widths[0] < region.widths[1] / 5 < region.widths[2] / 5
+
+
 def test_converges_on_rosenbrock_where_random_search_does_not():
     p = rosenbrock(4)
     costs = []

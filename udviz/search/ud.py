@@ -110,7 +110,18 @@ class SequentialUD(SearchMethod):
 
     A region whose stage improved on its best run moves there and, if the move reached
     ``0.8 r``, doubles ``r`` (at most 0.5); otherwise ``r`` is multiplied by ``shrink``
-    (trust-region rule, Conn, Gould and Toint 2000). The regions are halved
+    (trust-region rule, Conn, Gould and Toint 2000). A region's box is not a cube: each
+    gain's half-width is ``r`` times a factor of its own, moved at every stage halfway
+    (geometrically) to the factors that would give the metamodel the same curvature
+    along every gain (``1 / sqrt(H_ii)`` in the box's coordinates; the widest factor
+    where it has no curvature), their geometric mean 1 and each within [1/20, 20], when
+    the metamodel predicts the runs left out of its fit well (``q2`` at least 0.5: the
+    fit to a rippled cost, as Ackley's, would shape the box by its ripples). In a
+    valley narrow across one gain and long along another (a derivative gain the cost is
+    sensitive to beside a flat integral gain) the box then reaches along the valley
+    instead of shrinking to its width and stalling there: a diagonal scaling of the trust
+    region (Conn, Gould and Toint 2000, sec. 6.7), as separable CMA-ES learns one step
+    size per coordinate (Ros and Hansen 2008). The regions are halved
     successively: the worst stops after ``1 / (regions - 1)`` of the first half of the
     later runs, and so on, so that in the second half only the region holding the best
     run goes on. A region shrunk below 1e-4 of the ranges has converged: it starts again
@@ -165,6 +176,8 @@ class SequentialUD(SearchMethod):
        population size", IEEE CEC 2005.
     .. [5] D. M. Allen, "The relationship between variable selection and data
        augmentation and a method for prediction", Technometrics 16(1), 1974.
+    .. [6] R. Ros and N. Hansen, "A simple modification in CMA-ES achieving linear time
+       and space complexity", PPSN X, 2008.
     """
 
     name = "sequd"
@@ -176,6 +189,11 @@ class SequentialUD(SearchMethod):
     _falloff = 2.0
     _ridge = 1e-6
     _scales = (1.0, 2.0)
+    # A region's box shaped by its metamodel's curvature: each gain's half-width within
+    # [1/_widest, _widest] times the radius (0: square boxes), by a model whose left-out
+    # q2 is at least _shape_q2 (a poor fit, as of a rippled cost, leaves the shape).
+    _widest = 20.0
+    _shape_q2 = 0.5
     # A region this small (a fraction of the ranges) has converged and restarts at the best
     # run at least _restart_gap from every converged and running region.
     _converged_radius = 1e-4
@@ -331,7 +349,8 @@ class SequentialUD(SearchMethod):
         c = np.full(self.space.s, 0.5)
         if use.sum() <= self.space.s + 1:
             return np.empty((0, self.space.s))
-        g, H = _best_fit((U[use] - c) / 0.5, target[:, use], np.ones(use.sum()), self._ridge)
+        g, H, _ = _best_fit((U[use] - c) / 0.5, target[:, use], np.ones(use.sum()),
+                            self._ridge)
         z, _ = _quadratic.minimize_box(g, H, -np.ones_like(c), np.ones_like(c))
         return np.clip(c + 0.5 * z, 0.0, 1.0)[None]  # rounding may step out by 1e-17
 
@@ -345,6 +364,7 @@ class SequentialUD(SearchMethod):
         """
         self._converged.append(U[region.best].copy())
         region.radius = self.radius
+        region.widths = None
         others = np.array([U[g.best] for g in self._regions if g is not region]
                           + self._converged)
         far = np.max(np.abs(U[order][:, None, :] - others[None]), axis=2).min(axis=1)
@@ -375,7 +395,7 @@ class SequentialUD(SearchMethod):
                 continue
             k = int(rows[np.argmin(rank[rows])])
             if rank[k] < rank[region.best]:
-                step = np.max(np.abs(U[k] - U[region.best]))
+                step = np.max(np.abs(U[k] - U[region.best]) / _widths(region, U.shape[1]))
                 region.best = k
                 if step > 0.8 * region.radius:
                     region.radius = min(2 * region.radius, 0.5)
@@ -392,14 +412,18 @@ class SequentialUD(SearchMethod):
         keep to the side of each constraint's linear metamodel where it holds.
         """
         s = self.space.s
-        c, r = U[region.best], region.radius
-        d = np.max(np.abs(U - c), axis=1) / r
+        c = U[region.best]
+        r = region.radius * _widths(region, s)  # each gain's half-width
+        d = np.max(np.abs(U - c) / r, axis=1)
         w = np.exp(-self._falloff * np.maximum(d - 1.0, 0.0) ** 2)
         use = np.isfinite(target[0]) & (w > 1e-3)
         points: list[np.ndarray] = []
         held = np.zeros(s, dtype=bool)
         if model and use.sum() > s + 1:
-            g, H = _best_fit((U[use] - c) / r, target[:, use], w[use], self._ridge)
+            g, H, q2 = _best_fit((U[use] - c) / r, target[:, use], w[use], self._ridge)
+            if self._widest and q2 >= self._shape_q2:  # the next stage's box, shaped by
+                # the curvature of a model that predicts the runs left out of it
+                region.widths = _shaped(_widths(region, s), np.diag(H), self._widest)
             limits = [] if V is None else _linear_limits((U - c) / r, V, w)
             for scale in self._scales:
                 lo_k = (np.maximum(c - scale * r, 0.0) - c) / r
@@ -444,6 +468,31 @@ class _Region:
 
     best: int
     radius: float
+    widths: np.ndarray | None = None  # half-width of each gain / radius (None: all 1)
+
+
+def _widths(region: _Region, s: int) -> np.ndarray:
+    """Each gain's half-width in the region, relative to its radius."""
+    return np.ones(s) if region.widths is None else region.widths
+
+
+def _shaped(widths: np.ndarray, curvature: np.ndarray, most: float) -> np.ndarray:
+    """Half-widths halfway (geometrically) to those that equalise the model's curvature.
+
+    ``curvature``: the model's ``H_ii`` in region coordinates (``z_i = (u_i - c_i) /
+    (radius * widths_i)``); along a gain where it is ``w^2 H_ii``, a width ``w / sqrt(
+    H_ii)`` would make it 1. Gains of no positive curvature get the widest. Geometric
+    mean 1, each within ``[1 / most, most]``.
+    """
+    pos = curvature > 0
+    if pos.sum() < 1:
+        return widths
+    target = np.empty_like(widths)
+    target[pos] = widths[pos] / np.sqrt(curvature[pos])
+    target[~pos] = target[pos].max()
+    new = np.sqrt(widths * target)
+    new /= np.exp(np.mean(np.log(new)))
+    return np.clip(new, 1.0 / most, most)
 
 
 def _fit_target(cost: np.ndarray, feasible: np.ndarray, s: int) -> np.ndarray:
@@ -471,8 +520,10 @@ def _fit_target(cost: np.ndarray, feasible: np.ndarray, s: int) -> np.ndarray:
 
 
 def _best_fit(Z: np.ndarray, targets: np.ndarray, w: np.ndarray,
-              ridge: float) -> tuple[np.ndarray, np.ndarray]:
+              ridge: float) -> tuple[np.ndarray, np.ndarray, float]:
     """The quadratic that best predicts left-out runs: full or separable, cost or log cost.
+
+    Returns its gradient, Hessian and ``q2``.
 
     Four fits (every second-order term or the squares only, of either target) are
     compared by their weighted ``q2`` (:class:`udviz.search._quadratic.Fit`: ``R^2``
@@ -491,9 +542,9 @@ def _best_fit(Z: np.ndarray, targets: np.ndarray, w: np.ndarray,
             and np.isfinite(f.q2)]
     if not fits:
         s = Z.shape[1]
-        return np.zeros(s), np.zeros((s, s))
+        return np.zeros(s), np.zeros((s, s)), -np.inf
     best = max(fits, key=lambda f: f.q2)
-    return best.g, best.H
+    return best.g, best.H, best.q2
 
 
 def _reach(u: np.ndarray, g: np.ndarray, H: np.ndarray, scale: float) -> np.ndarray:
