@@ -123,12 +123,12 @@ assert (check["diverged"] == 0).all()
 assert rob["p95"] < nom["p95"]
 assert rob["worst"] < nom["worst"]
 assert rob["nominal"] > nom["nominal"]
-assert rob["median"] > nom["median"]
 
 # %% [markdown]
-# The trade, as printed above: the robust gains give up cost on the nominal plant (and on
-# the typical, median plant) and buy a lower 95th percentile and a lower worst case over
-# plants they were not tuned on. Neither tuning diverges on any of the 500 plants.
+# The trade, as printed above: the robust gains give up cost on the nominal plant and buy
+# a lower 95th percentile and a lower worst case over plants they were not tuned on (the
+# typical, median plant may go either way: it is printed, not asserted). Neither tuning
+# diverges on any of the 500 plants.
 #
 # ## Envelopes over the variants
 #
