@@ -383,8 +383,8 @@ class PairFigure(RunFigure, _Coloured):
         self._show_base(data)
         for rng, gain in zip((self.figure.x_range, self.figure.y_range), self.pair,
                              strict=True):
-            values = [] if runs is None else list(runs[gain])
-            _fix(rng, _span(values + list((ranges or {}).get(gain, ()))))
+            values = [] if runs is None else runs[gain].to_numpy(dtype=float)
+            _fix(rng, _span(np.append(values, (ranges or {}).get(gain, ()))))
 
     def mark(self, runs: pd.DataFrame | None, picked: list[int], **_: Any) -> None:
         """Mark the best run and the ``picked`` runs among ``runs``."""

@@ -165,8 +165,8 @@ _MATRIX_COLS = ["X", "Y", "run", "cost", "stage", "x", "y"]
 
 
 #: Most runs the compact matrix of more than six gains draws (66 cells of 12 gains hold
-#: every run each: 16,500 points, which the page draws anew on each update while a
-#: search runs in about a tenth of a second).
+#: every run each: 7,920 points, which the page draws anew on each update while a
+#: search runs; 250 runs took about a tenth of a second).
 MAX_COMPACT_RUNS = 120
 
 
