@@ -482,6 +482,7 @@ class MetricFigure(RunFigure):
                      color=views._RUN, line_alpha=0)
         super().__init__(fig, base, r, on_select, [("run", "@run"), (column, "@top")])
         self.marks.data = _columns(views.metric_marks(None, column, [], logy=logy))
+        self._bars: tuple = (None, None, None)  # the runs and order shown, their bars
         m = fig.quad(left="x0", right="x1", bottom="bottom", top="top", source=self.marks,
                      fill_color="colour", fill_alpha="fill", line_color="line",
                      line_width="width")
@@ -490,6 +491,7 @@ class MetricFigure(RunFigure):
     def show(self, runs: pd.DataFrame | None, *, order: str = "value", **_: Any) -> None:
         """Draw ``runs`` (the runs so far)."""
         bars = views.metric_bars(runs, self.column, order=order, logy=self.logy)
+        self._bars = (runs, order, bars)  # for the marks of the same runs
         self._show_base(bars)
         _fix(self.figure.x_range, _span(bars[["x0", "x1"]].to_numpy()))
         # the bars stand on their base: no room below it (a linear axis: below 0 if any is)
@@ -505,8 +507,10 @@ class MetricFigure(RunFigure):
     def mark(self, runs: pd.DataFrame | None, picked: list[int], *, order: str = "value",
              **_: Any) -> None:
         """Mark the best run and the ``picked`` runs among ``runs``."""
-        self._show_marks(views.metric_marks(runs, self.column, picked, order=order,
-                                            logy=self.logy))
+        shown, by, bars = self._bars
+        self._show_marks(views.metric_marks(
+            runs, self.column, picked, order=order, logy=self.logy,
+            bars=bars if shown is runs and by == order else None))
 
 
 class ParetoFigure(RunFigure):

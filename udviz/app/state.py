@@ -495,23 +495,22 @@ class TuneState(param.Parameterized):
             return False
         problem = self.make_problem()
         size = self.size()
-        self.result = None
-        self.runs = None
-        self.picked = []
-        self._seen_chunks = 0
-        self.progress = (0, size, math.inf)
-        self.status = "running"
         u = problem.uncertainty
         self._robust_note = "" if u is None else (
             f", each on {u.samples} plant variants ({', '.join(u.ranges)} uncertain, cost: "
             f"{u.aggregate})")
-        self.message = (f"{method_spec(self.method).label} on the {self.problem}, {size} runs"
-                        + self._robust_note)
+        # The search starts first: the views clear the last one's runs while it runs (its
+        # first rows wait for the next poll, on this same thread, so none is lost).
+        self._seen_chunks = 0
         self._started = time.monotonic()
         self._problem = problem
         self._run = start(problem, self.method, size, seed=self.seed,
                           constraints=self._constraint_texts() or None,
                           on_done=on_done, nice=SEARCH_NICE, **self._method_options())
+        self.param.update(result=None, runs=None, picked=[], progress=(0, size, math.inf),
+                          status="running",
+                          message=f"{method_spec(self.method).label} on the {self.problem}, "
+                                  f"{size} runs" + self._robust_note)
         return True
 
     def cancel(self) -> None:

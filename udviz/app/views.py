@@ -86,7 +86,7 @@ MARK_STYLE = ["mark", "colour", "line", "marker", "size", "fill"]
 
 
 def _empty(columns: list[str]) -> pd.DataFrame:
-    return pd.DataFrame({c: pd.Series(dtype=float) for c in columns})
+    return pd.DataFrame({c: np.empty(0) for c in columns})
 
 
 def _finite(runs: pd.DataFrame, column: str) -> np.ndarray:
@@ -338,6 +338,20 @@ def influence_data(table: pd.DataFrame | None, *, gains: list[str] | None = None
     return data, f"{method} of log cost{extra}"
 
 
+def _sorted_values(runs: pd.DataFrame, column: str, order: str
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Positions, run numbers and values of the runs with a finite ``column``."""
+    run = runs["run"].to_numpy()
+    value = pd.to_numeric(runs[column], errors="coerce").to_numpy(dtype=float)
+    keep = np.isfinite(value)
+    run, value = run[keep], value[keep]
+    if order == "value":  # the lowest value first, ties by run number
+        by = np.lexsort((run, value))
+        run, value = run[by], value[by]
+        return np.arange(1, len(run) + 1), run, value
+    return run, run, value
+
+
 def ordered(runs: pd.DataFrame | None, column: str, *, order: str = "value") -> pd.DataFrame:
     """The runs with a finite ``column``, as a bar each: ``position``, ``run``, the value.
 
@@ -346,14 +360,8 @@ def ordered(runs: pd.DataFrame | None, column: str, *, order: str = "value") -> 
     """
     if runs is None or runs.empty or column not in runs:
         return _empty(["position", "run", column])
-    data = runs[["run", column]][_finite(runs, column)]
-    if order == "value":
-        data = data.sort_values([column, "run"], kind="stable")
-        position = np.arange(1, len(data) + 1)
-    else:
-        position = data["run"].to_numpy()
-    return pd.DataFrame({"position": position, "run": data["run"].to_numpy(),
-                         column: data[column].to_numpy(dtype=float)})
+    position, run, value = _sorted_values(runs, column, order)
+    return pd.DataFrame({"position": position, "run": run, column: value})
 
 
 def metric_bars(runs: pd.DataFrame | None, column: str, *, order: str = "value",
@@ -369,14 +377,16 @@ def metric_bars(runs: pd.DataFrame | None, column: str, *, order: str = "value",
         ``x0``, ``x1`` (the bar's sides: its position -+ 0.4), ``bottom`` (0, or on a log
         axis half the lowest value), ``top`` (the value) and ``run``.
     """
-    data = ordered(runs, column, order=order)
+    if runs is None or runs.empty or column not in runs:
+        return _empty(["x0", "x1", "bottom", "top", "run"])
+    position, run, value = _sorted_values(runs, column, order)
     if logy:
-        data = data[data[column] > 0]
-    value = data[column].to_numpy(dtype=float)
+        keep = value > 0
+        position, run, value = position[keep], run[keep], value[keep]
     base = (value.min() / 2 if len(value) else 1.0) if logy else 0.0
-    pos = data["position"].to_numpy(dtype=float)
+    pos = position.astype(float)
     return pd.DataFrame({"x0": pos - 0.4, "x1": pos + 0.4, "bottom": np.full_like(value, base),
-                         "top": value, "run": data["run"].to_numpy()})
+                         "top": value, "run": run})
 
 
 def left_out(runs: pd.DataFrame | None, column: str, *, logy: bool = True) -> int:
@@ -388,9 +398,16 @@ def left_out(runs: pd.DataFrame | None, column: str, *, logy: bool = True) -> in
     return int((~keep).sum())
 
 
+#: The marks' columns of a bar view, after the bars' own.
+_BAR_MARKS = ["mark", "colour", "fill", "line", "width"]
+
+
 def metric_marks(runs: pd.DataFrame | None, column: str, picked: list[int], *,
-                 order: str = "value", logy: bool = True) -> pd.DataFrame:
+                 order: str = "value", logy: bool = True,
+                 bars: pd.DataFrame | None = None) -> pd.DataFrame:
     """Over :func:`metric_bars`: the best run's bar in red, the ticked runs' outlined.
+
+    ``bars``: :func:`metric_bars` of the same runs and options, when already made.
 
     Returns
     -------
@@ -398,13 +415,21 @@ def metric_marks(runs: pd.DataFrame | None, column: str, picked: list[int], *,
         The bars' columns, and ``mark`` ("best" or "ticked"), ``colour`` (fill),
         ``fill`` (fill alpha), ``line`` (outline colour) and ``width`` (outline width).
     """
-    data = metric_bars(runs, column, order=order, logy=logy)
+    data = metric_bars(runs, column, order=order, logy=logy) if bars is None else bars
     best = best_run(runs)
-    ticked = data[data["run"].isin(picked)].assign(mark="ticked", colour=_PICKED, fill=0.0,
-                                                   line=_PICKED, width=1.5)
-    top = data[data["run"] == best].assign(mark="best", colour=_BEST, fill=1.0,
-                                           line=_BEST, width=0.0)
-    return pd.concat([top, ticked], ignore_index=True)
+    run = data["run"].to_numpy()
+    top = np.flatnonzero(run == best) if best is not None else np.empty(0, dtype=int)
+    ticked = np.flatnonzero(np.isin(run, np.asarray(picked, dtype=run.dtype)))
+    rows = np.concatenate([top, ticked])
+    if not len(rows):
+        return _empty([*data.columns, *_BAR_MARKS])
+    is_best = np.arange(len(rows)) < len(top)
+    return pd.DataFrame({**{c: data[c].to_numpy()[rows] for c in data.columns},
+                         "mark": np.where(is_best, "best", "ticked"),
+                         "colour": np.where(is_best, _BEST, _PICKED),
+                         "fill": np.where(is_best, 1.0, 0.0),
+                         "line": np.where(is_best, _BEST, _PICKED),
+                         "width": np.where(is_best, 0.0, 1.5)})
 
 
 #: Metrics drawn on a log axis: the cost and the integral indices (they span decades and

@@ -364,7 +364,7 @@ class SequentialUD(SearchMethod):
         """
         self._converged.append(U[region.best].copy())
         region.radius = self.radius
-        region.widths = None
+        region.widths, region.shaped = None, -1
         others = np.array([U[g.best] for g in self._regions if g is not region]
                           + self._converged)
         far = np.max(np.abs(U[order][:, None, :] - others[None]), axis=2).min(axis=1)
@@ -421,9 +421,11 @@ class SequentialUD(SearchMethod):
         held = np.zeros(s, dtype=bool)
         if model and use.sum() > s + 1:
             g, H, q2 = _best_fit((U[use] - c) / r, target[:, use], w[use], self._ridge)
-            if self._widest and q2 >= self._shape_q2:  # the next stage's box, shaped by
-                # the curvature of a model that predicts the runs left out of it
+            if self._widest and q2 >= self._shape_q2 and region.shaped != self._stage:
+                # the next stage's box, shaped (once a stage, whatever the retries) by the
+                # curvature of a model that predicts the runs left out of it
                 region.widths = _shaped(_widths(region, s), np.diag(H), self._widest)
+                region.shaped = self._stage
             limits = [] if V is None else _linear_limits((U - c) / r, V, w)
             for scale in self._scales:
                 lo_k = (np.maximum(c - scale * r, 0.0) - c) / r
@@ -469,6 +471,7 @@ class _Region:
     best: int
     radius: float
     widths: np.ndarray | None = None  # half-width of each gain / radius (None: all 1)
+    shaped: int = -1  # the stage whose metamodel last shaped the widths
 
 
 def _widths(region: _Region, s: int) -> np.ndarray:
