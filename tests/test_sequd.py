@@ -199,6 +199,26 @@ def test_a_narrow_valley_is_followed_by_a_region_longer_along_it():
     assert region.widths[0] < region.widths[1] / 5 < region.widths[2] / 5
 
 
+def test_a_region_is_shaped_once_a_stage_whatever_its_retries():
+    from udviz.search.ud import _fit_target
+
+    p = narrow_valley()
+    method = SequentialUD()
+    r = search(p, method, 60, seed=0)  # where its model predicts the runs left out
+    U = method._to_unit(r.runs[p.space.names].to_numpy())
+    target = _fit_target(r.runs["cost"].to_numpy(), r.runs["feasible"].to_numpy(), 3)
+    (region,) = method._regions
+    region.widths, region.shaped = None, -1
+    method._propose(region, U, target, None, 4)
+    once = region.widths.copy()
+    assert not np.allclose(once, 1.0)  # the model shaped it
+    method._propose(region, U, target, None, 4)  # a retry in the same stage
+    np.testing.assert_array_equal(region.widths, once)
+    method._stage += 1  # the next stage's model moves it on
+    method._propose(region, U, target, None, 4)
+    assert not np.allclose(region.widths, once)
+
+
 def test_converges_on_rosenbrock_where_random_search_does_not():
     p = rosenbrock(4)
     costs = []
