@@ -6,8 +6,9 @@ session gets its own state, opening on the helicopter with the paper's (correcte
 
 import panel as pn
 
-from udviz.app.dashboard import TuneApp
+from udviz.app.dashboard import TuneApp, freeze_imports
 
 pn.extension("tabulator", sizing_mode="stretch_width")
+freeze_imports()  # once per server: the imports out of the collector's full passes
 
 TuneApp().page().servable(title="udviz: tune")

@@ -56,3 +56,17 @@ def test_dashboard_page_is_served_with_the_helicopter_loaded():
     finally:
         proc.terminate()
         proc.wait(timeout=20)
+
+
+def test_the_server_freezes_what_it_imported_once():
+    import gc
+
+    from udviz.app.dashboard import freeze_imports
+
+    freeze_imports()
+    frozen = gc.get_freeze_count()
+    assert frozen > 100_000  # numpy, pandas, Bokeh, Panel, ... out of the full passes
+    later = [[k] for k in range(1000)]  # made after: still the collector's
+    freeze_imports()
+    assert gc.get_freeze_count() == frozen and len(later) == 1000
+    assert "freeze_imports()" in (ROOT / "apps" / "tune.py").read_text()

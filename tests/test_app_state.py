@@ -415,6 +415,45 @@ def test_the_compact_matrix_draws_diverged_runs_as_grey_squares_of_its_own_size(
     assert list(matrix.diverged.data["run"]) == [3] * 66
 
 
+def test_while_a_search_runs_a_tab_is_drawn_in_parts_one_a_poll():
+    from udviz.app import views
+    from udviz.problems import problem_spec
+
+    runs = ud_search(problem_spec("quadrotor").make(), n=101, seed=0).runs
+    gains = [f"k{i}" for i in range(1, 13)]
+    compact = views.compact_runs(runs, gains)  # 60 runs, 66 cells each
+    assert len(compact) == 60
+    ticks = sorted(compact.loc[np.isfinite(compact["cost"]), "run"].astype(int))[:2]
+    app = TuneApp(state=TuneState(problem="quadrotor", method="sequd", budget=20_000))
+    try:
+        app.run()
+        assert app.state.running
+        pair, matrix = app._views["Design"]
+        app._send(runs)  # an update while the search runs: the pair view now
+        assert len(pair.shown()) == int(np.isfinite(runs["cost"]).sum())
+        assert matrix.shown().empty and matrix.marked().empty  # marked with its part
+        app.state.picked = ticks  # ticks meanwhile mark the parts drawn
+        assert _ticked(app, "Design")[0] == ticks
+        assert app._draw_queued() and not app._queued  # the next poll: the other part
+        assert len(matrix.shown()) == 66 * int(np.isfinite(compact["cost"]).sum())
+        marks = matrix.marked()
+        assert sorted(set(marks.loc[marks["mark"] == "ticked", "run"])) == ticks
+        assert set(marks.loc[marks["mark"] == "best", "run"]) == {
+            int(runs.loc[runs["rank"].idxmin(), "run"])}
+        assert not app._draw_queued()  # nothing more to draw
+        app._send(runs.iloc[:50].copy())
+        app._send(runs)  # newer runs before the last part was drawn: it is dropped
+        assert len(app._queued) == 1 and app._queued[0][1] is runs
+    finally:
+        app.state.cancel()
+        app.state.wait(60)
+    # the search's end: every figure at once, the same runs
+    assert not app._queued
+    final = app.state.runs
+    assert len(pair.shown()) == int(np.isfinite(final["cost"]).sum())
+    assert set(matrix.shown()["run"]) <= set(final["run"]) and not matrix.shown().empty
+
+
 def test_metric_views_sort_by_value_or_keep_run_order():
     from udviz.app import views
 

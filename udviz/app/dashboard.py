@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import gc
 import html
 import io
+import itertools
 import math
 import tempfile
 import threading
@@ -22,7 +24,7 @@ from bokeh.models.widgets.tables import NumberFormatter, ScientificFormatter
 from udviz.app import figures, views
 from udviz.app.state import WHOLE_COLUMNS, TuneState, method_labels
 
-__all__ = ["TuneApp"]
+__all__ = ["TuneApp", "freeze_imports"]
 
 #: The sessions' figure updates while their searches run share one time budget: the next
 #: such update of any session waits until this time (monotonic seconds), set to four
@@ -33,6 +35,27 @@ _NEXT_INTERIM = [0.0]
 
 _RECORDER: ThreadPoolExecutor | None = None
 _RECORDER_LOCK = threading.Lock()
+
+
+_FROZEN = threading.Event()
+
+
+def freeze_imports() -> None:
+    """Leave what the server has made so far out of the garbage collector's full passes.
+
+    Called once per server process (later calls do nothing), before the first session's
+    app is built: the imported modules, classes and functions (some 280,000 objects for
+    numpy, pandas, Bokeh, Panel, HoloViews and numba) live as long as the server. A full
+    pass of the collector walks every object it tracks, and took about 0.13 s for these
+    alone: every session's page stalled that long, once in a while, its edits too. Frozen
+    (:func:`gc.freeze`), they are no longer walked; the sessions' own objects still are,
+    and a closed session's are still collected.
+    """
+    if _FROZEN.is_set():
+        return
+    _FROZEN.set()
+    gc.collect()  # nothing unreachable is frozen
+    gc.freeze()
 
 
 def _recorder() -> ThreadPoolExecutor:
@@ -76,6 +99,19 @@ def _at_once(*widgets: pn.widgets.Widget) -> None:
     """
     for w in widgets:
         w._debounce = 0
+
+
+#: While a search runs, a tab's figures are drawn in at most this many parts.
+_MAX_PARTS = 3
+
+
+def _parts_of(views_: list) -> list[list]:
+    """``views_`` in at most :data:`_MAX_PARTS` consecutive parts of near-equal count."""
+    count = min(_MAX_PARTS, len(views_))
+    if count <= 1:
+        return [list(views_)]
+    cuts = np.linspace(0, len(views_), count + 1).round().astype(int)
+    return [list(views_[a:b]) for a, b in itertools.pairwise(cuts)]
 
 
 class _TextOnly:
@@ -156,6 +192,7 @@ class TuneApp(pn.viewable.Viewer):
         self._views: dict[str, list] = {}  # tab -> its figures
         self._views_of: tuple = ()  # the gains they are of
         self._shown: dict = {}  # tab -> (runs, options, picked) its figures show
+        self._queued: list = []  # parts of a tab's figures to draw at the next polls
         self._latest = None  # the runs the figures should show
         # Text panes keep their height when their text changes: a pane that grows re-lays
         # out every figure below it in the browser.
@@ -260,6 +297,7 @@ class TuneApp(pn.viewable.Viewer):
         self._shown_at = 0.0
         self._cost = 0.0  # seconds the last update of the figures and table took
         self._updated = False  # whether this tick updated them
+        self._part_drawn = False  # whether this tick drew a queued part of an update
         self._build_ranges()
         self._build_uncertainty()
         self._build_figures()
@@ -430,7 +468,10 @@ class TuneApp(pn.viewable.Viewer):
         """Bring the open tab's figures up to date with the runs, the options, the ticks.
 
         New runs or options redraw the figures and their marks; new ticks, the marks
-        alone. The other tabs are brought up to date when opened.
+        alone. The other tabs are brought up to date when opened. While a search runs,
+        new runs reach a tab's figures in parts, one part a poll (:meth:`_tick`): the
+        page draws each part as a task of its own, and an edit meanwhile waits for one
+        part, not for the whole tab.
         """
         tab = self._tab
         if tab not in _FIGURE_TABS or self._views_of != tuple(self.state.ranges):
@@ -442,18 +483,42 @@ class TuneApp(pn.viewable.Viewer):
         options = self._options(tab)
         last = self._shown.get(tab)
         fresh = last is None or last[0] is not runs or last[1] != options
+        picked = list(s.picked)
         if fresh:
             data = {"trends": s.trends(), "influence": s.influence_table()} \
                 if tab == "Gains" and runs is not None else {}
             if tab == "Gains":  # its note too (the ranking is made for this tab alone)
                 self._explain_influence()
-            for view in shown:
-                view.show(runs, **options, **data)
-        picked = list(s.picked)
-        if fresh or last[2] != picked:
-            for view in shown:
-                view.mark(runs, picked, **options)
+            parts = _parts_of(shown) if s.running and runs is not None else [shown]
+            self._queued = [(tab, runs, options, data, part) for part in parts[1:]]
+            self._draw(runs, options, data, parts[0], picked)
+        elif last[2] != picked:
+            queued = {id(v) for *_, part in self._queued for v in part}
+            for view in shown:  # those still queued are marked when they are drawn
+                if id(view) not in queued:
+                    view.mark(runs, picked, **options)
         self._shown[tab] = (runs, options, picked)
+
+    def _draw(self, runs, options: dict, data: dict, views_: list, picked: list) -> None:
+        for view in views_:
+            view.show(runs, **options, **data)
+        for view in views_:
+            view.mark(runs, picked, **options)
+
+    def _draw_queued(self) -> bool:
+        """Draw the next queued part of the open tab's figures; False if there was none.
+
+        A part of runs the tab no longer shows (newer runs, other options, another tab)
+        is dropped.
+        """
+        while self._queued:
+            tab, runs, options, data, part = self._queued.pop(0)
+            last = self._shown.get(tab)
+            if tab == self._tab and last is not None and last[0] is runs and \
+                    last[1] == options:
+                self._draw(runs, options, data, part, list(self.state.picked))
+                return True
+        return False
 
     def _send(self, runs) -> None:
         """Show ``runs`` in the open tab now; the other tabs get them when opened."""
@@ -525,12 +590,16 @@ class TuneApp(pn.viewable.Viewer):
         t0 = time.monotonic()
         self._updated = False
         with pn.io.hold():
+            # the next part of the last update, if any (then no new update this tick)
+            self._part_drawn = self._draw_queued()
             self.state.poll()
             self.state.poll_comparison()
-        if self._updated:  # what the figures' update took, its message to the page included
+        if self._updated or self._part_drawn:  # what the figures' update took (all its
+            # parts), its messages to the page included
             now = time.monotonic()
-            self._cost = now - t0
-            _NEXT_INTERIM[0] = max(_NEXT_INTERIM[0], now + 4 * self._cost)
+            self._cost = (0.0 if self._updated else self._cost) + now - t0
+            _NEXT_INTERIM[0] = max(_NEXT_INTERIM[0], now + 4 * (now - t0))
+        self._part_drawn = False
         # Stop only once poll() has seen the end (the run may end between the two lines).
         if self.state.status != "running" and not self.state.comparing and \
                 self._periodic is not None:
@@ -565,7 +634,7 @@ class TuneApp(pn.viewable.Viewer):
         # stay responsive meanwhile).
         if runs is not None and runs is not self._latest and (
                 not s.running or (now - self._shown_at >= max(_FIGURE_S, 4 * self._cost)
-                                  and now >= _NEXT_INTERIM[0])):
+                                  and now >= _NEXT_INTERIM[0] and not self._part_drawn)):
             self._shown_at = now
             self._send(runs)
             cd2 = s.result.cd2 if s.result is not None else None

@@ -165,9 +165,10 @@ _MATRIX_COLS = ["X", "Y", "run", "cost", "stage", "x", "y"]
 
 
 #: Most runs the compact matrix of more than six gains draws (66 cells of 12 gains hold
-#: every run each: 7,920 points, which the page draws anew on each update while a
-#: search runs; 250 runs took about a tenth of a second).
-MAX_COMPACT_RUNS = 120
+#: every run each: 3,960 points, which the page draws anew on each update while a search
+#: runs; 120 runs took the page about 0.15 s to take in and draw, an edit meanwhile
+#: waiting for it).
+MAX_COMPACT_RUNS = 60
 
 
 def compact_runs(runs: pd.DataFrame | None, gains: list[str]) -> pd.DataFrame | None:
