@@ -23,6 +23,7 @@ from bokeh.models.widgets.tables import NumberFormatter, ScientificFormatter
 
 from udviz.app import figures, views
 from udviz.app.state import WHOLE_COLUMNS, TuneState, method_labels
+from udviz.problems import problem_spec
 
 __all__ = ["TuneApp", "freeze_imports"]
 
@@ -44,16 +45,20 @@ def freeze_imports() -> None:
     """Leave what the server has made so far out of the garbage collector's full passes.
 
     Called once per server process (later calls do nothing), before the first session's
-    app is built: the imported modules, classes and functions (some 280,000 objects for
-    numpy, pandas, Bokeh, Panel, HoloViews and numba) live as long as the server. A full
-    pass of the collector walks every object it tracks, and took about 0.13 s for these
-    alone: every session's page stalled that long, once in a while, its edits too. Frozen
-    (:func:`gc.freeze`), they are no longer walked; the sessions' own objects still are,
-    and a closed session's are still collected.
+    app is built. It first runs the default problem's compiled simulator once (numba's
+    runtime, some 49,000 objects, loads with the first kernel). The imported modules,
+    classes and functions (some 280,000 more for numpy, pandas, Bokeh, Panel and
+    HoloViews) live as long as the server. A full pass of the collector walks every
+    object it tracks, and took about 0.13 s for the imports alone: every session's page
+    stalled that long, once in a while, its edits too. Frozen (:func:`gc.freeze`), they
+    are no longer walked; the sessions' own objects still are, and a closed session's are
+    still collected.
     """
     if _FROZEN.is_set():
         return
     _FROZEN.set()
+    problem = problem_spec(TuneState.param.problem.default).make()
+    problem.evaluate(problem.space.scale(np.full((1, problem.space.s), 0.5)))
     gc.collect()  # nothing unreachable is frozen
     gc.freeze()
 
