@@ -444,6 +444,10 @@ def test_while_a_search_runs_a_tab_is_drawn_in_parts_one_a_poll():
         app._send(runs.iloc[:50].copy())
         app._send(runs)  # newer runs before the last part was drawn: it is dropped
         assert len(app._queued) == 1 and app._queued[0][1] is runs
+        _open(app, "Trade-offs")  # another tab before the part was drawn
+        assert not app._queued and "Design" not in app._shown
+        _open(app, "Design")  # drawn anew when opened again, in parts
+        assert len(app._queued) == 1 and app._queued[0][4] == [matrix]
     finally:
         app.state.cancel()
         app.state.wait(60)

@@ -495,6 +495,7 @@ class TuneApp(pn.viewable.Viewer):
             if tab == "Gains":  # its note too (the ranking is made for this tab alone)
                 self._explain_influence()
             parts = _parts_of(shown) if s.running and runs is not None else [shown]
+            self._drop_queued()
             self._queued = [(tab, runs, options, data, part) for part in parts[1:]]
             self._draw(runs, options, data, parts[0], picked)
         elif last[2] != picked:
@@ -517,13 +518,21 @@ class TuneApp(pn.viewable.Viewer):
         is dropped.
         """
         while self._queued:
-            tab, runs, options, data, part = self._queued.pop(0)
+            tab, runs, options, data, part = self._queued[0]
             last = self._shown.get(tab)
             if tab == self._tab and last is not None and last[0] is runs and \
                     last[1] == options:
+                self._queued.pop(0)
                 self._draw(runs, options, data, part, list(self.state.picked))
                 return True
+            self._drop_queued()
         return False
+
+    def _drop_queued(self) -> None:
+        """Forget the queued parts; a tab left with some undrawn is drawn anew when opened."""
+        for tab in {entry[0] for entry in self._queued}:
+            self._shown.pop(tab, None)
+        self._queued = []
 
     def _send(self, runs) -> None:
         """Show ``runs`` in the open tab now; the other tabs get them when opened."""
