@@ -421,8 +421,8 @@ def test_while_a_search_runs_a_tab_is_drawn_in_parts_one_a_poll():
 
     runs = ud_search(problem_spec("quadrotor").make(), n=101, seed=0).runs
     gains = [f"k{i}" for i in range(1, 13)]
-    compact = views.compact_runs(runs, gains)  # 60 runs, 66 cells each
-    assert len(compact) == 60
+    compact = views.compact_runs(runs, gains)  # at most MAX_COMPACT_RUNS runs, 66 cells each
+    assert len(compact) == views.MAX_COMPACT_RUNS == 40
     ticks = sorted(compact.loc[np.isfinite(compact["cost"]), "run"].astype(int))[:2]
     app = TuneApp(state=TuneState(problem="quadrotor", method="sequd", budget=20_000))
     try:

@@ -165,10 +165,10 @@ _MATRIX_COLS = ["X", "Y", "run", "cost", "stage", "x", "y"]
 
 
 #: Most runs the compact matrix of more than six gains draws (66 cells of 12 gains hold
-#: every run each: 3,960 points, which the page draws anew on each update while a search
-#: runs; 120 runs took the page about 0.15 s to take in and draw, an edit meanwhile
-#: waiting for it).
-MAX_COMPACT_RUNS = 60
+#: every run each: 2,640 points, which the page draws anew on each update while a search
+#: runs, in tasks under 50 ms; 60 runs took it about 0.1 s, 120 runs 0.15 s, an edit
+#: meanwhile waiting for it).
+MAX_COMPACT_RUNS = 40
 
 
 def compact_runs(runs: pd.DataFrame | None, gains: list[str]) -> pd.DataFrame | None:
