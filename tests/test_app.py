@@ -59,14 +59,29 @@ def test_dashboard_page_is_served_with_the_helicopter_loaded():
 
 
 def test_the_server_freezes_what_it_imported_once():
-    import gc
+    import ast
 
-    from udviz.app.dashboard import freeze_imports
-
-    freeze_imports()
-    frozen = gc.get_freeze_count()
-    assert frozen > 100_000  # numpy, pandas, Bokeh, Panel, ... out of the full passes
-    later = [[k] for k in range(1000)]  # made after: still the collector's
-    freeze_imports()
-    assert gc.get_freeze_count() == frozen and len(later) == 1000
-    assert "freeze_imports()" in (ROOT / "apps" / "tune.py").read_text()
+    # in a process of its own: a frozen object is never collected
+    code = (
+        "import gc, numpy as np\n"
+        "from udviz.app.dashboard import freeze_imports\n"
+        "from udviz.problems import problem_spec\n"
+        "freeze_imports(); frozen = gc.get_freeze_count()\n"
+        "freeze_imports(); again = gc.get_freeze_count()\n"
+        "gc.collect(); before = len(gc.get_objects())\n"
+        "p = problem_spec('helicopter').make()\n"
+        "p.evaluate(p.space.scale(np.full((1, p.space.s), 0.5)))\n"
+        "gc.collect(); print(frozen, again, len(gc.get_objects()) - before)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, cwd=ROOT, check=True).stdout.split()
+    frozen, again, grown = (int(x) for x in out)
+    assert frozen > 100_000 and again == frozen  # once per process
+    # the simulator's runtime (some 49,000 objects) was loaded, and frozen, before
+    assert grown < 5_000
+    # the served script freezes before it builds the first session's app
+    body = ast.parse((ROOT / "apps" / "tune.py").read_text()).body
+    calls = [k for k, node in enumerate(body) if isinstance(node, ast.Expr)
+             and isinstance(node.value, ast.Call)
+             and getattr(node.value.func, "id", None) == "freeze_imports"]
+    builds = [k for k, node in enumerate(body) if "TuneApp()" in ast.unparse(node)]
+    assert len(calls) == 1 and builds and calls[0] < builds[0]

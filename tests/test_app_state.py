@@ -415,6 +415,17 @@ def test_the_compact_matrix_draws_diverged_runs_as_grey_squares_of_its_own_size(
     assert list(matrix.diverged.data["run"]) == [3] * 66
 
 
+def _tick_without_new_runs(app):
+    """A poll of the dashboard whose search brings no new runs (the runs here are
+    another search's, given to the views directly)."""
+    polled = app.state.poll
+    app.state.poll = lambda: None
+    try:
+        app._tick()
+    finally:
+        app.state.poll = polled
+
+
 def test_while_a_search_runs_a_tab_is_drawn_in_parts_one_a_poll():
     from udviz.app import views
     from udviz.problems import problem_spec
@@ -431,11 +442,14 @@ def test_while_a_search_runs_a_tab_is_drawn_in_parts_one_a_poll():
         pair, matrix = app._views["Design"]
         app._send(runs)  # an update while the search runs: the pair view now
         assert len(pair.shown()) == int(np.isfinite(runs["cost"]).sum())
-        assert matrix.shown().empty and matrix.marked().empty  # marked with its part
-        app.state.picked = ticks  # ticks meanwhile mark the parts drawn
+        assert matrix.shown().empty
+        app.state.picked = ticks  # ticks meanwhile mark the parts drawn ...
         assert _ticked(app, "Design")[0] == ticks
-        assert app._draw_queued() and not app._queued  # the next poll: the other part
+        assert matrix.marked().empty  # ... and a queued part when it is drawn
+        _tick_without_new_runs(app)  # the next poll draws the other part
+        assert not app._queued
         assert len(matrix.shown()) == 66 * int(np.isfinite(compact["cost"]).sum())
+        assert set(matrix.shown()["run"]) <= set(runs["run"])
         marks = matrix.marked()
         assert sorted(set(marks.loc[marks["mark"] == "ticked", "run"])) == ticks
         assert set(marks.loc[marks["mark"] == "best", "run"]) == {
@@ -444,10 +458,24 @@ def test_while_a_search_runs_a_tab_is_drawn_in_parts_one_a_poll():
         app._send(runs.iloc[:50].copy())
         app._send(runs)  # newer runs before the last part was drawn: it is dropped
         assert len(app._queued) == 1 and app._queued[0][1] is runs
-        _open(app, "Trade-offs")  # another tab before the part was drawn
+        _open(app, "Trade-offs")  # another tab, drawn anew: the parts are dropped
         assert not app._queued and "Design" not in app._shown
         _open(app, "Design")  # drawn anew when opened again, in parts
         assert len(app._queued) == 1 and app._queued[0][4] == [matrix]
+        _open(app, "Trade-offs")  # up to date: nothing drawn, the Design parts wait ...
+        assert app._queued
+        assert not app._draw_queued()  # ... and go at the next poll, Design redrawn later
+        assert not app._queued and "Design" not in app._shown
+        _open(app, "Results")  # seven bar views: three parts, two of them queued
+        bars = app._views["Results"]
+        drawn = [len(views.metric_bars(runs, v.column, logy=v.logy)) for v in bars]
+        assert len(app._queued) == 2 and bars[-1].shown().empty and drawn[-1] > 0
+        # a search that ends without new runs (as a failed one's) draws all that is queued
+        app.state._run.cancel()  # the run itself: the state's message stays
+        app.state._run.wait(60)
+        _tick_without_new_runs(app)
+        assert not app._queued
+        assert [len(v.shown()) for v in bars] == drawn
     finally:
         app.state.cancel()
         app.state.wait(60)

@@ -200,6 +200,7 @@ def test_a_narrow_valley_is_followed_by_a_region_longer_along_it():
 
 
 def test_a_region_is_shaped_once_a_stage_whatever_its_retries():
+    from udviz.search.evaluation import _order
     from udviz.search.ud import _fit_target
 
     p = narrow_valley()
@@ -217,6 +218,9 @@ def test_a_region_is_shaped_once_a_stage_whatever_its_retries():
     method._stage += 1  # the next stage's model moves it on
     method._propose(region, U, target, None, 4)
     assert not np.allclose(region.widths, once)
+    # a restart starts square, and its first model in this same stage shapes it again
+    method._restart(region, U, _order(r.runs["cost"].to_numpy(), r.runs["feasible"].to_numpy()))
+    assert region.widths is None and region.shaped == -1
 
 
 def test_converges_on_rosenbrock_where_random_search_does_not():

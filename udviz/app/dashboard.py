@@ -608,6 +608,9 @@ class TuneApp(pn.viewable.Viewer):
             self._part_drawn = self._draw_queued()
             self.state.poll()
             self.state.poll_comparison()
+            if not self.state.running:  # ended with parts undrawn (a failed search's
+                while self._draw_queued():  # runs are the last update's): all of them now
+                    pass
         if self._updated or self._part_drawn:  # what the figures' update took (all its
             # parts), its messages to the page included
             now = time.monotonic()
