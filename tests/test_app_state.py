@@ -479,11 +479,12 @@ def test_while_a_search_runs_a_tab_is_drawn_in_parts_one_a_poll():
     finally:
         app.state.cancel()
         app.state.wait(60)
-    # the search's end: every figure at once, the same runs
+    # the search's end: every figure of the open tab at once, its runs
     assert not app._queued
     final = app.state.runs
-    assert len(pair.shown()) == int(np.isfinite(final["cost"]).sum())
-    assert set(matrix.shown()["run"]) <= set(final["run"]) and not matrix.shown().empty
+    assert [len(v.shown()) for v in bars] == [
+        len(views.metric_bars(final, v.column, logy=v.logy)) for v in bars]
+    assert set(bars[-1].shown()["run"]) <= set(final["run"])
 
 
 def test_metric_views_sort_by_value_or_keep_run_order():
