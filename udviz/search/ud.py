@@ -85,8 +85,13 @@ class SequentialUD(SearchMethod):
     fraction of each range) around the region's best run:
 
     - the minimisers, over the box and over the box twice as wide, of a quadratic
-      metamodel fitted by weighted least squares to every run so far (weights fall off
-      outside the box): full or separable (no cross terms), of the cost or of its log,
+      metamodel fitted by weighted least squares to every run so far (weights
+      ``exp(-(d - 1)^2 / 4)`` for a run ``d`` half-widths from the centre, 1 inside the
+      box: a run three half-widths out still counts 0.37, so that the fit has the runs
+      to determine a full quadratic long before the box holds them; with
+      ``exp(-2 (d - 1)^2)`` the fit saw too few runs, kept to the separable model, and
+      sequential UD stalled on a rotated ellipsoid and on Levy's function, chosen on the
+      benchmark suite): full or separable (no cross terms), of the cost or of its log,
       whichever predicts the runs left out of its own fit best (the PRESS statistic,
       Allen 1974; a full quadratic in 12 gains has 91 coefficients, which the runs
       near a region determine only late, the separable one 25); with
@@ -186,7 +191,7 @@ class SequentialUD(SearchMethod):
     # Metamodel weights exp(-falloff (d - 1)^2) for a run d half-widths from the centre
     # (1 inside the box); a ridge on its curvature, relative to the weights' sum, that only
     # keeps an under-determined fit solvable; its minimisers over the box times these.
-    _falloff = 2.0
+    _falloff = 0.25
     _ridge = 1e-6
     _scales = (1.0, 2.0)
     # A region's box shaped by its metamodel's curvature: each gain's half-width within
