@@ -517,16 +517,16 @@ class TuneApp(pn.viewable.Viewer):
         A part of runs the tab no longer shows (newer runs, other options, another tab)
         is dropped.
         """
-        while self._queued:
-            tab, runs, options, data, part = self._queued[0]
-            last = self._shown.get(tab)
-            if tab == self._tab and last is not None and last[0] is runs and \
-                    last[1] == options:
-                self._queued.pop(0)
-                self._draw(runs, options, data, part, list(self.state.picked))
-                return True
+        if not self._queued:
+            return False
+        tab, runs, options, data, part = self._queued[0]
+        last = self._shown.get(tab)
+        if tab != self._tab or last is None or last[0] is not runs or last[1] != options:
             self._drop_queued()
-        return False
+            return False
+        self._queued.pop(0)
+        self._draw(runs, options, data, part, list(self.state.picked))
+        return True
 
     def _drop_queued(self) -> None:
         """Forget the queued parts; a tab left with some undrawn is drawn anew when opened."""

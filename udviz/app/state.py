@@ -501,12 +501,10 @@ class TuneState(param.Parameterized):
             f"{u.aggregate})")
         # The search starts first: the views clear the last one's runs while it runs (its
         # first rows wait for the next poll, on this same thread, so none is lost).
-        started = time.monotonic()
         run = start(problem, self.method, size, seed=self.seed,
                     constraints=self._constraint_texts() or None,
                     on_done=on_done, nice=SEARCH_NICE, **self._method_options())
-        self._run, self._seen_chunks = run, 0
-        self._started, self._problem = started, problem
+        self._run, self._seen_chunks, self._problem = run, 0, problem
         self.param.update(result=None, runs=None, picked=[], progress=(0, size, math.inf),
                           status="running",
                           message=f"{method_spec(self.method).label} on the {self.problem}, "
