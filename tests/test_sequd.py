@@ -116,6 +116,33 @@ def test_left_out_fit_prefers_the_separable_model_where_runs_are_few():
     np.testing.assert_allclose(np.diag(separable.H), 2.0, atol=0.3)
 
 
+def test_best_fit_takes_the_kind_and_target_that_predict_left_out_runs_best():
+    rng = np.random.default_rng(6)
+    # a rotated bowl, exactly quadratic in row 1 and its exponential in row 0: the full
+    # quadratic of row 1 predicts every left-out run (q2 = 1) and is taken, with its H
+    A = rng.normal(size=(4, 4))
+    H_true = A @ A.T + np.eye(4)
+    Z = rng.uniform(-1, 1, size=(60, 4))
+    q = Z @ [0.5, -1.0, 0.0, 2.0] + 0.5 * np.einsum("ni,ij,nj->n", Z, H_true, Z)
+    g, H, q2 = quad.best_fit(Z, np.vstack([np.exp(q), q]), np.ones(60), ridge=0.0)
+    assert q2 == pytest.approx(1.0)
+    np.testing.assert_allclose(H, H_true, atol=1e-7)
+    np.testing.assert_allclose(g, [0.5, -1.0, 0.0, 2.0], atol=1e-7)
+    # few noisy runs of a separable bowl in 12 gains: the separable quadratic, whose q2
+    # is the higher of the two (see the test above), with no cross terms
+    Z = rng.uniform(-1, 1, size=(40, 12))
+    y = ((Z - 0.3) ** 2).sum(axis=1) + 0.05 * rng.normal(size=40)
+    g, H, q2 = quad.best_fit(Z, y[None], np.ones(40), ridge=1e-6)
+    sep = quad.fit(Z, y, np.ones(40), ridge=1e-6, terms="separable")
+    assert q2 == pytest.approx(sep.q2) and q2 > quad.fit(Z, y, np.ones(40), ridge=1e-6).q2
+    np.testing.assert_allclose(H, np.diag(np.diag(H)))
+    np.testing.assert_allclose(np.diag(H), 2.0, atol=0.3)
+    # no finite fit (a target overflowing the algebra): a flat model and -inf
+    g, H, q2 = quad.best_fit(Z, np.full((1, 40), 1e308) * rng.uniform(1, 1.5, 40),
+                             np.ones(40), ridge=1e-6)
+    assert q2 == -np.inf and not g.any() and not H.any()
+
+
 def test_ridge_shrinks_only_the_curvature():
     rng = np.random.default_rng(2)
     Z = rng.uniform(-1, 1, size=(8, 3))  # fewer points than the 10 coefficients

@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-__all__ = ["TERMS", "Fit", "fit", "fit_many", "minimize_box"]
+__all__ = ["TERMS", "Fit", "best_fit", "fit", "fit_many", "minimize_box"]
 
 
 #: The quadratics :func:`fit_many` can fit: every second-order term, or the squares only.
@@ -68,35 +68,120 @@ def fit_many(Z: np.ndarray, Y: np.ndarray, w: np.ndarray, *, ridge: float = 1e-2
     a_i^T M^-1 a_i`` the leverage of point ``i`` under the penalised normal matrix
     ``M`` (Sherman-Morrison; the penalty stays in every left-out fit).
     """
-    n, s = Z.shape
+    Z, Y, w = _arrays(Z, Y, w)
+    s = Z.shape[1]
+    theta, r2, q2 = _fit_core(Z, Y, w, float(ridge), terms == "full")
     i, j = _pairs(s, terms)
-    A = np.empty((n, 1 + s + len(i)))
-    A[:, 0] = 1.0
-    A[:, 1:1 + s] = Z
-    A[:, 1 + s:] = Z[:, i] * Z[:, j]
-    Aw = A * w[:, None]
-    M = Aw.T @ A
-    penalty = np.zeros(A.shape[1])
-    penalty[1 + s:] = ridge * w.sum()
-    M[np.diag_indices_from(M)] += penalty + 1e-10 * (1.0 + np.abs(np.diag(M)))
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        P = np.linalg.solve(M, Aw.T)  # M^-1 A^T W: (coefficients, points)
-        theta = P @ Y.T  # (coefficients, targets)
-        resid = Y.T - A @ theta
-        out_resid = resid / np.maximum(1.0 - np.einsum("ij,ji->i", A, P), 1e-6)[:, None]
-        mean = (w @ Y.T) / w.sum()
-        total = w @ (Y.T - mean) ** 2
-        scale = np.where(total > 0, total, 1.0)
-        r2 = np.where(total > 0, 1.0 - (w @ resid ** 2) / scale, 1.0)
-        q2 = np.where(total > 0, 1.0 - (w @ out_resid ** 2) / scale, 1.0)
     out = []
     for t in range(len(Y)):
         H = np.zeros((s, s))
         H[i, j] = theta[1 + s:, t]
         out.append(Fit(theta[1:1 + s, t], H + H.T,  # a z_k^2 coefficient c is H_kk = 2c
-                       float(r2[t]) if np.isfinite(r2[t]) else -np.inf,
-                       float(q2[t]) if np.isfinite(q2[t]) else -np.inf))
+                       float(r2[t]), float(q2[t])))
     return out
+
+
+def best_fit(Z: np.ndarray, Y: np.ndarray, w: np.ndarray, *,
+             ridge: float = 1e-2) -> tuple[np.ndarray, np.ndarray, float]:
+    """The quadratic of :data:`TERMS` and row of ``Y`` whose left-out ``q2`` is highest.
+
+    The fits of :func:`fit_many` for both kinds of quadratic and every target, in one
+    compiled call; of those whose gradient, Hessian and ``q2`` are finite, the first
+    with the highest ``q2`` (full before separable, then by row). Returns its gradient,
+    Hessian and ``q2``; with no finite fit, a flat model (zeros) and ``-inf``.
+    """
+    Z, Y, w = _arrays(Z, Y, w)
+    g, H, q2 = _best_core(Z, Y, w, float(ridge))
+    return g, H, float(q2)
+
+
+def _arrays(Z: np.ndarray, Y: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, ...]:
+    return (np.ascontiguousarray(Z, dtype=float), np.ascontiguousarray(Y, dtype=float),
+            np.ascontiguousarray(w, dtype=float))
+
+
+@njit(cache=True, error_model="numpy")
+def _fit_core(Z, Y, w, ridge, full):  # pragma: no cover - compiled
+    """The fit's coefficients per target, with its ``r2`` and ``q2`` (-inf: not finite).
+
+    Coefficients: the constant, the gradient, then the second-order terms in the order
+    of ``np.triu_indices(s)`` (``full``) or the squares.
+    """
+    n, s = Z.shape
+    p = 1 + s + (s * (s + 1) // 2 if full else s)
+    A = np.empty((n, p))
+    for r in range(n):
+        A[r, 0] = 1.0
+        k = 1 + s
+        for a in range(s):
+            A[r, 1 + a] = Z[r, a]
+            for b in range(a, s if full else a + 1):
+                A[r, k] = Z[r, a] * Z[r, b]
+                k += 1
+    AwT = np.empty((p, n))
+    for r in range(n):
+        for k in range(p):
+            AwT[k, r] = A[r, k] * w[r]
+    M = AwT @ A
+    wsum = w.sum()
+    for k in range(p):
+        M[k, k] += (ridge * wsum if k > s else 0.0) + 1e-10 * (1.0 + abs(M[k, k]))
+    t = Y.shape[0]
+    theta = np.full((p, t), np.nan)
+    r2 = np.full(t, -np.inf)
+    q2 = np.full(t, -np.inf)
+    if not np.all(np.isfinite(M)):  # the algebra overflowed: no fit
+        return theta, r2, q2
+    P = np.linalg.solve(M, AwT)  # M^-1 A^T W: (coefficients, points)
+    YT = np.ascontiguousarray(Y.T)
+    theta = P @ YT
+    resid = YT - A @ theta
+    keep = np.empty(n)  # 1 / (1 - leverage)
+    for r in range(n):
+        lev = 0.0
+        for k in range(p):
+            lev += A[r, k] * P[k, r]
+        keep[r] = 1.0 / max(1.0 - lev, 1e-6)
+    for c in range(t):
+        mean = 0.0
+        for r in range(n):
+            mean += w[r] * YT[r, c]
+        mean /= wsum
+        total, rss, press = 0.0, 0.0, 0.0
+        for r in range(n):
+            e = resid[r, c]
+            total += w[r] * (YT[r, c] - mean) ** 2
+            rss += w[r] * e * e
+            press += w[r] * (e * keep[r]) ** 2
+        r2[c] = 1.0 - rss / total if total > 0 else 1.0
+        q2[c] = 1.0 - press / total if total > 0 else 1.0
+        if not np.isfinite(r2[c]):
+            r2[c] = -np.inf
+        if not np.isfinite(q2[c]):
+            q2[c] = -np.inf
+    return theta, r2, q2
+
+
+@njit(cache=True, error_model="numpy")
+def _best_core(Z, Y, w, ridge):  # pragma: no cover - compiled
+    s = Z.shape[1]
+    g_best, H_best, q2_best = np.zeros(s), np.zeros((s, s)), -np.inf
+    for full in (True, False):
+        theta, _, q2 = _fit_core(Z, Y, w, ridge, full)
+        for c in range(Y.shape[0]):
+            if not q2[c] > q2_best:  # -inf (not finite) or not better: keep the first
+                continue
+            H = np.zeros((s, s))
+            k = 1 + s
+            for a in range(s):
+                for b in range(a, s if full else a + 1):
+                    H[a, b] += theta[k, c]
+                    H[b, a] += theta[k, c]  # a z_a^2 coefficient c is H_aa = 2c
+                    k += 1
+            g = theta[1:1 + s, c].copy()
+            if np.all(np.isfinite(g)) and np.all(np.isfinite(H)):
+                g_best, H_best, q2_best = g, H, q2[c]
+    return g_best, H_best, q2_best
 
 
 def minimize_box(g: np.ndarray, H: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
@@ -113,20 +198,31 @@ def minimize_box(g: np.ndarray, H: np.ndarray, lo: np.ndarray, hi: np.ndarray, *
     """
     g, H = np.ascontiguousarray(g, dtype=float), np.ascontiguousarray(H, dtype=float)
     lo, hi = np.ascontiguousarray(lo, dtype=float), np.ascontiguousarray(hi, dtype=float)
+    z, value = _minimize_box(g, H, lo, hi, int(iterations), float(tol))
+    return z, float(value)
+
+
+@njit(cache=True, error_model="numpy")
+def _minimize_box(g, H, lo, hi, iterations, tol):  # pragma: no cover - compiled
+    s = g.shape[0]
     eig = np.linalg.eigvalsh(H)
-    norm = float(np.abs(eig).max())
+    norm = np.abs(eig).max()
     if norm <= 1e-300:
-        z = np.where(g > 0, lo, np.where(g < 0, hi, 0.0))
-        return z, float(g @ z)
-    mu = max(0.0, 1e-8 * norm - float(eig[0]))
-    z0 = _active_set(g, H + mu * np.eye(len(g)), lo, hi)
+        z = np.zeros(s)
+        value = 0.0
+        for i in range(s):
+            z[i] = lo[i] if g[i] > 0 else (hi[i] if g[i] < 0 else 0.0)
+            value += g[i] * z[i]
+        return z, value
+    mu = max(0.0, 1e-8 * norm - eig[0])
+    z0 = _active_set(g, H + mu * np.eye(s), lo, hi)
     z, value = _projected_gradient(g, H, lo, hi, z0, 1.0 / (norm + mu), iterations, tol)
     if value > 0:
-        return np.zeros_like(g), 0.0
+        return np.zeros(s), 0.0
     return z, value
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _active_set(g, H, lo, hi):  # pragma: no cover - compiled
     """Exact minimiser of a convex box QP from the feasible start 0 (primal active set)."""
     s = g.shape[0]
@@ -183,7 +279,7 @@ def _active_set(g, H, lo, hi):  # pragma: no cover - compiled
     return z
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _projected_gradient(g, H, lo, hi, z0, step, iterations, tol):  # pragma: no cover
     s = g.shape[0]
     best = np.zeros(s)

@@ -542,17 +542,7 @@ def _best_fit(Z: np.ndarray, targets: np.ndarray, w: np.ndarray,
     with none left the model is flat (zero gradient and curvature: its minimiser is the
     centre, already run, so the region's UD points take over).
     """
-    fits = []
-    with np.errstate(over="ignore", invalid="ignore"):
-        for terms in _quadratic.TERMS:
-            fits += _quadratic.fit_many(Z, targets, w, ridge=ridge, terms=terms)
-    fits = [f for f in fits if np.all(np.isfinite(f.g)) and np.all(np.isfinite(f.H))
-            and np.isfinite(f.q2)]
-    if not fits:
-        s = Z.shape[1]
-        return np.zeros(s), np.zeros((s, s)), -np.inf
-    best = max(fits, key=lambda f: f.q2)
-    return best.g, best.H, best.q2
+    return _quadratic.best_fit(Z, targets, w, ridge=ridge)
 
 
 def _reach(u: np.ndarray, g: np.ndarray, H: np.ndarray, scale: float) -> np.ndarray:
