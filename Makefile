@@ -15,12 +15,12 @@ $(BIN)/python:
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install -e .
-	$(BIN)/python -c 'import udviz.sim; udviz.sim.warm_up()'
+	$(BIN)/python -c 'import udviz.sim, udviz.search; udviz.sim.warm_up(); udviz.search.warm_up()'
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install -e '.[test]'
-	$(BIN)/python -c 'import udviz.sim; udviz.sim.warm_up()'
+	$(BIN)/python -c 'import udviz.sim, udviz.search; udviz.sim.warm_up(); udviz.search.warm_up()'
 	touch $@ $(VENV)/.installed
 
 run: $(VENV)/.installed

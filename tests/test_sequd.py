@@ -1,5 +1,7 @@
 """Sequential UD: its metamodel against closed forms and scipy, and what the search does."""
 
+import subprocess
+import sys
 import threading
 
 import numpy as np
@@ -494,3 +496,15 @@ def test_a_gain_on_its_bound_stays_there_in_the_regions_design():
     # with a's minimum inside the range (and the best run off the bound), a spreads too
     P = propose([0.85, 0.45, 0.55], [0.8, 0.4, 0.6])
     assert len(np.unique(P[:, 0].round(12))) >= 6
+
+
+def test_warm_up_compiles_the_metamodel_kernels_in_a_new_process():
+    code = ("from udviz.search import _quadratic as q, warm_up\n"
+            "kernels = (q._fit_core, q._best_core, q._minimize_box, q._active_set,\n"
+            "           q._projected_gradient)\n"
+            "assert not any(k.signatures for k in kernels)\n"
+            "warm_up()\n"
+            "print(all(k.signatures for k in kernels))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, check=True)
+    assert out.stdout.strip() == "True"

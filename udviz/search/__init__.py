@@ -6,9 +6,11 @@ problem, and :func:`start` runs a search in the background. Peer optimisers from
 libraries: :class:`CMAES` (pycma), :class:`NelderMead` (scipy) and :class:`OptunaTPE`
 (optuna, optional). The functions
 :func:`ud_search`, :func:`sequential_ud`, :func:`adaptive_ga`, :func:`random_search`,
-:func:`lhs_search`, :func:`sobol_search` and :func:`de_search` are shorthands.
+:func:`lhs_search`, :func:`sobol_search` and :func:`de_search` are shorthands;
+:func:`warm_up` compiles sequential UD's kernels once after installing.
 """
 
+from udviz.search._quadratic import warm_up
 from udviz.search.analysis import INFLUENCE_METHODS, influence, main_effects, pareto_front
 from udviz.search.baselines import adaptive_ga, de_search, lhs_search, random_search, sobol_search
 from udviz.search.cmaes import CMAES
@@ -80,4 +82,5 @@ __all__ = [
     "start",
     "ud_search",
     "unregister_method",
+    "warm_up",
 ]

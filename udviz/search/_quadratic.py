@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-__all__ = ["TERMS", "Fit", "best_fit", "fit", "fit_many", "minimize_box"]
+__all__ = ["TERMS", "Fit", "best_fit", "fit", "fit_many", "minimize_box", "warm_up"]
 
 
 #: The quadratics :func:`fit_many` can fit: every second-order term, or the squares only.
@@ -317,3 +317,16 @@ def _projected_gradient(g, H, lo, hi, z0, step, iterations, tol):  # pragma: no 
             best_value = value
             best[:] = z
     return best, best_value
+
+
+def warm_up() -> None:
+    """Compile the metamodel's kernels once, so that later processes load them from cache.
+
+    ``make`` runs it after installing (with :func:`udviz.sim.warm_up`); without it a
+    fresh install's first sequential UD compiles them (about 20 s).
+    """
+    rng = np.random.default_rng(0)
+    Z = rng.uniform(-1, 1, size=(12, 2))
+    best_fit(Z, np.vstack([(Z**2).sum(axis=1), Z[:, 0]]), np.ones(12))
+    fit_many(Z, (Z**2).sum(axis=1)[None], np.ones(12))
+    minimize_box(np.ones(2), np.eye(2), -np.ones(2), np.ones(2))
