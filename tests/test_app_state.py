@@ -728,6 +728,20 @@ def test_the_page_is_a_template_with_the_form_in_the_sidebar():
     assert any(__version__ in str(getattr(h, "object", "")) for h in page.header.objects)
 
 
+def test_the_pages_bokeh_models_pass_bokehs_own_checks():
+    # Bokeh validates every model it serves and logs what fails (W-1005: a fixed size
+    # without a height); only an empty layout (a tab not drawn yet) is allowed, which
+    # Panel silences itself
+    from bokeh.core.validation import check_integrity
+    from bokeh.document import Document
+
+    doc = Document()
+    doc.add_root(pn.panel(TuneApp()).get_root(doc))
+    issues = check_integrity(doc.models)
+    assert not issues.error
+    assert {w.name for w in issues.warning} <= {"EMPTY_LAYOUT"}
+
+
 def test_range_widgets_follow_the_problem():
     app = TuneApp()
     assert len(app._ranges.objects) == 6

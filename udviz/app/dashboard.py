@@ -205,7 +205,7 @@ class TuneApp(pn.viewable.Viewer):
                                               height=40)
         self._colour = pn.widgets.RadioButtonGroup.from_param(
             s.param.colour_by, options={"colour by cost": "cost", "by stage": "stage"},
-            color="primary", variant="outline", name="", width=320, sizing_mode="fixed")
+            color="primary", variant="outline", name="", width=320)
         self._design = pn.pane.Bokeh(None, css_classes=["udviz-design"])
         self._pair_view = pn.pane.Bokeh(None, css_classes=["udviz-pair"])
         # The pair of gains shown large when there are too many gains for a readable matrix.
@@ -217,7 +217,7 @@ class TuneApp(pn.viewable.Viewer):
         self._influence_pick = pn.widgets.RadioButtonGroup.from_param(
             s.param.influence_method, options={"main effect": "main_effect",
                                                "regression": "src"},
-            color="primary", variant="outline", name="", width=320, sizing_mode="fixed")
+            color="primary", variant="outline", name="", width=320)
         self._influence_note = _Text("", css_classes=["udviz-influence-note"],
                                                 height=100,
                                                 sizing_mode="stretch_width")
@@ -228,7 +228,7 @@ class TuneApp(pn.viewable.Viewer):
         self._gains = pn.pane.Bokeh(None, css_classes=["udviz-gains"])
         self._order = pn.widgets.RadioButtonGroup.from_param(
             s.param.order_by, options={"sorted by value": "value", "in run order": "run"},
-            color="primary", variant="outline", name="", width=320, sizing_mode="fixed")
+            color="primary", variant="outline", name="", width=320)
         self._costs = pn.pane.Bokeh(None, css_classes=["udviz-bars"])
         self._pareto_x = pn.widgets.Select.from_param(s.param.pareto_x, name="x metric",
                                                       width=180)
