@@ -499,9 +499,10 @@ def test_a_gain_on_its_bound_stays_there_in_the_regions_design():
 
 
 def test_warm_up_compiles_the_metamodel_kernels_in_a_new_process():
+    # the kernels Python calls (the minimiser's own steps are compiled into its kernel,
+    # and a kernel loaded from the cache leaves their dispatchers untouched)
     code = ("from udviz.search import _quadratic as q, warm_up\n"
-            "kernels = (q._fit_core, q._best_core, q._minimize_box, q._active_set,\n"
-            "           q._projected_gradient)\n"
+            "kernels = (q._fit_core, q._best_core, q._minimize_box)\n"
             "assert not any(k.signatures for k in kernels)\n"
             "warm_up()\n"
             "print(all(k.signatures for k in kernels))\n")
