@@ -145,6 +145,14 @@ def test_best_fit_takes_the_kind_and_target_that_predict_left_out_runs_best():
     assert q2 == -np.inf and not g.any() and not H.any()
 
 
+def test_a_fit_whose_residuals_overflow_has_r2_and_q2_of_minus_infinity():
+    # a residual of 1e157 squares to inf whatever its small weight: no fit to speak of
+    Z, y, w = np.array([[-1.0], [1.0], [0.0]]), np.array([0.0, 0.0, 1e157]), np.array(
+        [1e-10, 1e-10, 1.0])
+    got = quad.fit(Z, y, w, ridge=1.0, terms="separable")
+    assert got.r2 == -np.inf and got.q2 == -np.inf
+
+
 def test_ridge_shrinks_only_the_curvature():
     rng = np.random.default_rng(2)
     Z = rng.uniform(-1, 1, size=(8, 3))  # fewer points than the 10 coefficients

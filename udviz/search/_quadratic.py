@@ -151,7 +151,7 @@ def _fit_core(Z, Y, w, ridge, full):  # pragma: no cover - compiled
         for r in range(n):
             e = resid[r, c]
             total += w[r] * (YT[r, c] - mean) ** 2
-            rss += w[r] * e * e
+            rss += w[r] * (e * e)  # squared first, as w @ e**2: an overflow stays inf
             press += w[r] * (e * keep[r]) ** 2
         r2[c] = 1.0 - rss / total if total > 0 else 1.0
         q2[c] = 1.0 - press / total if total > 0 else 1.0
