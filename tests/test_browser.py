@@ -195,11 +195,34 @@ def wait_enabled(page, name="Run", timeout=10):
     return button
 
 
+def click_run(page, timeout=15):
+    """Click Run once it is enabled; until the search has started (the status leaves
+    "ready"), clicking again where the click found the button disabled.
+
+    The page enables Run as soon as its form is valid, but the server may still be
+    validating the form's last edit: a click that lands while that edit disables and
+    enables Run again is refused by the disabled button (as it should be), and the
+    status stays "ready". A refused run says why in the status line instead.
+    """
+    def started():
+        text = status_text(page)
+        return not text.startswith("ready") or "fix the form" in text
+
+    for _ in range(3):
+        wait_enabled(page).click()
+        try:
+            wait_until(started, timeout=timeout, interval=0.1)
+            return
+        except AssertionError:
+            continue
+    raise AssertionError(f"Run never started a search: {status_text(page)!r}")
+
+
 def run_ud(page, n):
     """Run the paper's UD with ``n`` runs; the status line's text once it is done."""
     use_ud(page)
     set_number(page, "n (UD runs)", n)
-    wait_enabled(page).click()
+    click_run(page)
     text = wait_status(page, "done")
     assert f"{n}/{n} runs" in text, text
     return text
@@ -328,7 +351,7 @@ def test_cancel_a_long_run(page):
     pick_problem(page, "quadrotor", "k12")
     page.get_by_label("Method", exact=True).select_option(label="Sequential UD")
     set_number(page, "Budget (runs)", 3000)  # about 30 s of work: long enough to cancel
-    wait_enabled(page).click()
+    click_run(page)
     wait_running(page)
     page.get_by_role("button", name="Cancel").click()
     text = wait_status(page, "cancelled")
@@ -358,7 +381,7 @@ def test_widgets_answer_during_a_run_in_this_and_another_session(page, server):
     pick_problem(page, "quadrotor", "k12")
     page.get_by_label("Method", exact=True).select_option(label="Sequential UD")
     set_number(page, "Budget (runs)", 30000)  # long enough to be running throughout
-    wait_enabled(page).click()
+    click_run(page)
     wait_running(page)
     for pg in (other, page):  # another session, then the one running the search
         set_number(pg, "Horizon (s)", -1)
@@ -400,7 +423,7 @@ def test_tapping_a_bar_selects_that_run_in_the_table(page):
     use_ud(page)
     set_number(page, "n (UD runs)", 31)
     open_tab(page, "Results")
-    wait_enabled(page).click()
+    click_run(page)
     wait_status(page, "done")
     page.get_by_text("Every run: 31 runs.").wait_for(timeout=10_000)
     wait_drawn(page, "udviz-bars")
@@ -519,7 +542,7 @@ def test_a_robust_search_shows_bands_and_ghosts_the_worst_variant(page):
         timeout=10_000)
     assert page.get_by_role("button", name="Run", exact=True).is_disabled()
     set_number(page, "Plant variants (samples)", 8)
-    wait_enabled(page).click()
+    click_run(page)
     text = wait_status(page, "done")
     assert "each on 8 plant variants (Je uncertain, cost: worst)" in text
     open_tab(page, "Responses")
