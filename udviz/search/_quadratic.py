@@ -6,7 +6,6 @@ gains scaled to the unit cube, so a region is the box ``[-1, 1]^s`` cut to the r
 
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -32,14 +31,6 @@ class Fit(NamedTuple):
     H: np.ndarray
     r2: float
     q2: float
-
-
-@functools.lru_cache(maxsize=64)
-def _pairs(s: int, terms: str) -> tuple[np.ndarray, np.ndarray]:
-    if terms == "full":
-        return np.triu_indices(s)
-    k = np.arange(s)
-    return k, k
 
 
 def fit(Z: np.ndarray, y: np.ndarray, w: np.ndarray, *, ridge: float = 1e-2,
@@ -70,25 +61,26 @@ def fit_many(Z: np.ndarray, Y: np.ndarray, w: np.ndarray, *, ridge: float = 1e-2
     """
     Z, Y, w = _arrays(Z, Y, w)
     s = Z.shape[1]
-    theta, r2, q2 = _fit_core(Z, Y, w, float(ridge), terms == "full")
-    i, j = _pairs(s, terms)
-    out = []
-    for t in range(len(Y)):
-        H = np.zeros((s, s))
-        H[i, j] = theta[1 + s:, t]
-        out.append(Fit(theta[1:1 + s, t], H + H.T,  # a z_k^2 coefficient c is H_kk = 2c
-                       float(r2[t]), float(q2[t])))
-    return out
+    full = terms == "full"
+    theta, r2, q2 = _fit_core(Z, Y, w, float(ridge), full)
+    return [Fit(theta[1:1 + s, t], _hessian(theta[:, t], s, full), float(r2[t]),
+                float(q2[t])) for t in range(len(Y))]
 
 
 def best_fit(Z: np.ndarray, Y: np.ndarray, w: np.ndarray, *,
              ridge: float = 1e-2) -> tuple[np.ndarray, np.ndarray, float]:
     """The quadratic of :data:`TERMS` and row of ``Y`` whose left-out ``q2`` is highest.
 
-    The fits of :func:`fit_many` for both kinds of quadratic and every target, in one
-    compiled call; of those whose gradient, Hessian and ``q2`` are finite, the first
-    with the highest ``q2`` (full before separable, then by row). Returns its gradient,
-    Hessian and ``q2``; with no finite fit, a flat model (zeros) and ``-inf``.
+    The fits of :func:`fit_many` for both kinds of quadratic and every target (sequential
+    UD's cost and log cost), in one compiled call, compared by their weighted ``q2``
+    (``R^2`` with each run left out of its own fit, the PRESS statistic): a full
+    quadratic is taken where the runs determine it and the separable one (``2 s + 1``
+    coefficients against ``(s + 1)(s + 2) / 2``) where they are too few or too spread.
+    Of the fits whose gradient, Hessian and ``q2`` are finite (costs so large the algebra
+    overflowed are never taken), the first with the highest ``q2`` (full before
+    separable, then by row). Returns its gradient, Hessian and ``q2``; with no finite
+    fit, a flat model (zeros: its minimiser is the region's centre, already run, so the
+    region's UD points take over) and ``-inf``.
     """
     Z, Y, w = _arrays(Z, Y, w)
     g, H, q2 = _best_core(Z, Y, w, float(ridge))
@@ -163,6 +155,19 @@ def _fit_core(Z, Y, w, ridge, full):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def _hessian(theta, s, full):  # pragma: no cover - compiled
+    """The symmetric ``H`` of one fit's coefficients (as :func:`_fit_core` orders them)."""
+    H = np.zeros((s, s))
+    k = 1 + s
+    for a in range(s):
+        for b in range(a, s if full else a + 1):
+            H[a, b] += theta[k]
+            H[b, a] += theta[k]  # a z_a^2 coefficient c is H_aa = 2c
+            k += 1
+    return H
+
+
+@njit(cache=True, error_model="numpy")
 def _best_core(Z, Y, w, ridge):  # pragma: no cover - compiled
     s = Z.shape[1]
     g_best, H_best, q2_best = np.zeros(s), np.zeros((s, s)), -np.inf
@@ -171,13 +176,7 @@ def _best_core(Z, Y, w, ridge):  # pragma: no cover - compiled
         for c in range(Y.shape[0]):
             if not q2[c] > q2_best:  # -inf (not finite) or not better: keep the first
                 continue
-            H = np.zeros((s, s))
-            k = 1 + s
-            for a in range(s):
-                for b in range(a, s if full else a + 1):
-                    H[a, b] += theta[k, c]
-                    H[b, a] += theta[k, c]  # a z_a^2 coefficient c is H_aa = 2c
-                    k += 1
+            H = _hessian(theta[:, c], s, full)
             g = theta[1:1 + s, c].copy()
             if np.all(np.isfinite(g)) and np.all(np.isfinite(H)):
                 g_best, H_best, q2_best = g, H, q2[c]

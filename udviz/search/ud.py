@@ -354,8 +354,8 @@ class SequentialUD(SearchMethod):
         c = np.full(self.space.s, 0.5)
         if use.sum() <= self.space.s + 1:
             return np.empty((0, self.space.s))
-        g, H, _ = _best_fit((U[use] - c) / 0.5, target[:, use], np.ones(use.sum()),
-                            self._ridge)
+        g, H, _ = _quadratic.best_fit((U[use] - c) / 0.5, target[:, use],
+                                      np.ones(use.sum()), ridge=self._ridge)
         z, _ = _quadratic.minimize_box(g, H, -np.ones_like(c), np.ones_like(c))
         return np.clip(c + 0.5 * z, 0.0, 1.0)[None]  # rounding may step out by 1e-17
 
@@ -425,7 +425,8 @@ class SequentialUD(SearchMethod):
         points: list[np.ndarray] = []
         held = np.zeros(s, dtype=bool)
         if model and use.sum() > s + 1:
-            g, H, q2 = _best_fit((U[use] - c) / r, target[:, use], w[use], self._ridge)
+            g, H, q2 = _quadratic.best_fit((U[use] - c) / r, target[:, use], w[use],
+                                           ridge=self._ridge)
             if self._widest and q2 >= self._shape_q2 and region.shaped != self._stage:
                 # the next stage's box, shaped (once a stage, whatever the retries) by the
                 # curvature of a model that predicts the runs left out of it
@@ -525,24 +526,6 @@ def _fit_target(cost: np.ndarray, feasible: np.ndarray, s: int) -> np.ndarray:
     out[0, use] = (cost[use] - best) / scale
     out[1, use] = np.log1p(out[0, use])
     return out
-
-
-def _best_fit(Z: np.ndarray, targets: np.ndarray, w: np.ndarray,
-              ridge: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """The quadratic that best predicts left-out runs: full or separable, cost or log cost.
-
-    Returns its gradient, Hessian and ``q2``.
-
-    Four fits (every second-order term or the squares only, of either target) are
-    compared by their weighted ``q2`` (:class:`udviz.search._quadratic.Fit`: ``R^2``
-    with each run left out of its own fit, the PRESS statistic), so that a full quadratic
-    is taken where the runs determine it and the separable one (``2 s + 1``
-    coefficients against ``(s + 1)(s + 2) / 2``) where they are too few or too spread.
-    A fit that is not finite (costs so large the algebra overflowed) is never taken;
-    with none left the model is flat (zero gradient and curvature: its minimiser is the
-    centre, already run, so the region's UD points take over).
-    """
-    return _quadratic.best_fit(Z, targets, w, ridge=ridge)
 
 
 def _reach(u: np.ndarray, g: np.ndarray, H: np.ndarray, scale: float) -> np.ndarray:
