@@ -224,7 +224,7 @@ def test_a_narrow_valley_is_followed_by_a_region_longer_along_it():
     p = narrow_valley()
     for seed in range(3):
         r = search(p, "sequd", 301, seed=seed)
-        assert r.best["cost"] < 1e-7
+        assert r.best["cost"] < 1e-6  # square boxes (_widest = 0) end at 7e-6 to 1e-3
         a, b, c = r.best_gains.values()
         assert b == pytest.approx(0.7, abs=1e-3) and c == pytest.approx(0.4, abs=0.05)
         assert a == pytest.approx(0.3 + 0.05 * np.sin(3 * b), abs=1e-5)
@@ -402,6 +402,29 @@ def test_bad_options_name_the_argument(options, message):
 def test_stage_sizes_are_checked_against_the_budget(options, message):
     with pytest.raises(ValueError, match=message):
         search(rosenbrock(3), SequentialUD(**options), 100)
+
+
+def test_the_last_region_starts_at_the_probe_however_its_cost_ranks():
+    # Styblinski-Tang in 4 gains: the quadratic trend of stage 1 points to the best basin
+    # along every gain (about -0.5 each), where the probe's own cost is mediocre
+    space = ParameterSpace([Factor(f"x{i}", -5.0, 5.0) for i in range(4)])
+    p = Problem.from_function(lambda K: 0.5 * (K**4 - 16 * K**2 + 5 * K).sum(1), space,
+                              vectorized=True)
+    r = search(p, "sequd", 101, seed=0)
+    runs, names = r.runs, p.space.names
+    probe = runs[runs.stage == 2]
+    assert len(probe) == 1 and probe["rank"].iloc[0] > 10
+    u_probe = (probe[names].to_numpy()[0] + 5.0) / 10.0
+    assert np.all(u_probe < 0.5)  # the trend: the negative side of every gain
+    U3 = (runs.loc[runs.stage == 3, names].to_numpy() + 5.0) / 10.0
+    near = np.max(np.abs(U3 - u_probe), axis=1) <= r.info["radius"] + 1e-12
+    best = (runs[runs.stage == 1].sort_values("cost")[names].to_numpy()[0] + 5.0) / 10.0
+    assert np.max(np.abs(best - u_probe)) > 2 * r.info["radius"]
+    assert near.sum() >= 1 and not near.all()  # one region each at the best run and the probe
+    # without the probe, no stage-3 run is near that point
+    r0 = search(p, "sequd", 101, seed=0, probe=False)
+    U3 = (r0.runs.loc[r0.runs.stage == 2, names].to_numpy() + 5.0) / 10.0
+    assert not (np.max(np.abs(U3 - u_probe), axis=1) <= r.info["radius"]).any()
 
 
 def test_a_converged_region_restarts_in_another_basin(monkeypatch):

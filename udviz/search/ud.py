@@ -80,7 +80,14 @@ class SequentialUD(SearchMethod):
     ``probe``, stage 2 is one run: the minimiser over the ranges of a quadratic
     metamodel of stage 1 (where the trend of the whole design points to). Then ``regions``
     trust regions start at the best runs that lie apart (each differs from the others
-    by more than ``2 * radius`` of the range in some gain). Each later stage is one batch
+    by more than ``2 * radius`` of the range in some gain); with two regions or more,
+    the last of them starts at the probe's run instead, where that run is feasible and
+    lies apart from the others, however its cost ranks. The classical UD workflow
+    confirms the metamodel's optimum; a trust region from it follows the trend of the
+    whole design, which the best runs of a multimodal cost may not (Styblinski-Tang's
+    best first-stage runs lie in costlier basins along some gains while the trend of
+    its quartic points to the best basin along all of them; successive halving drops
+    whichever region does worse). Each later stage is one batch
     holding, for every region, ``n_per_stage`` runs in a box of half-width ``r`` (a
     fraction of each range) around the region's best run:
 
@@ -163,8 +170,8 @@ class SequentialUD(SearchMethod):
     regions : int
         Trust regions run side by side at first (successively halved), >= 1; default 2.
     probe : bool
-        Whether stage 2 tries the minimiser of a metamodel of stage 1 over the ranges;
-        default True.
+        Whether stage 2 tries the minimiser of a metamodel of stage 1 over the ranges
+        (and, with ``regions`` >= 2, a region starts there); default True.
     design : {"auto", "glp", "glp-loo", "optimized"}
         How the first stage's table is made (:func:`udviz.uniform_design`); the later
         stages use stored tables (``"auto"``).
@@ -258,6 +265,7 @@ class SequentialUD(SearchMethod):
                        for k in range(1, self.regions)] if self.regions > 1 else []
         self._asked: list[tuple[_Region, int, int]] = []  # region, first and end row
         self._probed = False
+        self._probe_row: int | None = None  # the probe's position in the history
         self._base = 0  # history length when the last batch was asked
         self._violations: list[np.ndarray] = []
         self._converged: list[np.ndarray] = []
@@ -306,10 +314,11 @@ class SequentialUD(SearchMethod):
             keep = self._fresh(P)
             if keep.any():
                 self._stage += 1
+                self._probe_row = len(history)
                 self.design_seconds += time.perf_counter() - t0
                 return Batch(self._to_gains(P[keep]), self._stage)
         if not self._regions:
-            self._regions = self._open(U, order)
+            self._regions = self._open(U, order, history.feasible)
         else:
             self._update(U, rank, order)
         keep = self.regions - sum(len(history) >= d for d in self._drops)
@@ -380,8 +389,12 @@ class SequentialUD(SearchMethod):
         if len(ok):  # else it starts again where it is
             region.best = int(order[ok[0]])
 
-    def _open(self, U: np.ndarray, order: np.ndarray) -> list[_Region]:
-        """The trust regions' starts: best runs no closer than 2 radius to each other."""
+    def _open(self, U: np.ndarray, order: np.ndarray, feasible: np.ndarray) -> list[_Region]:
+        """The trust regions' starts: best runs no closer than 2 radius to each other.
+
+        With two or more, the last is the probe's run (if it was run, is feasible and
+        lies apart from the others).
+        """
         regions: list[_Region] = []
         for k in order:
             u = U[k]
@@ -389,6 +402,10 @@ class SequentialUD(SearchMethod):
                 regions.append(_Region(int(k), self.radius))
             if len(regions) == self.regions:
                 break
+        k = self._probe_row
+        if (len(regions) > 1 and k is not None and feasible[k]
+                and all(np.max(np.abs(U[k] - U[g.best])) > 2 * self.radius for g in regions)):
+            regions[-1] = _Region(int(k), self.radius)
         return regions
 
     def _update(self, U: np.ndarray, rank: np.ndarray, order: np.ndarray) -> None:
