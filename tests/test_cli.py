@@ -308,3 +308,25 @@ def test_the_summary_says_when_the_best_gains_sit_on_a_bound(capsys):
     for g, side in on.items():
         bound = r.info["ranges"][g][0 if side == "low" else 1]
         assert f"{g} = {bound:g} ({'lower' if side == 'low' else 'upper'} bound)" in notes[0]
+
+
+def test_ctrl_c_cancels_the_search_then_a_second_one_interrupts():
+    import os
+    import signal
+
+    from udviz.cli import _ctrl_c_cancels
+
+    class Run:
+        cancelled = 0
+
+        def cancel(self):
+            self.cancelled += 1
+
+    run, before = Run(), signal.getsignal(signal.SIGINT)
+    with pytest.raises(KeyboardInterrupt):
+        with _ctrl_c_cancels(run) as pressed:
+            os.kill(os.getpid(), signal.SIGINT)  # handled in the main thread, no exception
+            assert pressed == [True] and run.cancelled == 1
+            os.kill(os.getpid(), signal.SIGINT)  # the second raises
+    assert run.cancelled == 1
+    assert signal.getsignal(signal.SIGINT) is before  # the handler is put back

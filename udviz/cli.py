@@ -7,9 +7,14 @@ code 2, with nothing written.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import signal
 import sys
+import threading
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -254,15 +259,12 @@ def _search(args: argparse.Namespace) -> int:
     bar = None if args.quiet else _Bar(sys.stderr)
     run = start(problem, args.method, total, seed=args.seed,
                 constraints=args.constraint or None)
-    interrupted = False
-    try:
+    with _ctrl_c_cancels(run) as pressed:  # Ctrl-C: stop after the chunk in flight
         while not run.done():
             if bar is not None:
                 bar(*run.progress)
             run.wait(0.1)
-    except KeyboardInterrupt:  # Ctrl-C: stop after the chunk in flight, keep what is done
-        run.cancel()
-        interrupted = True
+    interrupted = bool(pressed)
     if bar is not None:
         bar(*run.progress)
         bar.close()
@@ -299,6 +301,35 @@ def _search(args: argparse.Namespace) -> int:
         result.to_csv(args.csv)
         print(f"report written to {args.csv}")
     return 130 if interrupted else 0
+
+
+@contextlib.contextmanager
+def _ctrl_c_cancels(run: Any) -> Iterator[list[bool]]:
+    """While in the block, Ctrl-C (SIGINT) cancels ``run``; a second one interrupts.
+
+    The first press only sets the search's cancel flag (the search stops after the chunk
+    in flight and the partial report is kept) and is recorded in the yielded list. A
+    handler rather than a KeyboardInterrupt caught around the loop: the exception would
+    be raised wherever the main thread is, inside ``threading``'s own waits too, where it
+    can leave a lock half-released. Outside the main thread (where Python delivers no
+    signals) the block runs as it is.
+    """
+    pressed: list[bool] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield pressed
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        if pressed:
+            raise KeyboardInterrupt
+        pressed.append(True)
+        run.cancel()
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield pressed
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _scene(args: argparse.Namespace) -> int:
