@@ -323,10 +323,10 @@ def test_ctrl_c_cancels_the_search_then_a_second_one_interrupts():
             self.cancelled += 1
 
     run, before = Run(), signal.getsignal(signal.SIGINT)
-    with pytest.raises(KeyboardInterrupt):
-        with _ctrl_c_cancels(run) as pressed:
-            os.kill(os.getpid(), signal.SIGINT)  # handled in the main thread, no exception
-            assert pressed == [True] and run.cancelled == 1
+    with _ctrl_c_cancels(run) as pressed:
+        os.kill(os.getpid(), signal.SIGINT)  # handled in the main thread, no exception
+        assert pressed == [True] and run.cancelled == 1
+        with pytest.raises(KeyboardInterrupt):
             os.kill(os.getpid(), signal.SIGINT)  # the second raises
     assert run.cancelled == 1
     assert signal.getsignal(signal.SIGINT) is before  # the handler is put back
