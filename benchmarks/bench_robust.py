@@ -31,10 +31,10 @@ from udviz.problems import helicopter_pid, holdout, quadrotor_backstepping
 from udviz.search import search
 from udviz.sim.compiled import LOOPS, _init, _outputs
 
-# The ranges of the issue, and those a lab rig has (the helicopter's Table 1 values are
+# A narrow box of the two least certain parameters, and the ranges a lab rig has (the helicopter's Table 1 values are
 # computed from point masses; Kf drifts with motor temperature and the amplifier; the
 # effective mass with the counterweight's position).
-ISSUE_RANGES = {"Je": (0.8, 1.2), "Kf": (0.85, 1.15)}
+NARROW_RANGES = {"Je": (0.8, 1.2), "Kf": (0.85, 1.15)}
 RIG_RANGES = {"Je": (0.8, 1.2), "Kf": (0.8, 1.2), "Jp": (0.8, 1.2), "m": (0.9, 1.1)}
 _LOW, _HIGH = RISE_LEVELS
 
@@ -138,7 +138,7 @@ def speed(quick: bool) -> None:
             print(f"| {name} | {n:,} | {1e6 * tb / n:.0f} | {1e6 * tn / n:.0f} | "
                   f"{tb / tn:.2f}x | {tn:.2f} |" + ("" if same else " (diverged differ!)"))
     p = helicopter_pid()
-    rp = p.robust(ISSUE_RANGES, samples=25)
+    rp = p.robust(NARROW_RANGES, samples=25)
     K = p.space.scale(rng.random((301, 6)))
     rp.evaluate(K[:2])
     flat = np.repeat(K, 25, axis=0)
@@ -146,7 +146,7 @@ def speed(quick: bool) -> None:
     t_rob, _ = _timed(lambda: rp.evaluate(K))
     print(f"\nHelicopter, 301 gains x 25 variants: the 7,525 runs as one nominal batch "
           f"{t_flat:.2f} s; the robust evaluation (7,525 variant runs and 301 nominal ones, "
-          f"aggregated) {t_rob:.2f} s (target: under 1.5 s).")
+          f"aggregated) {t_rob:.2f} s.")
 
 
 def flops() -> None:
@@ -197,7 +197,7 @@ def tuning(seeds: int, budget: int, samples: int, plants: int) -> None:
           f"each, robust: {samples} variants, aggregate worst; checked on {plants} random "
           "plants drawn apart from the variants)\n")
     p = helicopter_pid()
-    for label, ranges in (("issue's ranges", ISSUE_RANGES), ("lab-rig ranges", RIG_RANGES)):
+    for label, ranges in (("narrow ranges", NARROW_RANGES), ("lab-rig ranges", RIG_RANGES)):
         rp = p.robust(ranges, samples=samples, aggregate="worst")
         text = ", ".join(f"{k} x [{lo:g}, {hi:g}]" for k, (lo, hi) in ranges.items())
         print(f"### {label}: {text}\n")
