@@ -31,9 +31,9 @@ from udviz.problems import helicopter_pid, holdout, quadrotor_backstepping
 from udviz.search import search
 from udviz.sim.compiled import LOOPS, _init, _outputs
 
-# A narrow box of the two least certain parameters, and the ranges a lab rig has (the helicopter's Table 1 values are
-# computed from point masses; Kf drifts with motor temperature and the amplifier; the
-# effective mass with the counterweight's position).
+# A narrow box of the two least certain parameters, and the ranges a lab rig has (the
+# helicopter's Table 1 values are computed from point masses; Kf drifts with motor
+# temperature and the amplifier; the effective mass with the counterweight's position).
 NARROW_RANGES = {"Je": (0.8, 1.2), "Kf": (0.85, 1.15)}
 RIG_RANGES = {"Je": (0.8, 1.2), "Kf": (0.8, 1.2), "Jp": (0.8, 1.2), "m": (0.9, 1.1)}
 _LOW, _HIGH = RISE_LEVELS
