@@ -322,11 +322,30 @@ def test_ctrl_c_cancels_the_search_then_a_second_one_interrupts():
         def cancel(self):
             self.cancelled += 1
 
+    def press():
+        os.kill(os.getpid(), signal.SIGINT)  # handled in the main thread before kill returns
+
     run, before = Run(), signal.getsignal(signal.SIGINT)
-    with _ctrl_c_cancels(run) as pressed:
-        os.kill(os.getpid(), signal.SIGINT)  # handled in the main thread, no exception
-        assert pressed == [True] and run.cancelled == 1
+    with _ctrl_c_cancels() as ctrl_c:
+        assert signal.getsignal(signal.SIGINT) is ctrl_c
+        try:
+            press()  # before the search is attached: it is cancelled when it is
+        except KeyboardInterrupt:
+            pytest.fail("the first Ctrl-C raised KeyboardInterrupt")
+        assert run.cancelled == 0
+        ctrl_c.attach(run)
+        assert run.cancelled == 1
         with pytest.raises(KeyboardInterrupt):
-            os.kill(os.getpid(), signal.SIGINT)  # the second raises
+            press()  # the second interrupts
     assert run.cancelled == 1
     assert signal.getsignal(signal.SIGINT) is before  # the handler is put back
+    # where SIGINT is ignored (a background job), Ctrl-C stays ignored
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with _ctrl_c_cancels() as ctrl_c:
+            ctrl_c.attach(run)
+            press()
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        assert run.cancelled == 1
+    finally:
+        signal.signal(signal.SIGINT, before)

@@ -427,6 +427,23 @@ def test_the_last_region_starts_at_the_probe_however_its_cost_ranks():
     assert not (np.max(np.abs(U3 - u_probe), axis=1) <= r.info["radius"]).any()
 
 
+def test_a_probe_that_was_asked_for_but_never_told_starts_no_region():
+    # driving ask() by hand, the probe's batch dropped: the regions start at the best runs
+    from udviz.search.protocol import History
+
+    space = ParameterSpace([Factor(f"x{i}", -5.0, 5.0) for i in range(3)])
+    m = SequentialUD(n_first=20)
+    m.start(space, 100, 0)
+    h = History(3)
+    first = m.ask(h)
+    h.add(first.K, (first.K ** 2).sum(1), np.ones(len(first), dtype=bool), first.stage)
+    probe = m.ask(h)
+    assert probe.stage == 2 and len(probe) == 1  # asked for, never added to the history
+    batch = m.ask(h)
+    assert batch.stage == 3 and len(m._regions) == 2
+    assert all(g.best < len(h) for g in m._regions)
+
+
 def test_a_converged_region_restarts_in_another_basin(monkeypatch):
     # The best stage-1 run lies in a basin whose floor is 0.02; the global minimum 0 is in
     # a steeper basin the first stage samples less well.

@@ -257,20 +257,27 @@ def _search(args: argparse.Namespace) -> int:
                 raise UsageError(f"--constraint {text!r}: unknown metric {c.metric!r}; "
                                  f"metrics are {', '.join(problem.metrics)}")
     bar = None if args.quiet else _Bar(sys.stderr)
-    run = start(problem, args.method, total, seed=args.seed,
-                constraints=args.constraint or None)
-    with _ctrl_c_cancels(run) as pressed:  # Ctrl-C: stop after the chunk in flight
-        while not run.done():
-            if bar is not None:
-                bar(*run.progress)
-            run.wait(0.1)
-    interrupted = bool(pressed)
+    with _ctrl_c_cancels() as ctrl_c:  # Ctrl-C: stop after the chunk in flight, report
+        run = start(problem, args.method, total, seed=args.seed,
+                    constraints=args.constraint or None)
+        ctrl_c.attach(run)
+        return _report(args, problem, run, bar, total)
+
+
+def _report(args: argparse.Namespace, problem: Any, run: Any, bar: _Bar | None,
+            total: int) -> int:
+    """Wait for the search with a progress bar, print its best run and write the CSV."""
+    while not run.done():
+        if bar is not None:
+            bar(*run.progress)
+        run.wait(0.1)
     if bar is not None:
         bar(*run.progress)
         bar.close()
     if run.status == "failed" and isinstance(run.error, ValueError):
         raise UsageError(str(run.error))  # bad arguments found by the search itself
     result = run.result()
+    interrupted = bool(result.info.get("cancelled"))
     if result.runs.empty:
         print("udviz: interrupted before any run finished", file=sys.stderr)
         return 130
@@ -303,31 +310,48 @@ def _search(args: argparse.Namespace) -> int:
     return 130 if interrupted else 0
 
 
-@contextlib.contextmanager
-def _ctrl_c_cancels(run: Any) -> Iterator[list[bool]]:
-    """While in the block, Ctrl-C (SIGINT) cancels ``run``; a second one interrupts.
+class _CtrlC:
+    """A SIGINT handler: the first press cancels the search, a second one interrupts."""
 
-    The first press only sets the search's cancel flag (the search stops after the chunk
-    in flight and the partial report is kept) and is recorded in the yielded list. A
-    handler rather than a KeyboardInterrupt caught around the loop: the exception would
-    be raised wherever the main thread is, inside ``threading``'s own waits too, where it
-    can leave a lock half-released. Outside the main thread (where Python delivers no
-    signals) the block runs as it is.
-    """
-    pressed: list[bool] = []
-    if threading.current_thread() is not threading.main_thread():
-        yield pressed
-        return
+    def __init__(self) -> None:
+        self.run: Any = None
+        self.pressed = False
 
-    def handler(signum: int, frame: Any) -> None:
-        if pressed:
+    def attach(self, run: Any) -> None:
+        """The search to cancel (cancelled at once if Ctrl-C came before it started)."""
+        self.run = run
+        if self.pressed:
+            run.cancel()
+
+    def __call__(self, signum: int, frame: Any) -> None:
+        if self.pressed:
             raise KeyboardInterrupt
-        pressed.append(True)
-        run.cancel()
+        self.pressed = True
+        if self.run is not None:
+            self.run.cancel()
 
-    previous = signal.signal(signal.SIGINT, handler)
+
+@contextlib.contextmanager
+def _ctrl_c_cancels() -> Iterator[_CtrlC]:
+    """While in the block, Ctrl-C (SIGINT) cancels the attached search; a second interrupts.
+
+    The first press only sets the search's cancel flag: the search stops after the chunk
+    in flight, and its partial report is printed and written. A handler rather than a
+    KeyboardInterrupt caught around the wait: the exception would be raised wherever the
+    main thread is, inside ``threading``'s own waits too, where it can leave a lock
+    half-released. Where SIGINT is ignored (a job started in the background) or was not
+    set from Python, and outside the main thread (where Python delivers no signals), the
+    block runs as it is.
+    """
+    ctrl_c = _CtrlC()
+    previous = (signal.getsignal(signal.SIGINT)
+                if threading.current_thread() is threading.main_thread() else None)
+    if previous is None or previous is signal.SIG_IGN:
+        yield ctrl_c
+        return
+    signal.signal(signal.SIGINT, ctrl_c)
     try:
-        yield pressed
+        yield ctrl_c
     finally:
         signal.signal(signal.SIGINT, previous)
 

@@ -82,7 +82,7 @@ class SequentialUD(SearchMethod):
     trust regions start at the best runs that lie apart (each differs from the others
     by more than ``2 * radius`` of the range in some gain); with two regions or more,
     the last of them starts at the probe's run instead, where that run is feasible and
-    lies apart from the others, however its cost ranks. The classical UD workflow
+    more than ``2 * radius`` from every start, however its cost ranks. The classical UD workflow
     confirms the metamodel's optimum; a trust region from it follows the trend of the
     whole design, which the best runs of a multimodal cost may not (Styblinski-Tang's
     best first-stage runs lie in costlier basins along some gains while the trend of
@@ -318,7 +318,7 @@ class SequentialUD(SearchMethod):
                 self.design_seconds += time.perf_counter() - t0
                 return Batch(self._to_gains(P[keep]), self._stage)
         if not self._regions:
-            self._regions = self._open(U, order, history.feasible)
+            self._regions = self._open(U, order, history.cost, history.feasible)
         else:
             self._update(U, rank, order)
         keep = self.regions - sum(len(history) >= d for d in self._drops)
@@ -389,11 +389,13 @@ class SequentialUD(SearchMethod):
         if len(ok):  # else it starts again where it is
             region.best = int(order[ok[0]])
 
-    def _open(self, U: np.ndarray, order: np.ndarray, feasible: np.ndarray) -> list[_Region]:
+    def _open(self, U: np.ndarray, order: np.ndarray, cost: np.ndarray,
+              feasible: np.ndarray) -> list[_Region]:
         """The trust regions' starts: best runs no closer than 2 radius to each other.
 
-        With two or more, the last is the probe's run (if it was run, is feasible and
-        lies apart from the others).
+        With two or more, the last is the probe's run instead, if it was run, is feasible
+        with a finite cost, and lies more than 2 radius from every start (the one it
+        replaces too: a probe that close to it adds nothing).
         """
         regions: list[_Region] = []
         for k in order:
@@ -403,7 +405,8 @@ class SequentialUD(SearchMethod):
             if len(regions) == self.regions:
                 break
         k = self._probe_row
-        if (len(regions) > 1 and k is not None and feasible[k]
+        if (len(regions) > 1 and k is not None and k < len(U) and feasible[k]
+                and np.isfinite(cost[k])
                 and all(np.max(np.abs(U[k] - U[g.best])) > 2 * self.radius for g in regions)):
             regions[-1] = _Region(int(k), self.radius)
         return regions
