@@ -314,7 +314,7 @@ def test_ctrl_c_cancels_the_search_then_a_second_one_interrupts():
     import os
     import signal
 
-    from udviz.cli import _ctrl_c_cancels
+    from udviz.cli import _CtrlC
 
     class Run:
         cancelled = 0
@@ -326,7 +326,7 @@ def test_ctrl_c_cancels_the_search_then_a_second_one_interrupts():
         os.kill(os.getpid(), signal.SIGINT)  # handled in the main thread before kill returns
 
     run, before = Run(), signal.getsignal(signal.SIGINT)
-    with _ctrl_c_cancels() as ctrl_c:
+    with _CtrlC() as ctrl_c:
         assert signal.getsignal(signal.SIGINT) is ctrl_c
         try:
             press()  # before the search is attached: it is cancelled when it is
@@ -342,7 +342,7 @@ def test_ctrl_c_cancels_the_search_then_a_second_one_interrupts():
     # where SIGINT is ignored (a background job), Ctrl-C stays ignored
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        with _ctrl_c_cancels() as ctrl_c:
+        with _CtrlC() as ctrl_c:
             ctrl_c.attach(run)
             press()
             assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN

@@ -7,18 +7,20 @@ code 2, with nothing written.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
 import signal
 import sys
 import threading
-from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from udviz.search.protocol import MissingDependencyError
+
+if TYPE_CHECKING:
+    from udviz.problems import Problem
+    from udviz.search.run import SearchRun
 
 __all__ = ["main"]
 
@@ -257,15 +259,15 @@ def _search(args: argparse.Namespace) -> int:
                 raise UsageError(f"--constraint {text!r}: unknown metric {c.metric!r}; "
                                  f"metrics are {', '.join(problem.metrics)}")
     bar = None if args.quiet else _Bar(sys.stderr)
-    with _ctrl_c_cancels() as ctrl_c:  # Ctrl-C: stop after the chunk in flight, report
+    with _CtrlC() as ctrl_c:  # Ctrl-C: stop after the chunk in flight, report
         run = start(problem, args.method, total, seed=args.seed,
                     constraints=args.constraint or None)
         ctrl_c.attach(run)
         return _report(args, problem, run, bar, total)
 
 
-def _report(args: argparse.Namespace, problem: Any, run: Any, bar: _Bar | None,
-            total: int) -> int:
+def _report(args: argparse.Namespace, problem: Problem, run: SearchRun,
+            bar: _Bar | None, total: int) -> int:
     """Wait for the search with a progress bar, print its best run and write the CSV."""
     while not run.done():
         if bar is not None:
@@ -311,14 +313,24 @@ def _report(args: argparse.Namespace, problem: Any, run: Any, bar: _Bar | None,
 
 
 class _CtrlC:
-    """A SIGINT handler: the first press cancels the search, a second one interrupts."""
+    """While in its block, Ctrl-C (SIGINT) cancels the attached search; a second interrupts.
+
+    The first press only sets the search's cancel flag: the search stops after the chunk
+    in flight, and its partial report is printed and written (a press before the search
+    is attached cancels it when it is). A handler rather than a KeyboardInterrupt caught
+    around the wait: the exception would be raised wherever the main thread is, inside
+    ``threading``'s own waits too, where it can leave a lock half-released. Where SIGINT
+    is ignored (a job started in the background) or was not set from Python, and outside
+    the main thread (where Python delivers no signals), no handler is installed.
+    """
 
     def __init__(self) -> None:
-        self.run: Any = None
+        self.run: SearchRun | None = None
         self.pressed = False
+        self._previous: Any = None
 
-    def attach(self, run: Any) -> None:
-        """The search to cancel (cancelled at once if Ctrl-C came before it started)."""
+    def attach(self, run: SearchRun) -> None:
+        """The search to cancel."""
         self.run = run
         if self.pressed:
             run.cancel()
@@ -330,30 +342,18 @@ class _CtrlC:
         if self.run is not None:
             self.run.cancel()
 
+    def __enter__(self) -> _CtrlC:
+        if threading.current_thread() is threading.main_thread():
+            previous = signal.getsignal(signal.SIGINT)
+            if previous is not None and previous is not signal.SIG_IGN:
+                self._previous = previous
+                signal.signal(signal.SIGINT, self)
+        return self
 
-@contextlib.contextmanager
-def _ctrl_c_cancels() -> Iterator[_CtrlC]:
-    """While in the block, Ctrl-C (SIGINT) cancels the attached search; a second interrupts.
-
-    The first press only sets the search's cancel flag: the search stops after the chunk
-    in flight, and its partial report is printed and written. A handler rather than a
-    KeyboardInterrupt caught around the wait: the exception would be raised wherever the
-    main thread is, inside ``threading``'s own waits too, where it can leave a lock
-    half-released. Where SIGINT is ignored (a job started in the background) or was not
-    set from Python, and outside the main thread (where Python delivers no signals), the
-    block runs as it is.
-    """
-    ctrl_c = _CtrlC()
-    previous = (signal.getsignal(signal.SIGINT)
-                if threading.current_thread() is threading.main_thread() else None)
-    if previous is None or previous is signal.SIG_IGN:
-        yield ctrl_c
-        return
-    signal.signal(signal.SIGINT, ctrl_c)
-    try:
-        yield ctrl_c
-    finally:
-        signal.signal(signal.SIGINT, previous)
+    def __exit__(self, *exc: object) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
 
 
 def _scene(args: argparse.Namespace) -> int:

@@ -398,16 +398,18 @@ class SequentialUD(SearchMethod):
         replaces too: a probe that close to it adds nothing).
         """
         regions: list[_Region] = []
+
+        def apart(k: int) -> bool:
+            return all(np.max(np.abs(U[k] - U[g.best])) > 2 * self.radius for g in regions)
+
         for k in order:
-            u = U[k]
-            if all(np.max(np.abs(u - U[g.best])) > 2 * self.radius for g in regions):
+            if apart(k):
                 regions.append(_Region(int(k), self.radius))
             if len(regions) == self.regions:
                 break
         k = self._probe_row
         if (len(regions) > 1 and k is not None and k < len(U) and feasible[k]
-                and np.isfinite(cost[k])
-                and all(np.max(np.abs(U[k] - U[g.best])) > 2 * self.radius for g in regions)):
+                and np.isfinite(cost[k]) and apart(k)):
             regions[-1] = _Region(int(k), self.radius)
         return regions
 
