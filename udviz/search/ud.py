@@ -378,7 +378,7 @@ class SequentialUD(SearchMethod):
         """
         self._converged.append(U[region.best].copy())
         region.radius = self.radius
-        region.widths, region.shaped = None, -1
+        region.widths, region.shaped, region.move = None, -1, None
         others = np.array([U[g.best] for g in self._regions if g is not region]
                           + self._converged)
         far = np.max(np.abs(U[order][:, None, :] - others[None]), axis=2).min(axis=1)
@@ -423,10 +423,12 @@ class SequentialUD(SearchMethod):
             k = int(rows[np.argmin(rank[rows])])
             if rank[k] < rank[region.best]:
                 step = np.max(np.abs(U[k] - U[region.best]) / _widths(region, U.shape[1]))
+                region.move = U[k] - U[region.best]
                 region.best = k
                 if step > 0.8 * region.radius:
                     region.radius = min(2 * region.radius, 0.5)
             else:
+                region.move = None
                 region.radius *= self.shrink
                 if region.radius < self._converged_radius:
                     self._restart(region, U, order)
@@ -468,6 +470,10 @@ class SequentialUD(SearchMethod):
                 far = _reach(u, g, H, self._scales[-1])
                 if not any(np.max(np.abs(far - q)) <= 1e-9 for q in points):
                     points.insert(0, far)
+        if model and region.move is not None:  # the pattern move: the last step again
+            step = np.clip(c + region.move, 0.0, 1.0)
+            if not any(np.max(np.abs(step - q)) <= 1e-9 for q in points):
+                points.append(step)
         points = points[:m]
         n = m - len(points)
         if n > 0:
@@ -500,6 +506,7 @@ class _Region:
     radius: float
     widths: np.ndarray | None = None  # half-width of each gain / radius (None: all 1)
     shaped: int = -1  # the stage whose metamodel last shaped the widths
+    move: np.ndarray | None = None  # the last stage's improving step (None: it failed)
 
 
 def _widths(region: _Region, s: int) -> np.ndarray:
