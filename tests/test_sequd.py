@@ -444,6 +444,40 @@ def test_a_probe_that_was_asked_for_but_never_told_starts_no_region():
     assert all(g.best < len(h) for g in m._regions)
 
 
+def test_a_region_that_improved_tries_its_last_step_once_more():
+    # Hooke and Jeeves's pattern move: after a stage that moved the region's best run
+    # from u0 to u1, the next stage holds u1 + (u1 - u0) (cut to the ranges); after a
+    # stage that did not, no such run
+    from udviz.search.protocol import History
+
+    space = ParameterSpace([Factor(f"x{i}", 0.0, 1.0) for i in range(3)])
+    x = np.array([0.9, 0.25, 0.6])
+    m = SequentialUD(n_first=20, regions=1, probe=False)
+    m.start(space, 140, 0)
+    h = History(3)
+    seen = {"moved": 0, "stayed": 0, "cut": 0}
+    best = None
+    while (batch := m.ask(h)) is not None:
+        if m._regions:
+            (region,) = m._regions
+            u1 = h.K[region.best]
+            if best is not None and region.best != best:
+                np.testing.assert_array_equal(region.move, u1 - h.K[best])
+                step = np.clip(u1 + region.move, 0.0, 1.0)
+                assert np.abs(batch.K - step).max(axis=1).min() <= 1e-9  # or a model point
+                seen["moved"] += 1
+                seen["cut"] += bool(np.any(step != u1 + region.move))
+            elif best is not None:
+                assert region.move is None
+                seen["stayed"] += 1
+            best = region.best
+        # a kinked cost: the metamodel's minimisers are not where the pattern goes
+        h.add(batch.K, np.abs(batch.K - x).sum(1), np.ones(len(batch), dtype=bool),
+              batch.stage)
+    assert min(seen.values()) >= 1, seen
+    assert m._regions[0].radius > m._converged_radius  # no restart moved the region
+
+
 def test_a_converged_region_restarts_in_another_basin(monkeypatch):
     # The best stage-1 run lies in a basin whose floor is 0.02; the global minimum 0 is in
     # a steeper basin the first stage samples less well.

@@ -112,6 +112,11 @@ class SequentialUD(SearchMethod):
       quadrotor's twelve), and a trust region creeping there along a shallow slope
       would spend many stages on it. Gains in a curved valley stay where the metamodel
       has them;
+    - after a stage that moved the region's best run from ``u0`` to ``u1``, the pattern
+      move ``u1 + (u1 - u0)`` cut to the ranges: the last step once more (Hooke and
+      Jeeves 1961). Along a narrow valley oblique to the gains, or with a kink the
+      quadratic cannot fit (the DC motor's ITAE), the box's points seldom land where the
+      cost is lower, while successive steps line up with the valley;
     - the rest a stored UD table laid over the box (its columns reflected and permuted
       for each region and stage by the seed, which keeps its discrepancy; uniform random
       points where the runs are too few for a table of ``s`` columns) and cut to the
@@ -190,6 +195,8 @@ class SequentialUD(SearchMethod):
        augmentation and a method for prediction", Technometrics 16(1), 1974.
     .. [6] R. Ros and N. Hansen, "A simple modification in CMA-ES achieving linear time
        and space complexity", PPSN X, 2008.
+    .. [7] R. Hooke and T. A. Jeeves, "'Direct search' solution of numerical and
+       statistical problems", Journal of the ACM 8(2), 1961.
     """
 
     name = "sequd"
