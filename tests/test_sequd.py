@@ -255,9 +255,11 @@ def test_a_region_is_shaped_once_a_stage_whatever_its_retries():
     method._stage += 1  # the next stage's model moves it on
     method._propose(region, U, target, None, 4)
     assert not np.allclose(region.widths, once)
-    # a restart starts square, and its first model in this same stage shapes it again
+    # a restart starts square and with no last step to repeat, and its first model in
+    # this same stage shapes it again
+    region.move = np.full(3, 0.01)
     method._restart(region, U, _order(r.runs["cost"].to_numpy(), r.runs["feasible"].to_numpy()))
-    assert region.widths is None and region.shaped == -1
+    assert region.widths is None and region.shaped == -1 and region.move is None
 
 
 def test_converges_on_rosenbrock_where_random_search_does_not():

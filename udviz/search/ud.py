@@ -116,7 +116,11 @@ class SequentialUD(SearchMethod):
       move ``u1 + (u1 - u0)`` cut to the ranges: the last step once more (Hooke and
       Jeeves 1961). Along a narrow valley oblique to the gains, or with a kink the
       quadratic cannot fit (the DC motor's ITAE), the box's points seldom land where the
-      cost is lower, while successive steps line up with the valley;
+      cost is lower, while successive steps line up with the valley. It follows the
+      metamodel's points (so it is the first of them cut where a stage has fewer runs)
+      and, unlike the metamodel's minimisers, does not keep to the constraints' linear
+      metamodels (a run that breaks a constraint ranks after the feasible ones, and the
+      region does not move there);
     - the rest a stored UD table laid over the box (its columns reflected and permuted
       for each region and stage by the seed, which keeps its discrepancy; uniform random
       points where the runs are too few for a table of ``s`` columns) and cut to the
@@ -161,7 +165,8 @@ class SequentialUD(SearchMethod):
         least ``2 s + 2``, for ``s`` gains: enough for global coverage (a costly basin
         is not mistaken for the best one), little enough to leave most runs to zoom in.
     n_per_stage : int, optional
-        Runs per region and stage, at least 3 (two metamodel points and one UD point);
+        Runs per region and stage, at least 3: up to three metamodel points, then the
+        pattern move's, then UD points fill the rest (in that precedence);
         default 4 whatever the number of gains: more, smaller steps (chosen on the
         benchmark suite: 4 against ``s // 2 + 2`` took the quadrotor's median over 20
         seeds from 8.3 % to 5.0 % above its best known at 301 runs, and from 2.1 % to
