@@ -434,8 +434,8 @@ class SequentialUD(SearchMethod):
                 continue
             k = int(rows[np.argmin(rank[rows])])
             if rank[k] < rank[region.best]:
-                step = np.max(np.abs(U[k] - U[region.best]) / _widths(region, U.shape[1]))
                 region.move = U[k] - U[region.best]
+                step = np.max(np.abs(region.move) / _widths(region, U.shape[1]))
                 region.best = k
                 if step > 0.8 * region.radius:
                     region.radius = min(2 * region.radius, 0.5)
@@ -459,6 +459,10 @@ class SequentialUD(SearchMethod):
         w = np.exp(-self._falloff * np.maximum(d - 1.0, 0.0) ** 2)
         use = np.isfinite(target[0]) & (w > 1e-3)
         points: list[np.ndarray] = []
+
+        def new(u: np.ndarray) -> bool:  # not one of the points already (to 1e-9)
+            return not any(np.max(np.abs(u - q)) <= 1e-9 for q in points)
+
         held = np.zeros(s, dtype=bool)
         if model and use.sum() > s + 1:
             g, H, q2 = _quadratic.best_fit((U[use] - c) / r, target[:, use], w[use],
@@ -473,18 +477,18 @@ class SequentialUD(SearchMethod):
                 lo_k = (np.maximum(c - scale * r, 0.0) - c) / r
                 hi_k = (np.minimum(c + scale * r, 1.0) - c) / r
                 u = np.clip(c + r * _minimize_within(g, H, lo_k, hi_k, limits), 0.0, 1.0)
-                if not any(np.max(np.abs(u - q)) <= 1e-9 for q in points):
+                if new(u):
                     points.append(u)
             # gains on a bound (to rounding: gains -> unit cube) that the model would take
             # further out stay there
             held = ((c >= 1.0 - 1e-12) & (g < 0)) | ((c <= 1e-12) & (g > 0))
             if not limits:
                 far = _reach(u, g, H, self._scales[-1])
-                if not any(np.max(np.abs(far - q)) <= 1e-9 for q in points):
+                if new(far):
                     points.insert(0, far)
         if model and region.move is not None:  # the pattern move: the last step again
             step = np.clip(c + region.move, 0.0, 1.0)
-            if not any(np.max(np.abs(step - q)) <= 1e-9 for q in points):
+            if new(step):
                 points.append(step)
         points = points[:m]
         n = m - len(points)
