@@ -200,7 +200,7 @@ def narrow_valley() -> Problem:
 
 
 def test_region_widths_move_halfway_to_equal_curvature():
-    from udviz.search.ud import _shaped
+    from udviz.search._region import shaped as _shaped
 
     # curvatures 4, 1, 1/4 in the box's coordinates: widths 1/2, 1, 2 would equalise them
     np.testing.assert_allclose(_shaped(np.ones(3), np.array([4.0, 1.0, 0.25]), 20.0),
@@ -237,8 +237,8 @@ def test_a_narrow_valley_is_followed_by_a_region_longer_along_it():
 
 
 def test_a_region_is_shaped_once_a_stage_whatever_its_retries():
+    from udviz.search._region import fit_target as _fit_target
     from udviz.search.evaluation import _order
-    from udviz.search.ud import _fit_target
 
     p = narrow_valley()
     method = SequentialUD()
@@ -543,7 +543,7 @@ def test_metrics_named_like_gains_are_refused():
 
 
 def test_the_long_step_moves_exactly_the_gains_the_model_descends_along_past_its_box():
-    from udviz.search.ud import _reach
+    from udviz.search._region import reach as _reach
 
     u = np.full(5, 0.5)
     g = np.array([-1.0, 1.0, -0.1, 0.5, 0.0])
@@ -557,7 +557,8 @@ def test_the_long_step_moves_exactly_the_gains_the_model_descends_along_past_its
 
 
 def test_a_gain_on_its_bound_stays_there_in_the_regions_design():
-    from udviz.search.ud import _fit_target, _Region
+    from udviz.search._region import fit_target as _fit_target
+    from udviz.search.ud import _Region
 
     # cost |u - x|^2 on the unit cube: with x = (1.5, 0.4, 0.6), a wants to go past its
     # upper bound, where the best run already sits; b and c have their minimum inside
@@ -582,14 +583,24 @@ def test_a_gain_on_its_bound_stays_there_in_the_regions_design():
     assert len(np.unique(P[:, 0].round(12))) >= 6
 
 
-def test_warm_up_compiles_the_metamodel_kernels_in_a_new_process():
-    # the kernels Python calls (the minimiser's own steps are compiled into its kernel,
-    # and a kernel loaded from the cache leaves their dispatchers untouched)
-    code = ("from udviz.search import _quadratic as q, warm_up\n"
-            "kernels = (q._fit_core, q._best_core, q._minimize_box)\n"
+def test_warm_up_compiles_the_kernels_a_search_calls_in_a_new_process():
+    # the kernels Python calls (the others are compiled into them, and a kernel loaded
+    # from the cache leaves their dispatchers untouched), for the argument types a search
+    # passes: after warm_up a search, constrained or not, compiles nothing more
+    code = ("import numpy as np\n"
+            "from udviz import Factor, ParameterSpace, Problem\n"
+            "from udviz.search import _quadratic as q, _region as r, search, warm_up\n"
+            "kernels = (q._best_core, q._minimize_box, r.fit_target, r.weights,\n"
+            "           r.model_points)\n"
             "assert not any(k.signatures for k in kernels)\n"
             "warm_up()\n"
-            "print(all(k.signatures for k in kernels))\n")
+            "compiled = [len(k.signatures) for k in kernels]\n"
+            "space = ParameterSpace([Factor(n, 0, 1) for n in 'abc'])\n"
+            "p = Problem.from_function(lambda K: ((K - 0.3) ** 2).sum(axis=1), space,\n"
+            "                          name='bowl', vectorized=True)\n"
+            "search(p, 'sequd', 80)\n"
+            "search(p, 'sequd', 80, constraints=['cost<=0.2'])\n"
+            "print(all(compiled), [len(k.signatures) for k in kernels] == compiled)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=300, check=True)
-    assert out.stdout.strip() == "True"
+    assert out.stdout.strip() == "True True"

@@ -393,6 +393,9 @@ def check_gain_matrix(K: object, s: int, names: list[str] | None = None) -> np.n
     ValueError
         For any K that is not as above.
     """
+    if (type(K) is np.ndarray and K.dtype == np.float64 and K.ndim == 2
+            and K.shape[1] == s and K.shape[0] >= 1 and np.isfinite(K).all()):
+        return np.array(K, order="C")  # the common case, checked as below but quicker
     _refuse_masked("K", K)
     if isinstance(K, pd.DataFrame | pd.Series | Mapping):
         K = _by_name(K, names)

@@ -10,7 +10,7 @@ libraries: :class:`CMAES` (pycma), :class:`NelderMead` (scipy) and :class:`Optun
 :func:`warm_up` compiles sequential UD's kernels once after installing.
 """
 
-from udviz.search._quadratic import warm_up
+from udviz.search._region import warm_up
 from udviz.search.analysis import INFLUENCE_METHODS, influence, main_effects, pareto_front
 from udviz.search.baselines import adaptive_ga, de_search, lhs_search, random_search, sobol_search
 from udviz.search.cmaes import CMAES

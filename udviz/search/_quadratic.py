@@ -321,8 +321,7 @@ def _projected_gradient(g, H, lo, hi, z0, step, iterations, tol):  # pragma: no 
 def warm_up() -> None:
     """Compile the metamodel's kernels once, so that later processes load them from cache.
 
-    ``make`` runs it after installing (with :func:`udviz.sim.warm_up`); without it a
-    fresh install's first sequential UD compiles them (about 20 s).
+    :func:`udviz.search.warm_up` calls it (with sequential UD's region kernels).
     """
     rng = np.random.default_rng(0)
     Z = rng.uniform(-1, 1, size=(12, 2))

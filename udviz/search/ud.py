@@ -12,7 +12,7 @@ import numpy as np
 from udviz._validation import check_bool, check_choice, check_int, check_real
 from udviz.design import METHODS as DESIGN_METHODS
 from udviz.design import UniformDesign, max_factors, uniform_design
-from udviz.search import _quadratic
+from udviz.search import _quadratic, _region
 from udviz.search._penalty import violations
 from udviz.search.evaluation import Constraint, _order
 from udviz.search.protocol import Batch, History, Rows, SearchMethod, check_size
@@ -264,7 +264,7 @@ class SequentialUD(SearchMethod):
                                         maximum=budget)
         self._lows, self._highs = space.lows, space.highs
         self._stage, self._cd2_first, self._ended = 0, None, None
-        self._seen: set[tuple[float, ...]] = set()
+        self._seen: set[bytes] = set()
         # the first table's orientation and the later stages draw from streams of their own
         orient, stages = np.random.SeedSequence(seed).spawn(2)
         self._orient = np.random.default_rng(orient)
@@ -292,8 +292,8 @@ class SequentialUD(SearchMethod):
     def _fresh(self, U: np.ndarray) -> np.ndarray:
         """Rows of ``U`` not run (nor asked in this batch) before; marks them as seen."""
         keep = np.zeros(len(U), dtype=bool)
-        for k, u in enumerate(np.round(U, 12)):
-            key = tuple(u)
+        # a row's bytes, rounded to 12 decimals (+ 0.0 makes -0.0 the same as 0.0)
+        for k, key in enumerate(map(bytes, np.round(U, 12) + 0.0)):
             if key not in self._seen:
                 self._seen.add(key)
                 keep[k] = True
@@ -319,7 +319,7 @@ class SequentialUD(SearchMethod):
         order = _order(history.cost, history.feasible)
         rank = np.empty(len(order), dtype=int)  # position of each run in the ranking
         rank[order] = np.arange(len(order))
-        target = _fit_target(history.cost, history.feasible, s)
+        target = _region.fit_target(history.cost, history.feasible, s)
         if not self._regions and not self._probed and self.probe:
             self._probed = True
             P = self._probe(U, target)
@@ -447,56 +447,37 @@ class SequentialUD(SearchMethod):
 
     def _propose(self, region: _Region, U: np.ndarray, target: np.ndarray,
                  V: np.ndarray | None, m: int, model: bool = True) -> np.ndarray:
-        """``m`` points of a region: metamodel minimisers (with ``model``), then a UD.
+        """``m`` points of a region: metamodel points (with ``model``), then a UD.
 
-        With constraints (``V``: their values per run, > 0 where broken), the minimisers
-        keep to the side of each constraint's linear metamodel where it holds.
+        The metamodel points are :func:`udviz.search._region.model_points` (in one
+        compiled call). With constraints (``V``: their values per run, > 0 where broken),
+        the minimisers keep to the side of each constraint's linear metamodel where it
+        holds.
         """
         s = self.space.s
         c = U[region.best]
         r = region.radius * _widths(region, s)  # each gain's half-width
-        d = np.max(np.abs(U - c) / r, axis=1)
-        w = np.exp(-self._falloff * np.maximum(d - 1.0, 0.0) ** 2)
-        use = np.isfinite(target[0]) & (w > 1e-3)
-        points: list[np.ndarray] = []
-
-        def new(u: np.ndarray) -> bool:  # not one of the points already (to 1e-9)
-            return not any(np.max(np.abs(u - q)) <= 1e-9 for q in points)
-
-        held = np.zeros(s, dtype=bool)
-        if model and use.sum() > s + 1:
-            g, H, q2 = _quadratic.best_fit((U[use] - c) / r, target[:, use], w[use],
-                                           ridge=self._ridge)
-            if self._widest and q2 >= self._shape_q2 and region.shaped != self._stage:
-                # the next stage's box, shaped (once a stage, whatever the retries) by the
-                # curvature of a model that predicts the runs left out of it
-                region.widths = _shaped(_widths(region, s), np.diag(H), self._widest)
-                region.shaped = self._stage
-            limits = [] if V is None else _linear_limits((U - c) / r, V, w)
-            for scale in self._scales:
-                lo_k = (np.maximum(c - scale * r, 0.0) - c) / r
-                hi_k = (np.minimum(c + scale * r, 1.0) - c) / r
-                u = np.clip(c + r * _minimize_within(g, H, lo_k, hi_k, limits), 0.0, 1.0)
-                if new(u):
-                    points.append(u)
-            # gains on a bound (to rounding: gains -> unit cube) that the model would take
-            # further out stay there
-            held = ((c >= 1.0 - 1e-12) & (g < 0)) | ((c <= 1e-12) & (g > 0))
-            if not limits:
-                far = _reach(u, g, H, self._scales[-1])
-                if new(far):
-                    points.insert(0, far)
-        if model and region.move is not None:  # the pattern move: the last step again
-            step = np.clip(c + region.move, 0.0, 1.0)
-            if new(step):
-                points.append(step)
-        points = points[:m]
+        points, held = np.empty((0, s)), np.zeros(s, dtype=bool)
+        if model:
+            if V is None:
+                LB, LA = np.empty(0), np.empty((0, s))
+            else:
+                w, _ = _region.weights(U, target, c, r, self._falloff)
+                LB, LA = _linear_limits((U - c) / r, V, w, s)
+            move = np.empty(0) if region.move is None else region.move
+            shape = bool(self._widest) and region.shaped != self._stage
+            points, held, widths, shaped = _region.model_points(
+                U, target, c, r, self._falloff, self._ridge, self._scales, move, LB, LA,
+                shape, _widths(region, s), self._widest, self._shape_q2)
+            if shaped:  # the next stage's box, shaped once a stage (whatever the retries)
+                region.widths, region.shaped = widths, self._stage
+            points = points[:m]
         n = m - len(points)
         if n > 0:
             P = np.clip(c + r * (2.0 * _stage_design(n, s, self._rng) - 1.0), 0.0, 1.0)
             P[:, held] = c[held]
-            points.extend(P)
-        return np.array(points).reshape(-1, s)
+            points = np.vstack([points, P])
+        return points
 
     def tell(self, batch: Batch, rows: Rows) -> None:
         """Keep the constraints' values of the runs (for their metamodels)."""
@@ -530,69 +511,13 @@ def _widths(region: _Region, s: int) -> np.ndarray:
     return np.ones(s) if region.widths is None else region.widths
 
 
-def _shaped(widths: np.ndarray, curvature: np.ndarray, most: float) -> np.ndarray:
-    """Half-widths halfway (geometrically) to those that equalise the model's curvature.
+def _linear_limits(Z: np.ndarray, V: np.ndarray, w: np.ndarray,
+                   s: int) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted linear fits ``b + a.z`` of each constraint's value, scaled to unit spread.
 
-    ``curvature``: the model's ``H_ii`` in region coordinates (``z_i = (u_i - c_i) /
-    (radius * widths_i)``); along a gain where it is ``w^2 H_ii``, a width ``w / sqrt(
-    H_ii)`` would make it 1. Gains of no positive curvature get the widest. Geometric
-    mean 1, each within ``[1 / most, most]``.
+    Returns the ``b`` (limits,) and ``a`` (limits, s) of the constraints that are broken
+    somewhere near the region and vary there.
     """
-    pos = curvature > 0
-    if pos.sum() < 1:
-        return widths
-    target = np.empty_like(widths)
-    target[pos] = widths[pos] / np.sqrt(curvature[pos])
-    target[~pos] = target[pos].max()
-    new = np.sqrt(widths * target)
-    new /= np.exp(np.mean(np.log(new)))
-    return np.clip(new, 1.0 / most, most)
-
-
-def _fit_target(cost: np.ndarray, feasible: np.ndarray, s: int) -> np.ndarray:
-    """What the metamodel may fit: the cost and a log of it, shape (2, runs); NaN: unused.
-
-    Row 0 is ``(cost - best) / scale``, row 1 ``log1p((cost - best) / scale)``, with
-    ``scale`` the larger of ``|best|`` and a tenth of the median cost's excess over the
-    best: row 1 is the log of the cost ratio where costs span decades above a positive
-    best (as ITAE costs do), close to row 0 near a best of 0, and defined for costs of any
-    sign. Diverged runs are left out, and so are infeasible ones when more than
-    ``s + 1`` runs are feasible.
-    """
-    use = np.isfinite(cost)
-    if (feasible & use).sum() > s + 1:
-        use = use & feasible
-    out = np.full((2, len(cost)), np.nan)
-    if not use.any():
-        return out
-    best = cost[use].min()
-    spread = np.median(cost[use]) - best
-    scale = max(abs(best), 0.1 * spread, 1e-300)
-    out[0, use] = (cost[use] - best) / scale
-    out[1, use] = np.log1p(out[0, use])
-    return out
-
-
-def _reach(u: np.ndarray, g: np.ndarray, H: np.ndarray, scale: float) -> np.ndarray:
-    """``u`` with each gain the model descends along past ``scale`` half-widths on its bound.
-
-    Along gain ``i`` alone the model is ``g_i z + H_ii z^2 / 2`` (region coordinates);
-    where it has no minimum (``H_ii <= 0``) or one beyond ``scale`` (``|g_i / H_ii| >
-    scale``), the gain goes to the bound of its range it descends to (``g_i < 0``: the
-    upper). Optimal gains often sit on a bound a trust region would need many stages to
-    reach; gains in a curved valley (large ``H_ii``) stay where ``u`` has them.
-    """
-    d = np.diag(H)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        far = (g != 0) & ((d <= 0) | (np.abs(g / d) > scale))
-    out = u.copy()
-    out[far] = np.where(g[far] < 0, 1.0, 0.0)
-    return out
-
-
-def _linear_limits(Z: np.ndarray, V: np.ndarray,
-                   w: np.ndarray) -> list[tuple[float, np.ndarray]]:
-    """Weighted linear fits ``b + a.z`` of each constraint's value, scaled to unit spread."""
     limits = []
     for v in V.T:
         use = (w > 1e-3) & (np.abs(v) < 1e29)  # not diverged
@@ -606,33 +531,8 @@ def _linear_limits(Z: np.ndarray, V: np.ndarray,
         theta = np.linalg.solve(Aw.T @ A + 1e-10 * np.eye(A.shape[1]), Aw.T @ v[use])
         if np.all(np.isfinite(theta)):
             limits.append((theta[0] / spread, theta[1:] / spread))
-    return limits
-
-
-def _minimize_within(g: np.ndarray, H: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                     limits: list[tuple[float, np.ndarray]], *, weight: float = 1e6,
-                     margin: float = 1e-4) -> np.ndarray:
-    """Box minimiser of the quadratic, with a quadratic penalty on broken linear limits.
-
-    Limits the point breaks are added to the penalty until none more is broken (at most
-    five rounds): the penalty ``weight * (b + margin + a.z)^2`` of each is a quadratic,
-    so every round is one box-constrained quadratic; the margin (in units of the
-    constraint's spread) aims just inside, where an optimum on a constraint is met.
-    """
-    z, _ = _quadratic.minimize_box(g, H, lo, hi)
-    active: set[int] = set()
-    for _ in range(5):
-        broken = {j for j, (b, a) in enumerate(limits) if b + margin + a @ z > 0}
-        if broken <= active:
-            break
-        active |= broken
-        gp, Hp = g.copy(), H.copy()
-        for j in active:
-            b, a = limits[j]
-            gp += 2 * weight * (b + margin) * a
-            Hp += 2 * weight * np.outer(a, a)
-        z, _ = _quadratic.minimize_box(gp, Hp, lo, hi)
-    return z
+    return (np.array([b for b, _ in limits]).reshape(-1),
+            np.array([a for _, a in limits]).reshape(-1, s))
 
 
 def _permute_reflect(A: np.ndarray, top: float, rng: np.random.Generator,
