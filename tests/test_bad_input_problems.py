@@ -688,6 +688,27 @@ def test_an_object_row_with_an_entry_that_is_not_real_is_refused(h, entry, what)
             h.simulate(K)
 
 
+def test_a_float_gain_matrix_is_checked_and_copied():
+    from udviz._validation import check_gain_matrix
+
+    K = np.asfortranarray([[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]])
+    got = check_gain_matrix(K, 2)
+    assert got.flags.c_contiguous and got.flags.writeable and got.dtype == np.float64
+    assert not np.shares_memory(got, K)  # a copy: the caller's array is never aliased
+    np.testing.assert_array_equal(got, K)
+    got[0, 0] = 9.0
+    assert K[0, 0] == 1.0
+    for bad in (np.nan, np.inf, -np.inf):
+        K = np.ones((4, 2))
+        K[2, 1] = bad
+        with raises("K must be finite; rows [2] hold NaN or inf"):
+            check_gain_matrix(K, 2)
+    with raises("K must have shape (runs, 3), got shape (4, 2)"):
+        check_gain_matrix(np.ones((4, 2)), 3)
+    with raises("K must have shape (runs, 2), got shape (0, 2)"):
+        check_gain_matrix(np.ones((0, 2)), 2)
+
+
 def test_an_object_row_of_reals_is_read_as_floats():
     from udviz._validation import check_gain_matrix, check_real_array
 

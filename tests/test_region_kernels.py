@@ -138,7 +138,7 @@ def cases():
         yield U, target, U[best], r, move, bool(k % 5), rng.uniform(0.5, 2, s)
 
 
-def test_model_points_are_the_numpy_proposal_point_for_point():
+def test_model_points_match_the_numpy_proposal_in_number_order_and_value():
     shaped = seen = 0
     for U, target, c, r, move, shape, widths in cases():
         s = U.shape[1]

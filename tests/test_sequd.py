@@ -554,6 +554,45 @@ def test_the_long_step_moves_exactly_the_gains_the_model_descends_along_past_its
     np.testing.assert_array_equal(_reach(u, g, H, 2.0), [1.0, 0.0, 1.0, 0.5, 0.5])
     # the minimum of gain 2 lies at 10 half-widths: within a box of 20 it stays
     np.testing.assert_array_equal(_reach(u, g, H, 20.0), [1.0, 0.0, 0.5, 0.5, 0.5])
+    # no slope: a gain stays, even where the model is flat or concave along it
+    np.testing.assert_array_equal(_reach(np.full(2, 0.5), np.zeros(2), np.diag([0.0, -1.0]),
+                                         2.0), [0.5, 0.5])
+
+
+def test_a_point_is_run_once_to_12_decimals_whatever_the_sign_of_its_zeros():
+    method = SequentialUD()
+    method.start(ParameterSpace([Factor("a", 0, 1), Factor("b", 0, 1)]), 50, 0)
+    np.testing.assert_array_equal(method._fresh(np.array([[0.0, 0.5], [0.3, 0.5]])),
+                                  [True, True])
+    again = np.array([[-1e-17, 0.5], [-0.0, 0.5], [0.3 + 1e-14, 0.5], [0.3 + 1e-11, 0.5],
+                      [0.3 + 1e-11, 0.5]])
+    # -1e-17 rounds to -0.0, the same point as 0.0; 1e-14 is below the rounding, 1e-11 not
+    # (once: the batch's own repeat is not new either)
+    np.testing.assert_array_equal(method._fresh(again), [False, False, False, True, False])
+
+
+def test_the_constraints_linear_fits_are_weighted_least_squares():
+    from udviz.search.ud import _linear_limits
+
+    rng = np.random.default_rng(3)
+    Z = rng.uniform(-3, 3, (60, 3))
+    w = np.exp(-0.25 * np.maximum(np.abs(Z).max(axis=1) - 1, 0) ** 2)
+    # two constraints, curved (so the weights matter) and broken in places; a third never
+    # broken and a fourth constant: neither has a side to keep to
+    V = np.column_stack([0.5 + Z[:, 0] - 0.3 * Z[:, 1] + 0.2 * Z[:, 0] ** 2,
+                         -1.0 + 0.4 * Z[:, 2] + 0.1 * Z[:, 1] ** 3,
+                         -10 - Z[:, 0] ** 2, np.full(60, 2.0)])
+    B, A = _linear_limits(Z, V, w, 3)
+    assert B.shape == (2,) and A.shape == (2, 3)
+    X = np.hstack([np.ones((60, 1)), Z])
+    for j in range(2):
+        v = V[:, j]
+        theta = np.linalg.lstsq(X * np.sqrt(w)[:, None], v * np.sqrt(w), rcond=None)[0]
+        spread = np.sqrt(w @ (v - v.mean()) ** 2 / w.sum())
+        np.testing.assert_allclose(B[j], theta[0] / spread, rtol=1e-8)
+        np.testing.assert_allclose(A[j], theta[1:] / spread, rtol=1e-8, atol=1e-10)
+        unweighted = np.linalg.lstsq(X, v, rcond=None)[0]
+        assert np.max(np.abs(unweighted - theta)) > 1e-2  # the weights changed the fit
 
 
 def test_a_gain_on_its_bound_stays_there_in_the_regions_design():

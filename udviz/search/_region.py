@@ -9,7 +9,10 @@ minimisers, the long step and the pattern move). Each computes what the numpy
 expressions it replaced computed, in the same order of operations (sums as numpy adds
 them, :func:`mean`), so that a search takes the same runs, to the last bit where numpy
 and the C library round ``exp`` and ``log`` alike (tests/test_region_kernels.py holds
-those expressions and compares them).
+those expressions and compares them). Two exceptions, both under constraints: the
+penalties of broken constraints are added in the constraints' order (the numpy code
+followed a Python set's, which differs from it from nine constraints on), and a
+constraint's linear test ``b + a.z`` is a compiled dot product, not numpy's.
 
 Coordinates: ``u`` the gains scaled to the unit cube; ``z = (u - c) / r`` in a region
 of centre ``c`` and half-widths ``r``.
@@ -33,7 +36,7 @@ _TOL = 1e-10
 
 @njit(cache=True, error_model="numpy")
 def _block(a, lo, n):  # pragma: no cover - compiled
-    """The sum numpy takes of ``a[lo:lo + n]``, ``n <= 128`` (eight accumulators past 8)."""
+    """The sum numpy takes of ``a[lo:lo + n]``, ``n <= 128`` (eight accumulators from 8 on)."""
     if n < 8:
         res = 0.0
         for i in range(lo, lo + n):
@@ -56,11 +59,13 @@ def _block(a, lo, n):  # pragma: no cover - compiled
 
 @njit(cache=True, error_model="numpy")
 def mean(a):  # pragma: no cover - compiled
-    """``np.mean(a)`` of a 1-D float array, to the last bit.
+    """``np.mean(a)`` of a contiguous 1-D float array, to the last bit.
 
     As numpy sums (pairwise): blocks of at most 128 entries (:func:`_block`), longer runs
     split in two at a multiple of 8 below the middle and the halves' sums added. The
-    splitting is done with a stack (numba's cache does not keep recursive functions).
+    splitting is done with a stack (a recursive kernel crashed when loaded from numba's
+    cache); 64 entries hold the splits of any array up to about 1e11 entries. A mean of
+    zero may differ from numpy's in its sign.
     """
     n = a.shape[0]
     if n == 0:
@@ -254,9 +259,10 @@ def model_points(U, target, c, r, falloff, ridge, scales, move, LB, LA, shape, w
     The runs' :func:`weights`; with more than ``s + 1`` runs used, the best quadratic
     (:func:`udviz.search._quadratic.best_fit`) of ``target`` at ``(U - c) / r``, its
     :func:`minimize_within` over the box times each of ``scales``, and (without limits)
-    the :func:`reach` of the last; then, if ``move`` is not empty, ``c + move``. Each cut
-    to the unit cube and kept if it differs from those before it by more than 1e-9.
-    Order: the long step, the minimisers, the pattern move.
+    the :func:`reach` of the last; then, if ``move`` is not empty, ``c + move``. Each is
+    cut to the unit cube and kept if it differs by more than 1e-9 from those computed
+    before it (the long step is computed after the minimisers). Returned in the order:
+    the long step, the minimisers, the pattern move.
 
     Returns the points (k, s); which gains sit on a bound the model would take them
     beyond (``held``); and, where ``shape`` is set and the fit's left-out ``q2`` is at

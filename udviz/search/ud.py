@@ -459,11 +459,11 @@ class SequentialUD(SearchMethod):
         r = region.radius * _widths(region, s)  # each gain's half-width
         points, held = np.empty((0, s)), np.zeros(s, dtype=bool)
         if model:
-            if V is None:
-                LB, LA = np.empty(0), np.empty((0, s))
-            else:
-                w, _ = _region.weights(U, target, c, r, self._falloff)
-                LB, LA = _linear_limits((U - c) / r, V, w, s)
+            LB, LA = np.empty(0), np.empty((0, s))
+            if V is not None:
+                w, use = _region.weights(U, target, c, r, self._falloff)
+                if use.sum() > s + 1:  # the model is fitted, and its minimisers keep to these
+                    LB, LA = _linear_limits((U - c) / r, V, w, s)
             move = np.empty(0) if region.move is None else region.move
             shape = bool(self._widest) and region.shaped != self._stage
             points, held, widths, shaped = _region.model_points(
@@ -515,8 +515,9 @@ def _linear_limits(Z: np.ndarray, V: np.ndarray, w: np.ndarray,
                    s: int) -> tuple[np.ndarray, np.ndarray]:
     """Weighted linear fits ``b + a.z`` of each constraint's value, scaled to unit spread.
 
-    Returns the ``b`` (limits,) and ``a`` (limits, s) of the constraints that are broken
-    somewhere near the region and vary there.
+    Returns the ``b`` (limits,) and ``a`` (limits, s) of the constraints that have more
+    than ``s + 1`` runs near the region (weight above 1e-3, not diverged), are broken by
+    one of them, vary there, and whose fit is finite.
     """
     limits = []
     for v in V.T:
