@@ -582,7 +582,7 @@ def test_the_constraints_linear_fits_are_weighted_least_squares():
     V = np.column_stack([0.5 + Z[:, 0] - 0.3 * Z[:, 1] + 0.2 * Z[:, 0] ** 2,
                          -1.0 + 0.4 * Z[:, 2] + 0.1 * Z[:, 1] ** 3,
                          -10 - Z[:, 0] ** 2, np.full(60, 2.0)])
-    B, A = _linear_limits(Z, V, w, 3)
+    B, A = _linear_limits(Z, V, w)
     assert B.shape == (2,) and A.shape == (2, 3)
     X = np.hstack([np.ones((60, 1)), Z])
     for j in range(2):

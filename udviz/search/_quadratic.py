@@ -11,11 +11,15 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-__all__ = ["TERMS", "Fit", "best_fit", "fit", "fit_many", "minimize_box", "warm_up"]
+__all__ = ["ITERATIONS", "TERMS", "TOL", "Fit", "best_fit", "fit", "fit_many", "minimize_box",
+           "warm_up"]
 
 
 #: The quadratics :func:`fit_many` can fit: every second-order term, or the squares only.
 TERMS = ("full", "separable")
+#: :func:`minimize_box`'s projected-gradient iterations per start, and its tolerance.
+ITERATIONS = 500
+TOL = 1e-10
 
 
 class Fit(NamedTuple):
@@ -184,7 +188,8 @@ def _best_core(Z, Y, w, ridge):  # pragma: no cover - compiled
 
 
 def minimize_box(g: np.ndarray, H: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
-                 iterations: int = 500, tol: float = 1e-10) -> tuple[np.ndarray, float]:
+                 iterations: int = ITERATIONS, tol: float = TOL,
+                 ) -> tuple[np.ndarray, float]:
     """Minimise ``g.z + z.H.z / 2`` over the box ``lo <= z <= hi`` (``lo <= 0 <= hi``).
 
     ``H`` may be indefinite. First the convex model with ``H + mu I`` (``mu`` lifts the

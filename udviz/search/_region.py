@@ -24,14 +24,15 @@ import numpy as np
 from numba import njit
 
 from udviz.search import _quadratic
-from udviz.search._quadratic import _best_core, _minimize_box
+from udviz.search._quadratic import ITERATIONS, TOL, _best_core, _minimize_box
 
-__all__ = ["fit_target", "mean", "minimize_within", "model_points", "reach", "shaped",
-           "warm_up", "weights"]
+__all__ = ["MARGIN", "PENALTY", "fit_target", "mean", "minimize_within", "model_points",
+           "reach", "shaped", "warm_up", "weights"]
 
-#: Box minimiser settings of :func:`udviz.search._quadratic.minimize_box` (its defaults).
-_ITERATIONS = 500
-_TOL = 1e-10
+#: The penalty weight on a broken linear limit, and the margin (in units of the
+#: constraint's spread) the minimiser aims inside it (:func:`minimize_within`).
+PENALTY = 1e6
+MARGIN = 1e-4
 
 
 @njit(cache=True, error_model="numpy")
@@ -207,7 +208,7 @@ def minimize_within(g, H, lo, hi, LB, LA, weight, margin):  # pragma: no cover -
     an optimum on a constraint is met.
     """
     s = g.shape[0]
-    z, _ = _minimize_box(g, H, lo, hi, _ITERATIONS, _TOL)
+    z, _ = _minimize_box(g, H, lo, hi, ITERATIONS, TOL)
     active = np.zeros(LB.shape[0], dtype=np.bool_)
     for _ in range(5):
         more = False
@@ -225,7 +226,7 @@ def minimize_within(g, H, lo, hi, LB, LA, weight, margin):  # pragma: no cover -
                     gp[i] += coef * LA[j, i]
                     for k in range(s):
                         Hp[i, k] += 2 * weight * (LA[j, i] * LA[j, k])
-        z, _ = _minimize_box(gp, Hp, lo, hi, _ITERATIONS, _TOL)
+        z, _ = _minimize_box(gp, Hp, lo, hi, ITERATIONS, TOL)
     return z
 
 
@@ -298,7 +299,7 @@ def model_points(U, target, c, r, falloff, ridge, scales, move, LB, LA, shape, w
             for i in range(s):
                 lo[i] = (max(c[i] - scale * r[i], 0.0) - c[i]) / r[i]
                 hi[i] = (min(c[i] + scale * r[i], 1.0) - c[i]) / r[i]
-            z = minimize_within(g, H, lo, hi, LB, LA, 1e6, 1e-4)
+            z = minimize_within(g, H, lo, hi, LB, LA, PENALTY, MARGIN)
             u = _clip01(c + r * z)
             if _is_new(u, P, k):
                 P[k] = u

@@ -463,7 +463,7 @@ class SequentialUD(SearchMethod):
             if V is not None:
                 w, use = _region.weights(U, target, c, r, self._falloff)
                 if use.sum() > s + 1:  # the model is fitted, and its minimisers keep to these
-                    LB, LA = _linear_limits((U - c) / r, V, w, s)
+                    LB, LA = _linear_limits((U - c) / r, V, w)
             move = np.empty(0) if region.move is None else region.move
             shape = bool(self._widest) and region.shaped != self._stage
             points, held, widths, shaped = _region.model_points(
@@ -511,15 +511,15 @@ def _widths(region: _Region, s: int) -> np.ndarray:
     return np.ones(s) if region.widths is None else region.widths
 
 
-def _linear_limits(Z: np.ndarray, V: np.ndarray, w: np.ndarray,
-                   s: int) -> tuple[np.ndarray, np.ndarray]:
+def _linear_limits(Z: np.ndarray, V: np.ndarray,
+                   w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Weighted linear fits ``b + a.z`` of each constraint's value, scaled to unit spread.
 
     Returns the ``b`` (limits,) and ``a`` (limits, s) of the constraints that have more
     than ``s + 1`` runs near the region (weight above 1e-3, not diverged), are broken by
     one of them, vary there, and whose fit is finite.
     """
-    limits = []
+    bs, As = [], []
     for v in V.T:
         use = (w > 1e-3) & (np.abs(v) < 1e29)  # not diverged
         if use.sum() <= Z.shape[1] + 1 or not (v[use] > 0).any():
@@ -531,9 +531,9 @@ def _linear_limits(Z: np.ndarray, V: np.ndarray, w: np.ndarray,
             continue  # the same value everywhere: no side to keep to
         theta = np.linalg.solve(Aw.T @ A + 1e-10 * np.eye(A.shape[1]), Aw.T @ v[use])
         if np.all(np.isfinite(theta)):
-            limits.append((theta[0] / spread, theta[1:] / spread))
-    return (np.array([b for b, _ in limits]).reshape(-1),
-            np.array([a for _, a in limits]).reshape(-1, s))
+            bs.append(theta[0] / spread)
+            As.append(theta[1:] / spread)
+    return np.array(bs).reshape(-1), np.array(As).reshape(-1, Z.shape[1])
 
 
 def _permute_reflect(A: np.ndarray, top: float, rng: np.random.Generator,
