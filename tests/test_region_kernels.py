@@ -186,3 +186,22 @@ def test_weights_fall_off_outside_the_box():
     np.testing.assert_array_equal(use, [True, True, True, False, True])
     w, use = _region.weights(U, target, U[0], np.array([0.05, 0.05]), FALLOFF)
     assert not use[4] and w[4] < 1e-3  # 10 half-widths out: exp(-20.25)
+
+
+def test_in_box_is_the_clipped_box_with_held_gains_at_the_centre():
+    rng = np.random.default_rng(3)
+    for s in (1, 2, 6, 12):
+        D = rng.random((7, s))
+        c = rng.random(s)
+        c[0] = 1.0  # a centre on a bound: half its box lies outside the ranges
+        r = rng.uniform(0.01, 0.8, s)
+        held = rng.random(s) < 0.3
+        P = np.clip(c + r * (2.0 * D - 1.0), 0.0, 1.0)
+        P[:, held] = c[held]
+        np.testing.assert_array_equal(_region.in_box(D, c, r, held), P)
+        assert ((P >= 0) & (P <= 1)).all()
+    # by hand: a half-width 0.5 box at 0.9 reaches 0.4 to 1.4, cut to 1
+    np.testing.assert_array_equal(
+        _region.in_box(np.array([[0.0, 1.0], [1.0, 0.5]]), np.array([0.9, 0.2]),
+                       np.array([0.5, 0.1]), np.array([False, True])),
+        [[0.4, 0.2], [1.0, 0.2]])

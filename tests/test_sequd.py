@@ -643,3 +643,18 @@ def test_warm_up_compiles_the_kernels_a_search_calls_in_a_new_process():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=300, check=True)
     assert out.stdout.strip() == "True True"
+
+
+def test_a_stage_lays_the_stored_table_permuted_and_reflected():
+    from udviz import uniform_design
+    from udviz.search.ud import _stage_design
+
+    table = uniform_design(9, 3, method="auto", seed=0).points
+    rng = np.random.default_rng(5)
+    order, flip = rng.permutation(3), rng.random(3) < 0.5
+    expect = table[:, order]
+    expect[:, flip] = 1.0 - expect[:, flip]
+    got = _stage_design(9, 3, np.random.default_rng(5))
+    np.testing.assert_array_equal(got, expect)
+    got[:] = -1.0  # a stage's points are its own: the stored table is not changed
+    np.testing.assert_array_equal(_stage_design(9, 3, np.random.default_rng(5)), expect)

@@ -26,7 +26,7 @@ from numba import njit
 from udviz.search import _quadratic
 from udviz.search._quadratic import ITERATIONS, TOL, _best_core, _minimize_box
 
-__all__ = ["MARGIN", "PENALTY", "fit_target", "mean", "minimize_within", "model_points",
+__all__ = ["MARGIN", "PENALTY", "fit_target", "in_box", "mean", "minimize_within", "model_points",
            "reach", "shaped", "warm_up", "weights"]
 
 #: The penalty weight on a broken linear limit, and the margin (in units of the
@@ -321,6 +321,23 @@ def model_points(U, target, c, r, falloff, ridge, scales, move, LB, LA, shape, w
     return P[:k].copy(), held, new_widths, did_shape
 
 
+@njit(cache=True, error_model="numpy")
+def in_box(D, c, r, held):  # pragma: no cover - compiled
+    """Points ``D`` of the unit cube laid over the box ``c +- r``, cut to the unit cube.
+
+    ``clip(c + r (2 D - 1), 0, 1)`` row by row, with the gains marked ``held`` at ``c``.
+    """
+    out = np.empty(D.shape)
+    for k in range(D.shape[0]):
+        for i in range(D.shape[1]):
+            if held[i]:
+                out[k, i] = c[i]
+            else:
+                x = c[i] + r[i] * (2.0 * D[k, i] - 1.0)
+                out[k, i] = 0.0 if x < 0.0 else (1.0 if x > 1.0 else x)
+    return out
+
+
 def warm_up() -> None:
     """Compile sequential UD's kernels once, so that later processes load them from cache.
 
@@ -341,3 +358,4 @@ def warm_up() -> None:
     for limits in ((np.empty(0), np.empty((0, 2))), (np.zeros(1), np.ones((1, 2)))):
         model_points(U, target, c, r, 0.25, 1e-6, (1.0, 2.0), np.zeros(2), *limits, True,
                      np.ones(2), 20.0, 0.5)
+    in_box(U[:4], c, r, np.zeros(2, dtype=bool))

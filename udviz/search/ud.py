@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -293,7 +294,10 @@ class SequentialUD(SearchMethod):
         """Rows of ``U`` not run (nor asked in this batch) before; marks them as seen."""
         keep = np.zeros(len(U), dtype=bool)
         # a row's bytes, rounded to 12 decimals (+ 0.0 makes -0.0 the same as 0.0)
-        for k, key in enumerate(map(bytes, np.round(U, 12) + 0.0)):
+        data = (np.round(U, 12) + 0.0).tobytes()
+        size = 8 * U.shape[1]
+        for k in range(len(U)):
+            key = data[k * size:(k + 1) * size]
             if key not in self._seen:
                 self._seen.add(key)
                 keep[k] = True
@@ -474,9 +478,8 @@ class SequentialUD(SearchMethod):
             points = points[:m]
         n = m - len(points)
         if n > 0:
-            P = np.clip(c + r * (2.0 * _stage_design(n, s, self._rng) - 1.0), 0.0, 1.0)
-            P[:, held] = c[held]
-            points = np.vstack([points, P])
+            P = _region.in_box(_stage_design(n, s, self._rng), c, r, held)
+            points = np.vstack([points, P]) if len(points) else P
         return points
 
     def tell(self, batch: Batch, rows: Rows) -> None:
@@ -571,4 +574,12 @@ def _stage_design(n: int, s: int, rng: np.random.Generator) -> np.ndarray:
     """
     if n == 1 or s > max_factors(n):  # too few runs for s distinct columns (and a
         return rng.random((n, s))       # one-run "design" would be the centre, which has run)
-    return _permute_reflect(uniform_design(n, s, method="auto", seed=0).points, 1.0, rng)[0]
+    return _permute_reflect(_stored_points(n, s), 1.0, rng)[0]
+
+
+@functools.lru_cache(maxsize=256)
+def _stored_points(n: int, s: int) -> np.ndarray:
+    """The points of the stored ``n``-run UD of ``s`` columns (read-only, kept per size)."""
+    points = uniform_design(n, s, method="auto", seed=0).points
+    points.setflags(write=False)
+    return points
