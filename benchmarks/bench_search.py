@@ -3,7 +3,8 @@
 Run:
     .venv/bin/python benchmarks/bench_search.py [--seeds 5] [--budgets 301,601]
         [--problems helicopter,quadrotor|all] [--methods ud,sequd,...] [--quick]
-        [--csv results.csv] [--refresh-best] [--update-best] [--best-only] [--sweep]
+        [--csv results.csv] [--refresh-best] [--update-best] [--best-only]
+        [--sweep [--options n_first,radius]]
 
 For each problem of the suite (``benchmarks/suite.py``; default all), budget and method
 (default: every method registered in ``udviz.search.METHODS``; ``ud`` takes n = budget,
@@ -31,8 +32,9 @@ else; ``--update-best`` stores a benchmark run that beats the best known.
 ``--sweep`` instead varies each option of ``udviz.search.SequentialUD`` one at a time
 (values from its signature's defaults as an instance resolves them, or from ``SWEEP``
 below) on helicopter and quadrotor at budget 601 with 3 seeds (``--problems``,
-``--budgets`` and ``--seeds`` override), and prints the median best cost per setting and
-each option's spread ``max / min - 1`` of those medians.
+``--budgets`` and ``--seeds`` override; ``--options`` sweeps only the options named), and
+prints the median best cost per setting and each option's spread ``max / min - 1`` of
+those medians.
 
 ``--quick`` is 2 seeds, budget 301 and six problems (explicit options override). Raw
 results of every run go to ``--csv`` when given. Everything is seeded: costs are the same
@@ -654,9 +656,16 @@ def sweep_values(option: str, base: Any, space: Any, budget: int) -> tuple[list,
     return [], "skipped: no numeric default (add values to SWEEP)"
 
 
-def sweep(problems: list[str], budget: int, seeds: int) -> list[Run]:
+def sweep(problems: list[str], budget: int, seeds: int,
+          options: list[str] | None = None) -> list[Run]:
     params = [p for p in inspect.signature(SequentialUD).parameters.values()
               if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    if options is not None:
+        unknown = sorted(set(options) - {p.name for p in params})
+        if unknown:
+            raise SystemExit(f"--options: {unknown} are not options of SequentialUD; it "
+                             f"takes {', '.join(p.name for p in params)}")
+        params = [p for p in params if p.name in options]
     runs: list[Run] = []
     spreads: dict[str, dict[str, str]] = {}
     print(f"\n## Sweep of SequentialUD's options at budget {budget}, {seeds} seeds\n")
@@ -731,6 +740,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--quick", action="store_true", help="2 seeds, budget 301, a few "
                         "problems")
     parser.add_argument("--sweep", action="store_true", help="sweep sequential UD's options")
+    parser.add_argument("--options", help="with --sweep: comma-separated options to sweep "
+                        "(default all)")
     parser.add_argument("--csv", help="write every run to this CSV file")
     parser.add_argument("--refresh-best", action="store_true", help="recompute the best "
                         "known costs of the selected problems (CMA-ES; minutes)")
@@ -768,7 +779,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.sweep:
         for name in problems:
             best_known_record(name, args.refresh_best)
-        runs = sweep(problems, budgets[0], seeds)
+        runs = sweep(problems, budgets[0], seeds,
+                     args.options.split(",") if args.options else None)
         bests = {n: best_known_record(n) for n in problems}
     else:
         methods, notes = method_list(args.methods)
