@@ -750,6 +750,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--best-only", action="store_true", help="only compute or read the "
                         "best known costs and print them")
     args = parser.parse_args(argv)
+    if args.options and not args.sweep:
+        parser.error("--options selects what --sweep varies: pass --sweep too")
 
     if args.sweep:
         seeds, budgets, default = 3, [601], SWEEP_PROBLEMS

@@ -329,12 +329,10 @@ def in_box(D, c, r, held):  # pragma: no cover - compiled
     """
     out = np.empty(D.shape)
     for k in range(D.shape[0]):
+        out[k] = _clip01(c + r * (2.0 * D[k] - 1.0))
         for i in range(D.shape[1]):
             if held[i]:
                 out[k, i] = c[i]
-            else:
-                x = c[i] + r[i] * (2.0 * D[k, i] - 1.0)
-                out[k, i] = 0.0 if x < 0.0 else (1.0 if x > 1.0 else x)
     return out
 
 
