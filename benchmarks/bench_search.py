@@ -2,11 +2,14 @@
 
 Run:
     .venv/bin/python benchmarks/bench_search.py [--seeds 5] [--budgets 301,601]
-        [--problems helicopter,quadrotor|all] [--methods ud,sequd,...] [--quick]
+        [--problems helicopter,quadrotor|all|tuned|held-out] [--methods ud,sequd,...]
+        [--quick]
         [--csv results.csv] [--refresh-best] [--update-best] [--best-only]
         [--sweep [--options n_first,radius]]
 
-For each problem of the suite (``benchmarks/suite.py``; default all), budget and method
+For each problem of the suite (``benchmarks/suite.py``; default all; ``tuned`` names the
+problems sequential UD's defaults were chosen on, ``held-out`` the test functions added
+after, which no default was chosen on), budget and method
 (default: every method registered in ``udviz.search.METHODS``; ``ud`` takes n = budget,
 ``tpe`` is skipped when optuna is missing), every seed 0..seeds-1 is run with
 ``udviz.search.search(problem, method, budget, seed=seed)``, deterministic methods
@@ -64,7 +67,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from suite import SUITE, argmin, known_minimum, make
+from suite import HELD_OUT, SUITE, TUNED, argmin, known_minimum, make
 
 import udviz
 from udviz.paper import HELICOPTER_RESULTS, QUADROTOR_GAINS
@@ -375,12 +378,13 @@ def method_list(requested: str | None) -> tuple[list[str], list[str]]:
 def problem_list(requested: str | None, default: list[str]) -> list[str]:
     if not requested:
         return list(default)
-    if requested == "all":
-        return list(SUITE)
-    names = [p.strip() for p in requested.split(",") if p.strip()]
+    groups = {"all": list(SUITE), "held-out": list(HELD_OUT), "tuned": list(TUNED)}
+    names = [q for p in requested.split(",") if p.strip()
+             for q in groups.get(p.strip(), [p.strip()])]
     unknown = [p for p in names if p not in SUITE]
     if unknown:
-        raise SystemExit(f"unknown problems {unknown}; the suite has {', '.join(SUITE)}")
+        raise SystemExit(f"unknown problems {unknown}; the suite has {', '.join(SUITE)} "
+                         "(groups: all, tuned, held-out)")
     return names
 
 
@@ -732,7 +736,8 @@ def main(argv: list[str] | None = None) -> None:
                         "sweep 3)")
     parser.add_argument("--budgets", help="comma-separated budgets (default 301,601; quick "
                         "301; sweep 601)")
-    parser.add_argument("--problems", help="comma-separated suite names or 'all' (default "
+    parser.add_argument("--problems", help="comma-separated suite names or groups 'all', "
+                        "'tuned', 'held-out' (default "
                         f"all; quick {','.join(QUICK_PROBLEMS)}; sweep "
                         f"{','.join(SWEEP_PROBLEMS)}); names: {', '.join(SUITE)}")
     parser.add_argument("--methods", help="comma-separated registered methods (default "

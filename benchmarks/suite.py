@@ -12,8 +12,13 @@ Three families, each a function returning a udviz :class:`~udviz.problems.Proble
   CTMS inverted pendulum on a cart, where gains that do not stabilise it make it fall
   (diverged runs);
 * standard test functions on the gain box (:meth:`Problem.from_function`), shifted so that
-  the minimiser is not at the centre of the box; their minima are exact
-  (:func:`known_minimum`).
+  the minimiser is not at the centre of the box (where it is not off-centre already);
+  their minima are exact (:func:`known_minimum`).
+
+``HELD_OUT`` names the test functions that no default of sequential UD was chosen on:
+they were added after the defaults were fixed, to check them on problems the choice did
+not see (``bench_search.py --problems held-out``). The rest are the problems the defaults
+were chosen on (``TUNED``).
 
 ``SUITE`` maps each name to ``(factory, description)``; :func:`known_minimum` gives the
 exact minimum where there is one (the test functions) and None otherwise (the plants: see
@@ -27,11 +32,12 @@ import math
 from collections.abc import Callable
 
 import numpy as np
+from scipy.optimize import brentq
 
 from udviz import Problem, helicopter_pid, quadrotor_backstepping
 from udviz.space import Factor, ParameterSpace
 
-__all__ = ["SUITE", "argmin", "known_minimum", "make"]
+__all__ = ["HELD_OUT", "SUITE", "TUNED", "argmin", "known_minimum", "make"]
 
 _GOLDEN = (math.sqrt(5) - 1) / 2
 
@@ -233,6 +239,44 @@ def _styblinski(z: np.ndarray) -> np.ndarray:
     return 0.5 * np.sum(z**4 - 16 * z**2 + 5 * z, axis=1)
 
 
+def _griewank(z: np.ndarray) -> np.ndarray:
+    i = np.arange(1, z.shape[1] + 1)
+    return 1 + np.sum(z**2, axis=1) / 4000 - np.prod(np.cos(z / np.sqrt(i)), axis=1)
+
+
+def _schwefel(z: np.ndarray) -> np.ndarray:  # deceptive: the next best basins lie far off
+    return 418.9829 * z.shape[1] - np.sum(z * np.sin(np.sqrt(np.abs(z))), axis=1)
+
+
+def _zakharov(z: np.ndarray) -> np.ndarray:  # a narrow quartic valley across every gain
+    a = np.sum(0.5 * np.arange(1, z.shape[1] + 1) * z, axis=1)
+    return np.sum(z**2, axis=1) + a**2 + a**4
+
+
+def _dixon_price(z: np.ndarray) -> np.ndarray:
+    i = np.arange(2, z.shape[1] + 1)
+    return (z[:, 0] - 1) ** 2 + np.sum(i * (2 * z[:, 1:] ** 2 - z[:, :-1]) ** 2, axis=1)
+
+
+def _trid(z: np.ndarray) -> np.ndarray:  # convex, all gains coupled
+    return np.sum((z - 1) ** 2, axis=1) - np.sum(z[:, 1:] * z[:, :-1], axis=1)
+
+
+def _dixon_price_argmin(d: int) -> np.ndarray:
+    i = np.arange(1, d + 1)
+    return 2.0 ** (-(2.0**i - 2) / 2.0**i)
+
+
+def _trid_argmin(d: int) -> np.ndarray:
+    i = np.arange(1, d + 1)
+    return (i * (d + 1 - i)).astype(float)
+
+
+#: The minimiser of one Schwefel coordinate in [-500, 500]: x = t^2 with t the root of
+#: d/dx (x sin sqrt(x)) = sin t + (t / 2) cos t in [20, 21] (x = 420.9687...).
+SCHWEFEL_ARGMIN = brentq(lambda t: math.sin(t) + 0.5 * t * math.cos(t), 20.0, 21.0,
+                         xtol=1e-14) ** 2
+
 #: The minimiser of one Styblinski-Tang coordinate: the root of 4x^3 - 32x + 5 in [-5, 0].
 ST_ARGMIN = float(min(np.roots([4.0, 0.0, -32.0, 5.0]).real))
 _ST_MIN_1D = 0.5 * (ST_ARGMIN**4 - 16 * ST_ARGMIN**2 + 5 * ST_ARGMIN)  # -39.16616570377...
@@ -255,14 +299,14 @@ class _TestFunction:
     d: int
     low: float
     high: float
-    zstar: float  # the base function's minimiser, per coordinate
+    zstar: float | np.ndarray  # the base function's minimiser (per coordinate or one value)
     minimum: float
     shifted: bool = True
 
     def argmin(self) -> np.ndarray:
         """The minimiser in real units (the gain box)."""
         if not self.shifted:
-            return np.full(self.d, self.zstar)
+            return np.broadcast_to(np.asarray(self.zstar, dtype=float), (self.d,)).copy()
         return self.low + (self.high - self.low) * shifted_optimum(self.d)
 
     def problem(self, name: str) -> Problem:
@@ -279,6 +323,18 @@ _FUNCTIONS = {
     "ellipsoid10": _TestFunction(_ellipsoid, 10, -5.0, 5.0, 0.0, 0.0),
     "styblinski8": _TestFunction(_styblinski, 8, -5.0, 5.0, ST_ARGMIN, 8 * _ST_MIN_1D,
                                  shifted=False),
+    # held out (HELD_OUT)
+    "griewank8": _TestFunction(_griewank, 8, -600.0, 600.0, 0.0, 0.0),
+    "schwefel6": _TestFunction(_schwefel, 6, -500.0, 500.0, SCHWEFEL_ARGMIN,
+                               float(_schwefel(np.full((1, 6), SCHWEFEL_ARGMIN))[0]),
+                               shifted=False),
+    "zakharov10": _TestFunction(_zakharov, 10, -5.0, 10.0, 0.0, 0.0),
+    "dixonprice8": _TestFunction(_dixon_price, 8, -10.0, 10.0, _dixon_price_argmin(8), 0.0,
+                                 shifted=False),
+    "trid8": _TestFunction(_trid, 8, -64.0, 64.0, _trid_argmin(8), -8 * 12 * 7 / 6,
+                           shifted=False),
+    "rastrigin10": _TestFunction(_rastrigin, 10, -5.12, 5.12, 0.0, 0.0),
+    "ackley12": _TestFunction(_ackley, 12, -32.768, 32.768, 0.0, 0.0),
 }
 
 _SHIFT_NOTE = "minimiser shifted to unit-cube coordinates 0.5 +- (0.05..0.2), see shifted_optimum"
@@ -316,7 +372,31 @@ SUITE: dict[str, tuple[Callable[[], Problem], str]] = {
     "styblinski8": (lambda: _FUNCTIONS["styblinski8"].problem("styblinski8"),
                     f"Styblinski-Tang, d=8, box [-5, 5], minimiser {ST_ARGMIN:.6f} per "
                     f"coordinate (unit cube 0.2096), f*={8 * _ST_MIN_1D:.10g}"),
+    # held out: no default was chosen on these
+    "griewank8": (lambda: _FUNCTIONS["griewank8"].problem("griewank8"),
+                  f"held out; Griewank, d=8, box [-600, 600], f*=0; {_SHIFT_NOTE}"),
+    "schwefel6": (lambda: _FUNCTIONS["schwefel6"].problem("schwefel6"),
+                  f"held out; Schwefel, d=6, box [-500, 500], minimiser {SCHWEFEL_ARGMIN:.6f} "
+                  "per coordinate (unit cube 0.921), the next best basins at the far side "
+                  f"of the box, f*={_FUNCTIONS['schwefel6'].minimum:.6g}"),
+    "zakharov10": (lambda: _FUNCTIONS["zakharov10"].problem("zakharov10"),
+                   f"held out; Zakharov, d=10, box [-5, 10], f*=0; {_SHIFT_NOTE}"),
+    "dixonprice8": (lambda: _FUNCTIONS["dixonprice8"].problem("dixonprice8"),
+                    "held out; Dixon-Price, d=8, box [-10, 10], minimiser 2^-((2^i - 2) / "
+                    "2^i), f*=0; a local minimum of 2/3 at x_1 = 1/3, x_i = 0 otherwise"),
+    "trid8": (lambda: _FUNCTIONS["trid8"].problem("trid8"),
+              "held out; Trid, d=8, box [-64, 64], minimiser i (9 - i), f*=-112"),
+    "rastrigin10": (lambda: _FUNCTIONS["rastrigin10"].problem("rastrigin10"),
+                    f"held out; Rastrigin, d=10, box [-5.12, 5.12], f*=0; {_SHIFT_NOTE}"),
+    "ackley12": (lambda: _FUNCTIONS["ackley12"].problem("ackley12"),
+                 f"held out; Ackley, d=12, box [-32.768, 32.768], f*=0; {_SHIFT_NOTE}"),
 }
+
+#: Test functions added after sequential UD's defaults were chosen (none was chosen on them).
+HELD_OUT = ("griewank8", "schwefel6", "zakharov10", "dixonprice8", "trid8", "rastrigin10",
+            "ackley12")
+#: The problems the defaults were chosen on.
+TUNED = tuple(n for n in SUITE if n not in HELD_OUT)
 
 
 def make(name: str) -> Problem:
