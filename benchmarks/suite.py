@@ -245,7 +245,7 @@ def _griewank(z: np.ndarray) -> np.ndarray:
 
 
 def _schwefel(z: np.ndarray) -> np.ndarray:  # deceptive: the next best basins lie far off
-    return 418.9829 * z.shape[1] - np.sum(z * np.sin(np.sqrt(np.abs(z))), axis=1)
+    return _SCHWEFEL_PEAK * z.shape[1] - np.sum(z * np.sin(np.sqrt(np.abs(z))), axis=1)
 
 
 def _zakharov(z: np.ndarray) -> np.ndarray:  # a narrow quartic valley across every gain
@@ -276,6 +276,9 @@ def _trid_argmin(d: int) -> np.ndarray:
 #: d/dx (x sin sqrt(x)) = sin t + (t / 2) cos t in [20, 21] (x = 420.9687...).
 SCHWEFEL_ARGMIN = brentq(lambda t: math.sin(t) + 0.5 * t * math.cos(t), 20.0, 21.0,
                          xtol=1e-14) ** 2
+#: The largest x sin sqrt(x) there (418.98288727...; tables round it to 418.9829, which
+#: leaves a minimum of 7.6e-5 for d = 6): the exact one makes the minimum 0.
+_SCHWEFEL_PEAK = SCHWEFEL_ARGMIN * math.sin(math.sqrt(SCHWEFEL_ARGMIN))
 
 #: The minimiser of one Styblinski-Tang coordinate: the root of 4x^3 - 32x + 5 in [-5, 0].
 ST_ARGMIN = float(min(np.roots([4.0, 0.0, -32.0, 5.0]).real))
@@ -325,8 +328,7 @@ _FUNCTIONS = {
                                  shifted=False),
     # held out (HELD_OUT)
     "griewank8": _TestFunction(_griewank, 8, -600.0, 600.0, 0.0, 0.0),
-    "schwefel6": _TestFunction(_schwefel, 6, -500.0, 500.0, SCHWEFEL_ARGMIN,
-                               float(_schwefel(np.full((1, 6), SCHWEFEL_ARGMIN))[0]),
+    "schwefel6": _TestFunction(_schwefel, 6, -500.0, 500.0, SCHWEFEL_ARGMIN, 0.0,
                                shifted=False),
     "zakharov10": _TestFunction(_zakharov, 10, -5.0, 10.0, 0.0, 0.0),
     "dixonprice8": _TestFunction(_dixon_price, 8, -10.0, 10.0, _dixon_price_argmin(8), 0.0,
@@ -378,7 +380,7 @@ SUITE: dict[str, tuple[Callable[[], Problem], str]] = {
     "schwefel6": (lambda: _FUNCTIONS["schwefel6"].problem("schwefel6"),
                   f"held out; Schwefel, d=6, box [-500, 500], minimiser {SCHWEFEL_ARGMIN:.6f} "
                   "per coordinate (unit cube 0.921), the next best basins at the far side "
-                  f"of the box, f*={_FUNCTIONS['schwefel6'].minimum:.6g}"),
+                  "of the box, f*=0 (the constant 418.98288727... unrounded)"),
     "zakharov10": (lambda: _FUNCTIONS["zakharov10"].problem("zakharov10"),
                    f"held out; Zakharov, d=10, box [-5, 10], f*=0; {_SHIFT_NOTE}"),
     "dixonprice8": (lambda: _FUNCTIONS["dixonprice8"].problem("dixonprice8"),
