@@ -15,7 +15,8 @@ Three families, each a function returning a udviz :class:`~udviz.problems.Proble
   the minimiser is not at the centre of the box (where it is not off-centre already);
   their minima are exact (:func:`known_minimum`).
 
-``HELD_OUT`` names the test functions that no default of sequential UD was chosen on:
+``HELD_OUT`` names the problems (two user plants, seven test functions) that no default of
+sequential UD was chosen on:
 they were added after the defaults were fixed, to check them on problems the choice did
 not see (``bench_search.py --problems held-out``). The rest are the problems the defaults
 were chosen on (``TUNED``).
@@ -194,6 +195,82 @@ def cartpole() -> Problem:
                             outputs={"theta": _cart_angle}, references={"theta": _upright},
                             inputs={"F": _cart_force}, name="cartpole", horizon=4.0, dt=0.01,
                             bound=math.pi / 2, units={"theta": "rad", "F": "N"})
+
+
+# Held out (HELD_OUT): two more user plants under PID.
+#
+# Astrom and Hagglund's benchmark process G(s) = 1 / (s + 1)^4 (PID Controllers, 1995;
+# its ultimate gain is 4 at 1 rad/s, so kp beyond it or too much ki destabilise the loop)
+# to a unit step, u = kp e + ki z - kd dy/dt (derivative on the measurement, exact from the
+# states: dy/dt = x3 - x4), no input limit. The chain x1 -> x4 with y = x4.
+LAG4_STEP = 1.0
+
+
+def _lag4_input(t: float, X: np.ndarray, K: np.ndarray) -> np.ndarray:
+    return (K[:, 0] * (LAG4_STEP - X[:, 3]) + K[:, 1] * X[:, 4]
+            - K[:, 2] * (X[:, 2] - X[:, 3]))
+
+
+def _lag4_rhs(t: float, X: np.ndarray, K: np.ndarray) -> np.ndarray:
+    dX = np.empty_like(X)
+    dX[:, 0] = _lag4_input(t, X, K) - X[:, 0]
+    dX[:, 1:4] = X[:, 0:3] - X[:, 1:4]
+    dX[:, 4] = LAG4_STEP - X[:, 3]
+    return dX
+
+
+def _lag4_output(t: float, X: np.ndarray) -> np.ndarray:
+    return X[:, 3]
+
+
+def lag4() -> Problem:
+    space = ParameterSpace([Factor("kp", 0.0, 5.0), Factor("ki", 0.0, 2.0),
+                            Factor("kd", 0.0, 5.0)])
+    return Problem.from_rhs(_lag4_rhs, [0.0] * 5, space, outputs={"y": _lag4_output},
+                            references={"y": LAG4_STEP}, inputs={"u": _lag4_input},
+                            name="lag4", horizon=40.0, dt=0.05, bound=1e3)
+
+
+# CTMS ball and beam ("Ball & Beam: System Modeling"): ball mass m = 0.111 kg, radius
+# R = 0.015 m, lever arm d = 0.03 m, beam length L = 1 m, ball inertia J = 9.99e-6 kg m^2;
+# linearised, r'' = -m g d / (L (J / R^2 + m)) theta = BEAM_GAIN theta for the servo angle
+# theta (rad; its sign folded into the gain; 0.21 m/s^2 per rad). PID on the ball position
+# to 0.25 m from 0, theta = THETA_MAX tanh(u / THETA_MAX) (the servo's reach, smooth so
+# that RK4 keeps its order), u = kp e + ki z - kd dr/dt. A run diverges when a state passes
+# 1e3; the beam's length is not a bound (a run that overshoots past its end is scored by
+# its ITAE).
+BEAM = {"m": 0.111, "R": 0.015, "d": 0.03, "L": 1.0, "J": 9.99e-6, "g": 9.8}
+BEAM_GAIN = BEAM["m"] * BEAM["g"] * BEAM["d"] / (BEAM["L"] * (BEAM["J"] / BEAM["R"] ** 2
+                                                              + BEAM["m"]))
+BEAM_STEP = 0.25
+THETA_MAX = 0.5
+
+
+def _beam_angle(t: float, X: np.ndarray, K: np.ndarray) -> np.ndarray:
+    u = K[:, 0] * (BEAM_STEP - X[:, 0]) + K[:, 1] * X[:, 2] - K[:, 2] * X[:, 1]
+    return THETA_MAX * np.tanh(u / THETA_MAX)
+
+
+def _beam_rhs(t: float, X: np.ndarray, K: np.ndarray) -> np.ndarray:
+    dX = np.empty_like(X)
+    dX[:, 0] = X[:, 1]
+    dX[:, 1] = BEAM_GAIN * _beam_angle(t, X, K)
+    dX[:, 2] = BEAM_STEP - X[:, 0]
+    return dX
+
+
+def _beam_position(t: float, X: np.ndarray) -> np.ndarray:
+    return X[:, 0]
+
+
+def ballbeam() -> Problem:
+    space = ParameterSpace([Factor("kp", 0.0, 30.0, "rad/m"),
+                            Factor("ki", 0.0, 10.0, "rad/(m s)"),
+                            Factor("kd", 0.0, 40.0, "rad s/m")])
+    return Problem.from_rhs(_beam_rhs, [0.0, 0.0, 0.0], space,
+                            outputs={"r": _beam_position}, references={"r": BEAM_STEP},
+                            inputs={"theta": _beam_angle}, name="ballbeam", horizon=10.0,
+                            dt=0.01, bound=1e3, units={"r": "m", "theta": "rad"})
 
 
 # ---------------------------------------------------------------- test functions
@@ -375,6 +452,13 @@ SUITE: dict[str, tuple[Callable[[], Problem], str]] = {
                     f"Styblinski-Tang, d=8, box [-5, 5], minimiser {ST_ARGMIN:.6f} per "
                     f"coordinate (unit cube 0.2096), f*={8 * _ST_MIN_1D:.10g}"),
     # held out: no default was chosen on these
+    "lag4": (lag4, "held out; Astrom-Hagglund process 1/(s+1)^4 under PID to a unit step, "
+                   "derivative on the measurement, no input limit, ITAE, 40 s, RK4 at "
+                   "50 ms; kp [0,5], ki [0,2], kd [0,5] (unstable for some: diverged)"),
+    "ballbeam": (ballbeam, "held out; CTMS ball and beam (linearised, r'' = 0.21 theta), "
+                           "PID on the ball position to 0.25 m, servo angle 0.5 tanh(u / "
+                           "0.5) rad, ITAE, 10 s, RK4 at 10 ms; kp [0,30], ki [0,10], kd "
+                           "[0,40]"),
     "griewank8": (lambda: _FUNCTIONS["griewank8"].problem("griewank8"),
                   f"held out; Griewank, d=8, box [-600, 600], f*=0; {_SHIFT_NOTE}"),
     "schwefel6": (lambda: _FUNCTIONS["schwefel6"].problem("schwefel6"),
@@ -394,9 +478,9 @@ SUITE: dict[str, tuple[Callable[[], Problem], str]] = {
                  f"held out; Ackley, d=12, box [-32.768, 32.768], f*=0; {_SHIFT_NOTE}"),
 }
 
-#: Test functions added after sequential UD's defaults were chosen (none was chosen on them).
-HELD_OUT = ("griewank8", "schwefel6", "zakharov10", "dixonprice8", "trid8", "rastrigin10",
-            "ackley12")
+#: Problems added after sequential UD's defaults were chosen (none was chosen on them).
+HELD_OUT = ("lag4", "ballbeam", "griewank8", "schwefel6", "zakharov10", "dixonprice8",
+            "trid8", "rastrigin10", "ackley12")
 #: The problems the defaults were chosen on.
 TUNED = tuple(n for n in SUITE if n not in HELD_OUT)
 

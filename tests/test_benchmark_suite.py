@@ -78,3 +78,60 @@ def test_schwefel_minimiser_is_the_stationary_point_of_x_sin_sqrt_x():
     # the constant is the peak, which tables round to 418.9829
     assert round(suite._SCHWEFEL_PEAK, 4) == 418.9829
     assert suite._SCHWEFEL_PEAK == pytest.approx(x * np.sin(np.sqrt(x)), rel=1e-15)
+
+
+def _itae(t, y, r):
+    return float(np.trapezoid(t * np.abs(r - y), t))
+
+
+@pytest.mark.parametrize("gains", [(1.2, 0.4, 1.5), (3.5, 0.0, 0.0), (0.3, 0.05, 4.0)])
+def test_lag4_is_the_closed_loop_of_one_over_s_plus_one_to_the_fourth(gains):
+    from scipy import signal
+
+    kp, ki, kd = gains
+    p = suite.make("lag4")
+    cost = float(p.evaluate(np.array([gains]))["cost"].iloc[0])
+    # u = kp e + ki/s e - kd s y with y = u / (s + 1)^4: Y/R = (kp s + ki) / (s (s + 1)^4
+    # + kd s^2 + kp s + ki)
+    den = np.polymul([1, 0], np.poly([-1.0] * 4))
+    den = np.polyadd(den, [kd, kp, ki])
+    t = np.linspace(0, 40, 400_001)
+    _, y = signal.step(signal.lti([kp, ki], den), T=t)
+    assert cost == pytest.approx(_itae(t, y, 1.0), rel=1e-3)
+
+
+def test_ballbeam_is_the_ctms_model_with_a_saturated_servo():
+    from scipy.integrate import solve_ivp
+
+    # CTMS: P(s) = -m g d / (L (J / R^2 + m)) / s^2 = 0.21 / s^2 (sign folded)
+    m, R, d, L, J, g = 0.111, 0.015, 0.03, 1.0, 9.99e-6, 9.8
+    gain = m * g * d / (L * (J / R**2 + m))
+    assert gain == pytest.approx(0.21, rel=1e-12)
+    kp, ki, kd = 8.0, 1.0, 12.0
+    p = suite.make("ballbeam")
+    cost = float(p.evaluate(np.array([[kp, ki, kd]]))["cost"].iloc[0])
+
+    def rhs(t, x):
+        u = kp * (0.25 - x[0]) + ki * x[2] - kd * x[1]
+        return [x[1], gain * 0.5 * np.tanh(u / 0.5), 0.25 - x[0]]
+
+    t = np.linspace(0, 10, 200_001)
+    sol = solve_ivp(rhs, (0, 10), [0.0, 0.0, 0.0], t_eval=t, rtol=1e-11, atol=1e-13,
+                    method="DOP853")
+    assert cost == pytest.approx(_itae(t, sol.y[0], 0.25), rel=1e-3)
+
+
+PLANTS = [n for n in suite.SUITE if suite.known_minimum(n) is None]
+
+
+@pytest.mark.parametrize("name", PLANTS)
+def test_each_plants_stored_best_known_gains_give_its_stored_cost(name):
+    import json
+
+    stored = json.loads((ROOT / "benchmarks" / "best_known.json").read_text())[name]
+    p = suite.make(name)
+    K = np.array([[stored["gains"][g] for g in p.space.names]])
+    assert float(p.evaluate(K)["cost"].iloc[0]) == pytest.approx(stored["cost"], rel=1e-9)
+    # and a spread of 64 random gain vectors does not beat it
+    U = np.random.default_rng(0).random((64, p.space.s))
+    assert p.evaluate(p.space.scale(U))["cost"].min() > stored["cost"]
