@@ -16,10 +16,9 @@ Three families, each a function returning a udviz :class:`~udviz.problems.Proble
   their minima are exact (:func:`known_minimum`).
 
 ``HELD_OUT`` names the problems (two user plants, seven test functions) that no default of
-sequential UD was chosen on:
-they were added after the defaults were fixed, to check them on problems the choice did
-not see (``bench_search.py --problems held-out``). The rest are the problems the defaults
-were chosen on (``TUNED``).
+sequential UD was chosen on: they were added after the defaults were fixed, to check them
+on problems the choice did not see (``bench_search.py --problems held-out``). The rest,
+``TUNED``, are the problems the defaults were chosen on.
 
 ``SUITE`` maps each name to ``(factory, description)``; :func:`known_minimum` gives the
 exact minimum where there is one (the test functions) and None otherwise (the plants: see
