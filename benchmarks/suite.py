@@ -415,6 +415,11 @@ _FUNCTIONS = {
     "ackley12": _TestFunction(_ackley, 12, -32.768, 32.768, 0.0, 0.0),
 }
 
+def _function(name: str) -> Callable[[], Problem]:
+    """The factory of the test function ``name`` of ``_FUNCTIONS``."""
+    return lambda: _FUNCTIONS[name].problem(name)
+
+
 _SHIFT_NOTE = "minimiser shifted to unit-cube coordinates 0.5 +- (0.05..0.2), see shifted_optimum"
 SUITE: dict[str, tuple[Callable[[], Problem], str]] = {
     "helicopter": (helicopter, "paper's helicopter PID, defaults: 6 gains, ITAE, 20 s"),
@@ -436,18 +441,18 @@ SUITE: dict[str, tuple[Callable[[], Problem], str]] = {
                            "l=0.3), PID on the angle from 0.2 rad, ITAE, 4 s, RK4 at 10 ms; "
                            "kp [0,100], ki [0,100], kd [0,10]; unstable when kp < 6.9 or kd "
                            "too small for ki, diverged when it falls past horizontal"),
-    "ackley6": (lambda: _FUNCTIONS["ackley6"].problem("ackley6"),
+    "ackley6": (_function("ackley6"),
                 f"Ackley, d=6, box [-32.768, 32.768], f*=0; {_SHIFT_NOTE}"),
-    "rastrigin6": (lambda: _FUNCTIONS["rastrigin6"].problem("rastrigin6"),
+    "rastrigin6": (_function("rastrigin6"),
                    f"Rastrigin, d=6, box [-5.12, 5.12], f*=0; {_SHIFT_NOTE}"),
-    "levy8": (lambda: _FUNCTIONS["levy8"].problem("levy8"),
+    "levy8": (_function("levy8"),
               f"Levy, d=8, box [-10, 10], f*=0; {_SHIFT_NOTE}"),
-    "rosenbrock6": (lambda: _FUNCTIONS["rosenbrock6"].problem("rosenbrock6"),
+    "rosenbrock6": (_function("rosenbrock6"),
                     f"Rosenbrock, d=6, box [-5, 10], f*=0; {_SHIFT_NOTE}"),
-    "ellipsoid10": (lambda: _FUNCTIONS["ellipsoid10"].problem("ellipsoid10"),
+    "ellipsoid10": (_function("ellipsoid10"),
                     "rotated ellipsoid, d=10, condition 1e6, box [-5, 5], f*=0; "
                     f"{_SHIFT_NOTE}"),
-    "styblinski8": (lambda: _FUNCTIONS["styblinski8"].problem("styblinski8"),
+    "styblinski8": (_function("styblinski8"),
                     f"Styblinski-Tang, d=8, box [-5, 5], minimiser {ST_ARGMIN:.6f} per "
                     f"coordinate (unit cube 0.2096), f*={8 * _ST_MIN_1D:.10g}"),
     # held out: no default was chosen on these
@@ -458,22 +463,22 @@ SUITE: dict[str, tuple[Callable[[], Problem], str]] = {
                            "PID on the ball position to 0.25 m, servo angle 0.5 tanh(u / "
                            "0.5) rad, ITAE, 10 s, RK4 at 10 ms; kp [0,30], ki [0,10], kd "
                            "[0,40]"),
-    "griewank8": (lambda: _FUNCTIONS["griewank8"].problem("griewank8"),
+    "griewank8": (_function("griewank8"),
                   f"held out; Griewank, d=8, box [-600, 600], f*=0; {_SHIFT_NOTE}"),
-    "schwefel6": (lambda: _FUNCTIONS["schwefel6"].problem("schwefel6"),
+    "schwefel6": (_function("schwefel6"),
                   f"held out; Schwefel, d=6, box [-500, 500], minimiser {SCHWEFEL_ARGMIN:.6f} "
                   "per coordinate (unit cube 0.921), the next best basins at the far side "
                   "of the box, f*=0 (the constant 418.98288727... unrounded)"),
-    "zakharov10": (lambda: _FUNCTIONS["zakharov10"].problem("zakharov10"),
+    "zakharov10": (_function("zakharov10"),
                    f"held out; Zakharov, d=10, box [-5, 10], f*=0; {_SHIFT_NOTE}"),
-    "dixonprice8": (lambda: _FUNCTIONS["dixonprice8"].problem("dixonprice8"),
+    "dixonprice8": (_function("dixonprice8"),
                     "held out; Dixon-Price, d=8, box [-10, 10], minimiser 2^-((2^i - 2) / "
                     "2^i), f*=0; a local minimum of 2/3 at x_1 = 1/3, x_i = 0 otherwise"),
-    "trid8": (lambda: _FUNCTIONS["trid8"].problem("trid8"),
+    "trid8": (_function("trid8"),
               "held out; Trid, d=8, box [-64, 64], minimiser i (9 - i), f*=-112"),
-    "rastrigin10": (lambda: _FUNCTIONS["rastrigin10"].problem("rastrigin10"),
+    "rastrigin10": (_function("rastrigin10"),
                     f"held out; Rastrigin, d=10, box [-5.12, 5.12], f*=0; {_SHIFT_NOTE}"),
-    "ackley12": (lambda: _FUNCTIONS["ackley12"].problem("ackley12"),
+    "ackley12": (_function("ackley12"),
                  f"held out; Ackley, d=12, box [-32.768, 32.768], f*=0; {_SHIFT_NOTE}"),
 }
 
