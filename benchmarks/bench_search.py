@@ -8,8 +8,8 @@ Run:
         [--sweep [--options n_first,radius]]
 
 For each problem of the suite (``benchmarks/suite.py``; default all; ``tuned`` names the
-problems sequential UD's defaults were chosen on, ``held-out`` the test functions added
-after, which no default was chosen on), budget and method
+problems sequential UD's defaults were chosen on, ``held-out`` the problems added after,
+which no default was chosen on), budget and method
 (default: every method registered in ``udviz.search.METHODS``; ``ud`` takes n = budget,
 ``tpe`` is skipped when optuna is missing), every seed 0..seeds-1 is run with
 ``udviz.search.search(problem, method, budget, seed=seed)``, deterministic methods

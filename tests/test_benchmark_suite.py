@@ -1,14 +1,17 @@
-"""The benchmark suite's test functions: their stated minima and minimisers.
+"""The benchmark suite's problems: the test functions' minima, the plants' models.
 
-The benchmarks report each method's gap to these minima, so a wrong minimiser would make
-every gap wrong. Checked against scipy's L-BFGS-B (an independent local optimiser) and,
-where there is one, a closed form.
+The benchmarks report each method's gap to these minima and best known costs, so a wrong
+minimiser or model would make every gap wrong. Checked against scipy's L-BFGS-B (an
+independent local optimiser), closed forms, scipy.signal and solve_ivp.
 """
 
+import json
 import sys
 
 import numpy as np
 import pytest
+from scipy import signal
+from scipy.integrate import solve_ivp
 from scipy.optimize import minimize
 
 from conftest import ROOT
@@ -17,6 +20,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import suite
 
 FUNCTIONS = [n for n in suite.SUITE if suite.known_minimum(n) is not None]
+PLANTS = [n for n in suite.SUITE if suite.known_minimum(n) is None]
+STORED = json.loads((ROOT / "benchmarks" / "best_known.json").read_text())
 
 
 def _box(p):
@@ -86,8 +91,6 @@ def _itae(t, y, r):
 
 @pytest.mark.parametrize("gains", [(1.2, 0.4, 1.5), (3.5, 0.0, 0.0), (0.3, 0.05, 4.0)])
 def test_lag4_is_the_closed_loop_of_one_over_s_plus_one_to_the_fourth(gains):
-    from scipy import signal
-
     kp, ki, kd = gains
     p = suite.make("lag4")
     cost = float(p.evaluate(np.array([gains]))["cost"].iloc[0])
@@ -101,8 +104,6 @@ def test_lag4_is_the_closed_loop_of_one_over_s_plus_one_to_the_fourth(gains):
 
 
 def test_ballbeam_is_the_ctms_model_with_a_saturated_servo():
-    from scipy.integrate import solve_ivp
-
     # CTMS: P(s) = -m g d / (L (J / R^2 + m)) / s^2 = 0.21 / s^2 (sign folded)
     m, R, d, L, J, g = 0.111, 0.015, 0.03, 1.0, 9.99e-6, 9.8
     gain = m * g * d / (L * (J / R**2 + m))
@@ -121,14 +122,9 @@ def test_ballbeam_is_the_ctms_model_with_a_saturated_servo():
     assert cost == pytest.approx(_itae(t, sol.y[0], 0.25), rel=1e-3)
 
 
-PLANTS = [n for n in suite.SUITE if suite.known_minimum(n) is None]
-
-
 @pytest.mark.parametrize("name", PLANTS)
 def test_each_plants_stored_best_known_gains_give_its_stored_cost(name):
-    import json
-
-    stored = json.loads((ROOT / "benchmarks" / "best_known.json").read_text())[name]
+    stored = STORED[name]
     p = suite.make(name)
     K = np.array([[stored["gains"][g] for g in p.space.names]])
     assert float(p.evaluate(K)["cost"].iloc[0]) == pytest.approx(stored["cost"], rel=1e-9)
