@@ -1,6 +1,14 @@
-"""Sequential UD's compiled region kernels against the numpy expressions they replace."""
+"""Sequential UD's compiled region kernels against the numpy expressions they replace.
+
+The kernels call the C library's ``exp`` and ``log`` (as compiled code does); numpy's own
+are vectorised and, where the CPU has AVX-512, round some arguments differently in the
+last bit. So the reference expressions below take those two functions from the C library
+(``math``), element by element, and the comparisons hold to the last bit on every CPU.
+"""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
@@ -8,6 +16,9 @@ import pytest
 from udviz.search import _quadratic, _region
 
 FALLOFF, RIDGE, SCALES, WIDEST, SHAPE_Q2 = 0.25, 1e-6, (1.0, 2.0), 20.0, 0.5
+
+# exp, log and log1p of the C library, element by element (see the module docstring)
+exp, log, log1p = (np.vectorize(f, otypes=[float]) for f in (math.exp, math.log, math.log1p))
 
 
 def test_mean_is_numpys_to_the_last_bit():
@@ -30,7 +41,7 @@ def reference_target(cost, feasible, s):
     best = cost[use].min()
     scale = max(abs(best), 0.1 * (np.median(cost[use]) - best), 1e-300)
     out[0, use] = (cost[use] - best) / scale
-    out[1, use] = np.log1p(out[0, use])
+    out[1, use] = log1p(out[0, use])
     return out
 
 
@@ -57,7 +68,7 @@ def reference_points(U, target, c, r, move, limits, shape, widths):
     held gains, the widths and whether they were shaped."""
     s = U.shape[1]
     d = np.max(np.abs(U - c) / r, axis=1)
-    w = np.exp(-FALLOFF * np.maximum(d - 1.0, 0.0) ** 2)
+    w = exp(-FALLOFF * np.maximum(d - 1.0, 0.0) ** 2)
     use = np.isfinite(target[0]) & (w > 1e-3)
     points: list[np.ndarray] = []
 
@@ -112,7 +123,7 @@ def reference_shaped(widths, curvature, most):
     target[pos] = widths[pos] / np.sqrt(curvature[pos])
     target[~pos] = target[pos].max()
     new = np.sqrt(widths * target)
-    new /= np.exp(np.mean(np.log(new)))
+    new /= math.exp(np.mean(log(new)))
     return np.clip(new, 1.0 / most, most)
 
 
