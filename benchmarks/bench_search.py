@@ -388,6 +388,19 @@ def problem_list(requested: str | None, default: list[str]) -> list[str]:
     return names
 
 
+def simd_kernels() -> str:
+    """The CPU extensions numpy picked its kernels by, and any it was told to leave out.
+
+    numpy's vectorised ``exp``, ``log``, ``cos`` and ``**`` round some arguments
+    differently in the last bit with AVX-512 (``X86_V4``, ``AVX512_ICL``) than without,
+    and the test functions are numpy expressions: a seed can part at a near-tie.
+    """
+    found = np.show_config(mode="dicts").get("SIMD Extensions", {}).get("found", [])
+    text = "numpy SIMD " + (" ".join(found) or "baseline only")
+    disabled = os.environ.get("NPY_DISABLE_CPU_FEATURES")
+    return f"{text} (NPY_DISABLE_CPU_FEATURES={disabled})" if disabled else text
+
+
 def log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
@@ -782,7 +795,7 @@ def main(argv: list[str] | None = None) -> None:
                   f"{rec['evaluations']} | {rec.get('seconds', '-')} |")
         return
 
-    print(f"udviz {udviz.__version__}; numpy {np.__version__}")
+    print(f"udviz {udviz.__version__}; numpy {np.__version__}; {simd_kernels()}")
     if args.sweep:
         for name in problems:
             best_known_record(name, args.refresh_best)
