@@ -1,8 +1,8 @@
 """Sequential UD's compiled region kernels against the numpy expressions they replace.
 
-The kernels call the C library's ``exp`` and ``log`` (as compiled code does); numpy's own
-are vectorised and, where the CPU has AVX-512, round some arguments differently in the
-last bit. So the reference expressions below take those two functions from the C library
+The kernels call the C library's ``exp``, ``log`` and ``log1p``; numpy's own are
+vectorised and, where the CPU has AVX-512, round some arguments differently in the last
+bit. So the reference expressions below take these functions from the C library
 (``math``), element by element, and the comparisons hold to the last bit on every CPU.
 """
 
