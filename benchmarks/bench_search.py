@@ -84,9 +84,10 @@ PAPER = {
 }
 
 #: Preferred table order; methods registered later that are not listed come after.
-ORDER = ["ud", "sequd", "cmaes", "nelder-mead", "tpe", "de", "ga", "random", "lhs", "sobol"]
+ORDER = ["ud", "sequd", "cmaes", "nelder-mead", "cobyqa", "tpe", "de", "ga", "random", "lhs",
+         "sobol"]
 #: What sequential UD is compared with in the summary.
-PEERS = ["cmaes", "nelder-mead", "tpe", "de", "ga", "random", "lhs", "sobol", "ud"]
+PEERS = ["cmaes", "nelder-mead", "cobyqa", "tpe", "de", "ga", "random", "lhs", "sobol", "ud"]
 #: Methods that need a package udviz does not require.
 NEEDS = {"tpe": "optuna"}
 QUICK_PROBLEMS = ["helicopter", "quadrotor", "dcmotor", "cartpole", "rastrigin6",

@@ -135,6 +135,7 @@ for arg, values in SEQUD_BAD.items():
 for method, arg, v in [("ga", "population", 1), ("ga", "population", 500), ("ga", "bits", 0),
                        ("cmaes", "sigma0", 0), ("cmaes", "sigma0", -1),
                        ("nelder-mead", "adaptive", "x"), ("de", "popsize", 0),
+                       ("cobyqa", "radius", 2), ("cobyqa", "final_radius", 0),
                        ("ud", "design", "x"), ("random", "foo", 1)]:
     API.append((f"{method} {arg}={v!r}",
                 lambda m=method, a=arg, v=v: search(FUNC, m, 30, **{a: v}), arg))

@@ -1,4 +1,4 @@
-"""The peer optimisers: CMA-ES (pycma), Nelder-Mead (scipy) and TPE (optuna)."""
+"""The peer optimisers: CMA-ES (pycma), Nelder-Mead and COBYQA (scipy), TPE (optuna)."""
 
 import subprocess
 import sys
@@ -13,6 +13,7 @@ from udviz import Factor, ParameterSpace, Problem
 from udviz.cli import main
 from udviz.search import (
     CMAES,
+    COBYQA,
     METHODS,
     History,
     NelderMead,
@@ -24,7 +25,7 @@ from udviz.search import (
 from udviz.search._penalty import BROKEN, DIVERGED, penalised, violations
 from udviz.search.evaluation import parse_constraint
 
-PEERS = ("cmaes", "nelder-mead", "tpe")
+PEERS = ("cmaes", "nelder-mead", "tpe", "cobyqa")
 SPACE = ParameterSpace([Factor("a", -2, 2), Factor("b", -2, 2), Factor("c", 0, 5),
                         Factor("d", -1, 3)])
 TARGET = np.array([0.7, -1.1, 3.2, 0.4])
@@ -51,14 +52,14 @@ def gains(r) -> np.ndarray:
 
 
 def _threads() -> list[threading.Thread]:
-    return [t for t in threading.enumerate() if t.name == "udviz-nelder-mead"]
+    return [t for t in threading.enumerate() if t.name in ("udviz-nelder-mead", "udviz-cobyqa")]
 
 
 # (a) each gets close to the optimum of a smooth function, where random search does not
 
 
 @pytest.mark.parametrize(("name", "tol"), [("cmaes", 1e-3), ("nelder-mead", 1e-9),
-                                           ("tpe", 3e-2)])
+                                           ("tpe", 3e-2), ("cobyqa", 1e-12)])
 def test_peer_gets_close_to_the_optimum_where_random_search_does_not(name, tol):
     p = ellipsoid()
     for seed in (0, 1, 2):
@@ -89,13 +90,16 @@ def test_constrained_optimum_is_found_and_feasible_runs_rank_first(name):
 @pytest.mark.parametrize("name", PEERS)
 def test_peer_is_deterministic_for_a_seed(name):
     p = ellipsoid(diverge=True)
-    a = search(p, name, 120, seed=7, constraints=["dist_a>=0.5"])
-    b = METHODS[name](p, 120, seed=7, constraints=["dist_a>=0.5"])
-    c = start(p, name, 120, seed=7, constraints=["dist_a>=0.5"]).result(timeout=120)
+    # COBYQA's default radius starts every seed at the centre (see the test below)
+    opts = {"radius": 0.2} if name == "cobyqa" else {}
+    cons = ["dist_a>=0.5"]
+    a = search(p, name, 120, seed=7, constraints=cons, **opts)
+    b = METHODS[name](p, 120, seed=7, constraints=cons, **opts)
+    c = start(p, name, 120, seed=7, constraints=cons, **opts).result(timeout=120)
     pd.testing.assert_frame_equal(a.runs, b.runs)
     pd.testing.assert_frame_equal(a.runs, c.runs)
     assert a.info == b.info == c.info
-    other = search(p, name, 120, seed=8, constraints=["dist_a>=0.5"])
+    other = search(p, name, 120, seed=8, constraints=cons, **opts)
     assert not np.array_equal(gains(other), gains(a))
     big = search(p, name, 30, seed=2**40)  # seeds beyond 32 bits work too
     pd.testing.assert_frame_equal(big.runs, search(p, name, 30, seed=2**40).runs)
@@ -191,10 +195,10 @@ def test_runs_by_name_through_the_registry_and_with_options(name):
     assert len(a.runs) == 200 and a.runs["rank"].min() == 1
     assert spec.size == "budget" and spec.check(SPACE, 5) == 5
     options = {"cmaes": ("sigma0", "popsize"), "nelder-mead": ("adaptive",),
-               "tpe": ("batch",)}[name]
+               "tpe": ("batch",), "cobyqa": ("radius", "final_radius")}[name]
     assert spec.options == options
     given = {"cmaes": {"sigma0": 0.2, "popsize": 6}, "nelder-mead": {"adaptive": True},
-             "tpe": {"batch": 5}}[name]
+             "tpe": {"batch": 5}, "cobyqa": {"radius": 0.2, "final_radius": 1e-4}}[name]
     r = search(p, name, 60, seed=1, **given)
     assert {k: r.info[k] for k in given} == given
     assert not np.array_equal(gains(r), gains(a)[:60])
@@ -215,7 +219,7 @@ def test_nothing_is_printed_and_the_libraries_load_when_needed():
         "assert 'cma' not in sys.modules and 'optuna' not in sys.modules\n"
         "space = ParameterSpace([Factor('a', 0, 1), Factor('b', 0, 1)])\n"
         "p = Problem.from_function(lambda K: K.sum(1), space, vectorized=True)\n"
-        "for name in ('cmaes', 'nelder-mead', 'tpe'):\n"
+        "for name in ('cmaes', 'nelder-mead', 'tpe', 'cobyqa'):\n"
         "    s.search(p, name, 40, seed=1, constraints=['cost<=0.5'])\n")
     out = subprocess.run([sys.executable, "-W", "error", "-c", code], capture_output=True,
                          text=True, timeout=300)
@@ -274,7 +278,7 @@ def test_penalties_follow_the_ranking():
 
 
 @pytest.mark.parametrize(("name", "tol"), [("cmaes", 1e-2), ("nelder-mead", 1e-6),
-                                           ("tpe", 5e-2)])
+                                           ("tpe", 5e-2), ("cobyqa", 1e-6)])
 def test_diverged_runs_keep_their_real_cost_and_are_avoided(name, tol):
     p = ellipsoid(diverge=True)
     for seed in (0, 1, 2):
@@ -332,6 +336,61 @@ def test_nelder_mead_is_scipys_minimize(adaptive):
         assert r.best["cost"] == min(f) and abs(r.best["cost"] - res.fun) <= 1e-12
 
 
+@pytest.mark.parametrize("radius", [1.0, 0.2])
+def test_cobyqa_is_scipys_minimize(radius):
+    for seed, budget in ((0, 25), (9, 21)):  # it solves this quadratic in 28 runs
+        r = search(ellipsoid(), "cobyqa", budget, seed=seed, radius=radius)
+        x0 = 0.5 + 0.05 * (np.random.default_rng(seed).random(4) - 0.5)
+        K, f = [], []
+
+        def objective(x, K=K, f=f):
+            k = SPACE.lows + (SPACE.highs - SPACE.lows) * x
+            K.append(k)
+            f.append(float(ellipsoid_cost(k)[0]))
+            return f[-1]
+
+        res = minimize(objective, x0, method="COBYQA", bounds=[(0, 1)] * 4,
+                       options={"maxfev": budget, "initial_tr_radius": radius,
+                                "final_tr_radius": 1e-6})
+        assert res.nfev == budget == len(f)  # no early stop: no restart to compare
+        np.testing.assert_allclose(gains(r), np.array(K), rtol=0, atol=1e-15)
+        assert r.best["cost"] == min(f) and abs(r.best["cost"] - res.fun) <= 1e-12
+        assert (r.runs["stage"] == 1).all() and r.info["restarts"] == 0
+
+
+def test_cobyqa_starts_at_the_centre_at_its_default_radius_and_restarts_narrower():
+    # scipy keeps x0 +- radius inside the bounds: a radius of half the box or more is cut
+    # to half and moves the start to the centre, so every seed takes the same path
+    p = ellipsoid()
+    a, b = search(p, "cobyqa", 50, seed=0), search(p, "cobyqa", 50, seed=1)
+    pd.testing.assert_frame_equal(a.runs, b.runs)
+    np.testing.assert_array_equal(gains(a)[0], (SPACE.lows + SPACE.highs) / 2)
+    near = search(p, "cobyqa", 50, seed=1, radius=0.2)  # a narrower one keeps the seed's
+    x0 = 0.5 + 0.05 * (np.random.default_rng(1).random(4) - 0.5)
+    np.testing.assert_allclose(gains(near)[0], SPACE.lows + (SPACE.highs - SPACE.lows) * x0,
+                               rtol=0, atol=1e-15)
+    # converged (radius 1e-6): restarts from the best so far, radius 1/2, 1/4, ... until
+    # it would fall below final_radius (2**-20 < 1e-6 after 19), with the budget unspent
+    r = search(p, "cobyqa", 20000, seed=1)
+    assert r.info["restarts"] == 19 and r.runs["stage"].max() == 20
+    assert len(r.runs) < 20000 and r.best["cost"] < 1e-20
+    assert "cobyqa stopped after" in r.info["stopped"]
+    u = (gains(r) - SPACE.lows) / (SPACE.highs - SPACE.lows)
+    stage = r.runs["stage"].to_numpy()
+    for k in range(3, 21):  # radius 2**-(k-1), started at the best run before it
+        first = np.flatnonzero(stage == k)
+        before = np.flatnonzero(stage < k)
+        best = u[before[np.argmin(r.runs["cost"].to_numpy()[before])]]
+        radius = 2.0 ** -(k - 1)
+        # scipy moves a start nearer a bound than the radius to a radius inside it
+        np.testing.assert_allclose(u[first[0]], np.clip(best, radius, 1 - radius),
+                                   rtol=0, atol=1e-12)
+        step = np.abs(u[first[1]] - u[first[0]])
+        assert step.max() == pytest.approx(radius, rel=1e-9) and np.sum(step > 0) == 1
+    few = search(p, "cobyqa", 300, seed=1)  # a budget spent before the last restart
+    assert len(few.runs) == 300 and few.info["restarts"] >= 1
+
+
 def test_tpe_is_an_optuna_ask_tell_loop():
     import optuna
 
@@ -357,14 +416,15 @@ def test_tpe_is_an_optuna_ask_tell_loop():
 # (g) no helper thread left behind
 
 
-def test_nelder_mead_leaves_no_thread_behind():
+@pytest.mark.parametrize(("name", "cls"), [("nelder-mead", NelderMead), ("cobyqa", COBYQA)])
+def test_scipys_local_methods_leave_no_thread_behind(name, cls):
     baseline = threading.active_count()
     p = ellipsoid()
-    r = search(p, "nelder-mead", 60)
+    r = search(p, name, 60)
     assert len(r.runs) == 60
     assert threading.active_count() <= baseline and not _threads()
     cancel = threading.Event()
-    part = search(p, "nelder-mead", 300, cancel=cancel,
+    part = search(p, name, 300, cancel=cancel,
                   on_progress=lambda d, t, b: cancel.set() if d >= 25 else None)
     assert part.info["cancelled"] and len(part.runs) == 25
     assert threading.active_count() <= baseline and not _threads()
@@ -377,9 +437,9 @@ def test_nelder_mead_leaves_no_thread_behind():
         return ellipsoid_cost(K)
 
     with pytest.raises(RuntimeError, match="model blew up"):
-        search(Problem.from_function(fails, SPACE, vectorized=True), "nelder-mead", 50)
+        search(Problem.from_function(fails, SPACE, vectorized=True), name, 50)
     assert threading.active_count() <= baseline and not _threads()
-    method = NelderMead()  # driven by hand, closed mid-search
+    method = cls()  # driven by hand, closed mid-search
     method.start(SPACE, 50, 0)
     batch = method.ask(History(4))
     assert batch.K.shape == (1, 4) and len(_threads()) == 1
@@ -389,7 +449,7 @@ def test_nelder_mead_leaves_no_thread_behind():
     assert threading.active_count() <= baseline and not _threads()
     corner = Problem.from_function(lambda K: (K - SPACE.lows).sum(axis=1), SPACE,
                                    vectorized=True)
-    search(corner, "nelder-mead", 20000)  # ended by the method itself
+    search(corner, name, 20000)  # ended by the method itself
     assert threading.active_count() <= baseline and not _threads()
 
 
@@ -412,6 +472,15 @@ def test_bad_options_name_the_argument():
         OptunaTPE(batch=0)
     with pytest.raises(ValueError, match="adaptive must be True or False, got 'yes'"):
         NelderMead(adaptive="yes")
+    with pytest.raises(ValueError, match=r"radius must be in \(0, 1\], got 1.5"):
+        COBYQA(radius=1.5)
+    with pytest.raises(ValueError, match="radius must be > 0, got 0"):
+        COBYQA(radius=0)
+    with pytest.raises(ValueError, match=r"final_radius must be in \(0, radius\] = "
+                                         r"\(0, 0.1\], got 0.5"):
+        COBYQA(radius=0.1, final_radius=0.5)
+    with pytest.raises(ValueError, match="final_radius must be a real number"):
+        search(p, "cobyqa", 50, final_radius="small")
     with pytest.raises(ValueError, match="sigma0 must be > 0"):
         search(p, "cmaes", 50, sigma0=0)
     with pytest.raises(ValueError, match="popsize must be >= 2"):

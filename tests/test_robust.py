@@ -220,8 +220,8 @@ def test_only_nominal_problems_on_the_compiled_simulator():
         robust({}, {"Je": (0.8, 1.2)})
 
 
-@pytest.mark.parametrize("method", ["ud", "sequd", "cmaes", "nelder-mead", "tpe", "ga",
-                                    "random", "lhs", "sobol", "de"])
+@pytest.mark.parametrize("method", ["ud", "sequd", "cmaes", "nelder-mead", "tpe", "cobyqa",
+                                    "ga", "random", "lhs", "sobol", "de"])
 def test_every_search_method_takes_a_robust_problem(method):
     from udviz.search import method_spec
 

@@ -207,8 +207,8 @@ class TuneState(param.Parameterized):
     elapsed = param.Number(default=0.0)
     runs = param.DataFrame(default=None, allow_None=True, doc="rows so far")
     result = param.ClassSelector(class_=SearchResult, default=None, allow_None=True)
-    compare_methods = param.ListSelector(default=["sequd", "cmaes", "nelder-mead", "ud", "ga"],
-                                         objects=list(METHODS))
+    compare_methods = param.ListSelector(
+        default=["sequd", "cmaes", "nelder-mead", "cobyqa", "ud", "ga"], objects=list(METHODS))
     comparison = param.Dict(default={}, doc="method -> SearchResult, same budget")
     comparing = param.Boolean(default=False)
 

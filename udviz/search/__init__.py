@@ -3,8 +3,8 @@
 Every method is a :class:`SearchMethod` (ask for a batch given the history, be told the
 results) registered by name in :data:`METHODS`; :func:`search` runs any of them on a
 problem, and :func:`start` runs a search in the background. Peer optimisers from other
-libraries: :class:`CMAES` (pycma), :class:`NelderMead` (scipy) and :class:`OptunaTPE`
-(optuna, optional). The functions
+libraries: :class:`CMAES` (pycma), :class:`NelderMead` and :class:`COBYQA` (scipy), and
+:class:`OptunaTPE` (optuna, optional). The functions
 :func:`ud_search`, :func:`sequential_ud`, :func:`adaptive_ga`, :func:`random_search`,
 :func:`lhs_search`, :func:`sobol_search` and :func:`de_search` are shorthands;
 :func:`warm_up` compiles sequential UD's kernels once after installing.
@@ -14,6 +14,7 @@ from udviz.search._region import warm_up
 from udviz.search.analysis import INFLUENCE_METHODS, influence, main_effects, pareto_front
 from udviz.search.baselines import adaptive_ga, de_search, lhs_search, random_search, sobol_search
 from udviz.search.cmaes import CMAES
+from udviz.search.cobyqa import COBYQA
 from udviz.search.core import sequential_ud, ud_search
 from udviz.search.de import DifferentialEvolution
 from udviz.search.evaluation import Constraint, Evaluator, parse_constraint
@@ -44,6 +45,7 @@ from udviz.search.ud import SequentialUD, UniformDesignSearch
 
 __all__ = [
     "CMAES",
+    "COBYQA",
     "INFLUENCE_METHODS",
     "METHODS",
     "AdaptiveGA",

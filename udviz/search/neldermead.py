@@ -1,26 +1,18 @@
 """scipy's Nelder-Mead simplex method behind the ask/tell protocol.
 
-``scipy.optimize.minimize(method="Nelder-Mead")`` drives its own loop and evaluates one
-point at a time, so, as for differential evolution (:mod:`udviz.search.de`), it runs in a
-helper thread (:class:`udviz.search._inverted.InvertedLoop`) whose objective hands each
-point to :meth:`NelderMead.ask` and waits for :meth:`NelderMead.tell` to send its value
-back; :meth:`NelderMead.close` ends scipy's loop and joins the thread.
+``scipy.optimize.minimize(method="Nelder-Mead")`` runs in a helper thread, one run a
+batch (:class:`udviz.search._local.LocalScipy`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
 
 from udviz._validation import check_bool
-from udviz.search._inverted import InvertedLoop
-from udviz.search._penalty import penalised
-from udviz.search.evaluation import Constraint
-from udviz.search.protocol import Batch, History, Rows, SearchMethod
-from udviz.space import ParameterSpace
+from udviz.search._local import LocalScipy
 
 __all__ = ["NelderMead"]
 
@@ -41,7 +33,7 @@ def _simplex(x: np.ndarray, step: float) -> np.ndarray | None:
     return sim
 
 
-class NelderMead(SearchMethod):
+class NelderMead(LocalScipy):
     """The Nelder-Mead simplex method (scipy's), in the unit cube, stopped at the budget.
 
     scipy's ``minimize(method="Nelder-Mead")`` with ``bounds`` ``[0, 1]`` per gain (scipy
@@ -83,74 +75,21 @@ class NelderMead(SearchMethod):
     label = "Nelder-Mead (scipy)"
     size = "budget"
 
+    _thread_name = "udviz-nelder-mead"
+
     def __init__(self, *, adaptive: bool = False) -> None:
+        super().__init__()
         self.adaptive = check_bool("adaptive", adaptive)
-        self._loop: InvertedLoop | None = None
 
-    def start(self, space: ParameterSpace, total: int, seed: int,
-              constraints: Sequence[Constraint] = ()) -> None:
-        """Pick the starting point; see :meth:`SearchMethod.start`."""
-        self.close()
-        super().start(space, total, seed, constraints)
-        rng = np.random.default_rng(seed)
-        self._x0 = 0.5 + 0.05 * (rng.random(space.s) - 0.5)
-        self._loop = InvertedLoop(self._main, "udviz-nelder-mead")
-        self._pending = False
-        self._stage = 1  # last stage asked (read in this thread)
-        self._thread_stage = 1  # stage of scipy's current simplex (written by the helper)
-        self._evals = 0
-        self._best: tuple[float, np.ndarray] = (np.inf, self._x0)
-
-    def _main(self) -> None:
-        s = self.space.s
-        x0, simplex, restarts = self._x0, None, 0
-        while True:
-            minimize(self._objective, x0, method="Nelder-Mead", bounds=[(0.0, 1.0)] * s,
-                     options={"maxfev": self.total - self._evals, "adaptive": self.adaptive,
-                              "xatol": 0.0, "fatol": 0.0, "initial_simplex": simplex})
-            if self._evals >= self.total:
-                break
-            restarts += 1  # scipy stopped early: the simplex collapsed
-            x0 = self._best[1]
-            simplex = _simplex(x0, FIRST_STEP / 2**restarts)
-            if simplex is None:
-                break
-            self._thread_stage = restarts + 1
-
-    def _objective(self, x: np.ndarray) -> float:
-        x = np.array(x, dtype=float)
-        value = self._loop.request((x, self._thread_stage))
-        self._evals += 1
-        if value < self._best[0]:
-            self._best = (value, x)
-        return value
-
-    def ask(self, history: History) -> Batch | None:
-        """The point scipy wants evaluated next, or None once it has ended."""
-        if self._pending:
-            raise RuntimeError("ask() called again before tell() of the previous batch")
-        request = self._loop.next()
-        if request is None:
-            return None
-        x, self._stage = request
-        self._pending = True
-        return Batch(self.space.scale(np.clip(x, 0.0, 1.0)[None, :]), self._stage)
-
-    def tell(self, batch: Batch, rows: Rows) -> None:
-        """Send the run's value back to scipy."""
-        if not self._pending:
-            raise RuntimeError("tell() without a pending ask()")
-        self._pending = False
-        if len(rows["cost"]) < 1:  # cut to the budget (an empty batch is never evaluated)
-            self._loop.finished = True
-            return
-        self._loop.reply(float(penalised(rows, self.constraints)[0]))
+    def _minimize(self, x0: np.ndarray, restart: int) -> bool:
+        simplex = None if restart == 0 else _simplex(x0, FIRST_STEP / 2**restart)
+        if restart and simplex is None:
+            return False
+        minimize(self._objective, x0, method="Nelder-Mead", bounds=[(0.0, 1.0)] * self.space.s,
+                 options={"maxfev": self.total - self._evals, "adaptive": self.adaptive,
+                          "xatol": 0.0, "fatol": 0.0, "initial_simplex": simplex})
+        return True
 
     def info(self) -> dict[str, Any]:
         """``adaptive`` and ``restarts`` (of the runs evaluated)."""
-        return {"adaptive": self.adaptive, "restarts": self._stage - 1}
-
-    def close(self) -> None:
-        """Stop scipy's loop if it is waiting for a value, and join its thread."""
-        if self._loop is not None:
-            self._loop.close()
+        return {"adaptive": self.adaptive, **super().info()}

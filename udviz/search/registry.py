@@ -216,6 +216,7 @@ def method_spec(name: str) -> MethodSpec:
 
 def _register_builtins() -> None:
     from udviz.search.cmaes import CMAES
+    from udviz.search.cobyqa import COBYQA
     from udviz.search.de import DifferentialEvolution
     from udviz.search.ga import AdaptiveGA
     from udviz.search.neldermead import NelderMead
@@ -233,6 +234,7 @@ def _register_builtins() -> None:
     register_method(CMAES)
     register_method(NelderMead)
     register_method(OptunaTPE)  # needs optuna (an optional dependency) only when it runs
+    register_method(COBYQA)
 
 
 _register_builtins()
