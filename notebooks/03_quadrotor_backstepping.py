@@ -54,8 +54,9 @@ pd.DataFrame([{"search": name, "runs": len(r.runs), "seconds": r.timings["total"
 #
 # Every registered method at 601 runs and seed 0, against the best known cost
 # (`udviz.problems.BEST_KNOWN`: long CMA-ES restarts). Most random gain vectors of this
-# problem diverge, so a method that starts with a simplex at the centre (Nelder-Mead) may
-# never see a stable run. `benchmarks/bench_search.py` gives medians over seeds.
+# problem diverge, so a method that starts at the centre (Nelder-Mead's simplex, COBYQA's
+# first model) may never see a stable run. `benchmarks/bench_search.py` gives medians over
+# seeds.
 
 # %%
 best_known, _ = BEST_KNOWN["quadrotor"]
