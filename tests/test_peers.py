@@ -315,10 +315,22 @@ def test_cmaes_is_a_plain_pycma_ask_tell_loop():
         assert abs(r.best["cost"] - min(f)) <= 1e-12
 
 
-@pytest.mark.parametrize("adaptive", [False, True])
-def test_nelder_mead_is_scipys_minimize(adaptive):
-    for seed, budget in ((0, 150), (9, 301)):
-        r = search(ellipsoid(), "nelder-mead", budget, seed=seed, adaptive=adaptive)
+NM_EXACT = {"xatol": 0, "fatol": 0}  # only the budget ends it
+COBYQA_RUNS = ((0, 25), (9, 21))  # it solves this quadratic in 28 runs
+
+
+@pytest.mark.parametrize(("name", "given", "scipy", "options", "budgets"), [
+    ("nelder-mead", {"adaptive": False}, "Nelder-Mead", {"adaptive": False, **NM_EXACT},
+     ((0, 150), (9, 301))),
+    ("nelder-mead", {"adaptive": True}, "Nelder-Mead", {"adaptive": True, **NM_EXACT},
+     ((0, 150), (9, 301))),
+    ("cobyqa", {"radius": 1.0}, "COBYQA", {"initial_tr_radius": 1.0, "final_tr_radius": 1e-6},
+     COBYQA_RUNS),
+    ("cobyqa", {"radius": 0.2}, "COBYQA", {"initial_tr_radius": 0.2, "final_tr_radius": 1e-6},
+     COBYQA_RUNS)])
+def test_scipys_local_methods_are_scipys_minimize(name, given, scipy, options, budgets):
+    for seed, budget in budgets:
+        r = search(ellipsoid(), name, budget, seed=seed, **given)
         x0 = 0.5 + 0.05 * (np.random.default_rng(seed).random(4) - 0.5)
         K, f = [], []
 
@@ -328,30 +340,8 @@ def test_nelder_mead_is_scipys_minimize(adaptive):
             f.append(float(ellipsoid_cost(k)[0]))
             return f[-1]
 
-        res = minimize(objective, x0, method="Nelder-Mead", bounds=[(0, 1)] * 4,
-                       options={"maxfev": budget, "adaptive": adaptive, "xatol": 0,
-                                "fatol": 0})
-        assert res.nfev == budget == len(f)  # no early stop: no restart to compare
-        np.testing.assert_allclose(gains(r), np.array(K), rtol=0, atol=1e-15)
-        assert r.best["cost"] == min(f) and abs(r.best["cost"] - res.fun) <= 1e-12
-
-
-@pytest.mark.parametrize("radius", [1.0, 0.2])
-def test_cobyqa_is_scipys_minimize(radius):
-    for seed, budget in ((0, 25), (9, 21)):  # it solves this quadratic in 28 runs
-        r = search(ellipsoid(), "cobyqa", budget, seed=seed, radius=radius)
-        x0 = 0.5 + 0.05 * (np.random.default_rng(seed).random(4) - 0.5)
-        K, f = [], []
-
-        def objective(x, K=K, f=f):
-            k = SPACE.lows + (SPACE.highs - SPACE.lows) * x
-            K.append(k)
-            f.append(float(ellipsoid_cost(k)[0]))
-            return f[-1]
-
-        res = minimize(objective, x0, method="COBYQA", bounds=[(0, 1)] * 4,
-                       options={"maxfev": budget, "initial_tr_radius": radius,
-                                "final_tr_radius": 1e-6})
+        res = minimize(objective, x0, method=scipy, bounds=[(0, 1)] * 4,
+                       options={"maxfev": budget, **options})
         assert res.nfev == budget == len(f)  # no early stop: no restart to compare
         np.testing.assert_allclose(gains(r), np.array(K), rtol=0, atol=1e-15)
         assert r.best["cost"] == min(f) and abs(r.best["cost"] - res.fun) <= 1e-12
