@@ -62,7 +62,8 @@ def ud_search(problem: Problem, n: int, *, design: str = "auto", seed: int = 0,
 
 def sequential_ud(problem: Problem, budget: int, *, n_first: int | None = None,
                   n_per_stage: int | None = None, radius: float = 0.1, shrink: float = 0.5,
-                  regions: int = 2, probe: bool = True, design: str = "auto", seed: int = 0,
+                  regions: int = 2, probe: bool = True, design: str = "auto",
+                  polish: float = 0.0, seed: int = 0,
                   constraints: Sequence[str | Constraint] | None = None,
                   executor: Any = None, chunk: int = 128, on_progress: Callable | None = None,
                   on_chunk: Callable | None = None,
@@ -78,7 +79,7 @@ def sequential_ud(problem: Problem, budget: int, *, n_first: int | None = None,
         What to evaluate.
     budget : int
         Total runs.
-    n_first, n_per_stage, radius, shrink, regions, probe, design
+    n_first, n_per_stage, radius, shrink, regions, probe, design, polish
         Options of :class:`~udviz.search.SequentialUD`.
     seed, constraints, executor, chunk, on_progress, on_chunk, cancel
         As for :func:`ud_search`; the seed reflects and permutes the later stages' tables.
@@ -89,6 +90,6 @@ def sequential_ud(problem: Problem, budget: int, *, n_first: int | None = None,
     """
     return search(problem, SequentialUD(n_first=n_first, n_per_stage=n_per_stage,
                                         radius=radius, shrink=shrink, regions=regions,
-                                        probe=probe, design=design),
+                                        probe=probe, design=design, polish=polish),
                   budget, seed=seed, constraints=constraints, executor=executor, chunk=chunk,
                   on_progress=on_progress, on_chunk=on_chunk, cancel=cancel)

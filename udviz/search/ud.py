@@ -15,6 +15,7 @@ from udviz.design import METHODS as DESIGN_METHODS
 from udviz.design import UniformDesign, max_factors, uniform_design
 from udviz.search import _quadratic, _region
 from udviz.search._penalty import violations
+from udviz.search._polish import CONVERGED, Polish, start_points
 from udviz.search.evaluation import Constraint, _order
 from udviz.search.protocol import Batch, History, Rows, SearchMethod, check_size
 from udviz.space import ParameterSpace
@@ -225,10 +226,12 @@ class SequentialUD(SearchMethod):
     _restart_gap = 0.1
     # Share of the later runs (after stage 1) by which all regions but one have stopped.
     _split_share = 0.5
+    # The last phase's first radius (a fraction of the ranges).
+    _polish_radius = 0.02
 
     def __init__(self, *, n_first: int | None = None, n_per_stage: int | None = None,
                  radius: float = 0.1, shrink: float = 0.5, regions: int = 2,
-                 probe: bool = True, design: str = "auto") -> None:
+                 probe: bool = True, design: str = "auto", polish: float = 0.0) -> None:
         # n_first and n_per_stage are checked against the gains and budget in start()
         self.n_first = None if n_first is None else check_int("n_first", n_first)
         self.n_per_stage = None if n_per_stage is None else check_int("n_per_stage",
@@ -242,6 +245,9 @@ class SequentialUD(SearchMethod):
         self.regions = check_int("regions", regions, minimum=1, maximum=MAX_REGIONS)
         self.probe = check_bool("probe", probe)
         self.design = check_choice("design", design, DESIGN_METHODS)
+        self.polish = check_real("polish", polish)
+        if not 0 <= self.polish <= 0.5:
+            raise ValueError(f"polish must be in [0, 0.5], got {self.polish}")
         self._stage = 0
         self._cd2_first: float | None = None
         self._first = self.n_first
@@ -282,6 +288,9 @@ class SequentialUD(SearchMethod):
         self._base = 0  # history length when the last batch was asked
         self._violations: list[np.ndarray] = []
         self._converged: list[np.ndarray] = []
+        self._n_polish = round(self.polish * budget)
+        self._polisher: Polish | None = None
+        self._polish_asked: tuple[str, np.ndarray] | None = None
 
     # -- unit cube <-> gains ------------------------------------------------------------
     def _to_unit(self, K: np.ndarray) -> np.ndarray:
@@ -318,6 +327,10 @@ class SequentialUD(SearchMethod):
             K = self.space.candidates(d).to_numpy()  # the paper's level mapping, as "ud"
             self._fresh(self._to_unit(K))
             return Batch(K, 1, d.table)
+        if self._n_polish and len(history) >= self.total - self._n_polish:
+            batch = self._polish_ask(history)
+            if batch is not None or self._ended is not None:
+                return batch
         t0 = time.perf_counter()
         U = self._to_unit(history.K)
         order = _order(history.cost, history.feasible)
@@ -482,10 +495,74 @@ class SequentialUD(SearchMethod):
             points = np.vstack([points, P]) if len(points) else P
         return points
 
+    def _polish_ask(self, history: History) -> Batch | None:
+        """The last phase's next batch: a model's start points, or one trust-region step.
+
+        Returns None (and the regions go on) where no run is feasible with a finite cost
+        to start from.
+        """
+        t0 = time.perf_counter()
+        U = self._to_unit(history.K)
+        cost, feasible = history.cost, history.feasible
+        if self._polisher is None:
+            k = int(_order(cost, feasible)[0])
+            if not (feasible[k] and np.isfinite(cost[k])):
+                self._n_polish = 0
+                return None
+            self._polisher = Polish(U[k], float(cost[k]), self._polish_radius)
+        P = self._polisher
+        for _ in range(60):
+            if P.need:
+                kind, pts = "start", start_points(P.best, P.radius)
+            else:
+                kind, pts = "step", P.propose()[None]
+            keep = self._fresh(pts)
+            for u in pts[~keep]:  # run before: its value joins the model, no run again
+                if kind == "start":
+                    P.add(u, self._value_of(U, cost, feasible, u))
+            if keep.any():
+                break
+            if kind == "step":
+                P.shrink()
+                if P.radius < CONVERGED:
+                    P.restart()
+        else:
+            self.design_seconds += time.perf_counter() - t0
+            self._ended = "no new gain vector could be proposed"
+            return None
+        self._polish_asked = (kind, pts[keep])
+        self._stage += 1
+        self.design_seconds += time.perf_counter() - t0
+        return Batch(self._to_gains(pts[keep]), self._stage)
+
+    @staticmethod
+    def _value_of(U: np.ndarray, cost: np.ndarray, feasible: np.ndarray,
+                  u: np.ndarray) -> float:
+        """The cost of the run at ``u`` (as :meth:`_fresh` rounds), inf if infeasible."""
+        same = np.all(np.round(U, 12) + 0.0 == np.round(u, 12) + 0.0, axis=1)
+        k = np.flatnonzero(same)
+        if not len(k) or not feasible[k[0]]:
+            return np.inf
+        return float(cost[k[0]])
+
     def tell(self, batch: Batch, rows: Rows) -> None:
-        """Keep the constraints' values of the runs (for their metamodels)."""
+        """Keep the constraints' values (for their metamodels); tell the last phase its runs."""
         if self.constraints:
             self._violations.append(violations(rows, self.constraints))
+        if self._polish_asked is not None:
+            kind, pts = self._polish_asked
+            self._polish_asked = None
+            cost = np.asarray(rows["cost"], dtype=float)
+            ok = np.asarray(rows["feasible"], dtype=bool) & np.isfinite(cost)
+            values = np.where(ok, cost, np.inf)
+            P = self._polisher
+            if kind == "start":
+                for u, v in zip(pts, values, strict=False):
+                    P.add(u, float(v))
+            elif len(values):
+                P.told(pts[0], float(values[0]))
+                if P.radius < CONVERGED:
+                    P.restart()
 
     def info(self) -> dict[str, Any]:
         """The resolved options, ``stages``, and the first stage's ``cd2_squared``.
@@ -495,6 +572,7 @@ class SequentialUD(SearchMethod):
         return {"n_first": self._first, "n_per_stage": self._per_stage,
                 "radius": self.radius, "shrink": self.shrink, "regions": self.regions,
                 "probe": self.probe, "stages": self._stage, "design": self.design,
+                "polish": self.polish,
                 "cd2_squared": self._cd2_first, "ended": self._ended}
 
 
