@@ -127,6 +127,7 @@ for v in ["nope", None, 5, "SEQUD"]:
 SEQUD_BAD = {"n_first": [2, "x", 0, 10**6], "n_per_stage": [0, 2, "x"],
              "radius": [0, 0.6, NAN, "x"], "shrink": [0, 1, 1.5, NAN],
              "regions": [0, "2", -1], "probe": ["yes", 1], "design": ["lhs", None],
+             "polish": [0.9, -1, "x", NAN],
              "foo": [1]}
 for arg, values in SEQUD_BAD.items():
     for v in values:

@@ -118,7 +118,7 @@ def test_registry_names_labels_and_sizes():
                       "cobyqa": "COBYQA (scipy)"}
     assert {n for n in method_names() if METHODS[n].size == "n"} == {"ud"}
     assert METHODS["sequd"].options == ("n_first", "n_per_stage", "radius", "shrink", "regions",
-                                        "probe", "design")
+                                        "probe", "design", "polish")
     assert METHODS["lhs"].options == ()  # the engine is bound by the registration
     assert method_spec("sobol").create().engine == "sobol"
 

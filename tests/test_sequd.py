@@ -658,3 +658,141 @@ def test_a_stage_lays_the_stored_table_permuted_and_reflected():
     np.testing.assert_array_equal(got, expect)
     got[:] = -1.0  # a stage's points are its own: the stored table is not changed
     np.testing.assert_array_equal(_stage_design(9, 3, np.random.default_rng(5)), expect)
+
+
+# -- the last phase (polish): a least-change quadratic trust region --------------------
+
+
+def _least_change_by_coefficients(S, f, H0):
+    """The same model found in coefficient space: min ||H - H0||_F subject to interpolation.
+
+    Unknowns: the constant, the gradient and the upper triangle of ``D = H - H0``; the
+    Frobenius norm counts an off-diagonal entry twice, so it is scaled by sqrt(2) and the
+    minimum-norm solution of the interpolation conditions (constant and gradient free)
+    is a weighted least-norm problem, solved here by its normal equations.
+    """
+    m, s = S.shape
+    iu = np.triu_indices(s)
+    scale = np.where(iu[0] == iu[1], 1.0, np.sqrt(2.0))
+    pairs = zip(*iu, strict=True)
+    quad = np.stack([0.5 * S[:, a] * S[:, b] * (1 if a == b else 2) for a, b in pairs],
+                    axis=1) / scale  # columns for D's entries, scaled to unit norm weight
+    free = np.hstack([np.ones((m, 1)), S])
+    rhs = f - 0.5 * np.einsum("ij,jk,ik->i", S, H0, S)
+    # min |d|^2 subject to free @ x + quad @ d = rhs: d = quad^T y, free^T y = 0
+    n = free.shape[1]
+    K = np.block([[quad @ quad.T, free], [free.T, np.zeros((n, n))]])
+    y = np.linalg.solve(K, np.concatenate([rhs, np.zeros(n)]))
+    d = quad.T @ y[:m] / scale
+    D = np.zeros((s, s))
+    D[iu] = d
+    D = D + D.T - np.diag(np.diag(D))
+    return y[m + 1:], H0 + D
+
+
+def test_least_change_model_is_the_nearest_interpolating_quadratic():
+    from udviz.search._polish import least_change
+
+    rng = np.random.default_rng(3)
+    s = 4
+    A = rng.normal(size=(s, s))
+    H_true = A @ A.T
+    g_true = rng.normal(size=s)
+
+    def q(S):
+        return S @ g_true + 0.5 * np.einsum("ij,jk,ik->i", S, H_true, S)
+
+    # the centre and +-r along each gain, from H0 = 0: gradient and diagonal exact, and no
+    # cross term (nothing in these points asks for one)
+    r = 0.1
+    S = np.vstack([np.zeros(s)] + [sgn * r * np.eye(s)[i] for i in range(s) for sgn in (1, -1)])
+    g, H, ok = least_change(S, q(S), np.zeros((s, s)))
+    assert ok
+    np.testing.assert_allclose(g, g_true, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(np.diag(H), np.diag(H_true), rtol=0, atol=1e-8)
+    np.testing.assert_allclose(H - np.diag(np.diag(H)), 0, atol=1e-8)
+    # from the true Hessian nothing changes
+    g, H, ok = least_change(S, q(S), H_true)
+    np.testing.assert_allclose(H, H_true, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(g, g_true, rtol=0, atol=1e-10)
+    # points in general position and a wrong H0: interpolates, and matches the primal
+    # least-norm solution found in coefficient space
+    S = np.vstack([np.zeros(s), rng.uniform(-0.2, 0.2, size=(2 * s, s))])
+    H0 = np.eye(s)
+    g, H, ok = least_change(S, q(S), H0)
+    model = S @ g + 0.5 * np.einsum("ij,jk,ik->i", S, H, S)
+    np.testing.assert_allclose(model, q(S), rtol=0, atol=1e-10)
+    g_ref, H_ref = _least_change_by_coefficients(S, q(S), H0)
+    np.testing.assert_allclose(H, H_ref, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(g, g_ref, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(H, H.T, rtol=0, atol=1e-12)
+
+
+def test_the_polish_converges_on_a_smooth_valley_from_far_away():
+    from udviz.search._polish import CONVERGED, Polish, start_points
+
+    Q, _ = np.linalg.qr(np.random.default_rng(5).normal(size=(4, 4)))
+    H = Q @ np.diag([1.0, 10.0, 100.0, 1000.0]) @ Q.T  # rotated, condition 1000
+    x_star = np.array([0.37, 0.61, 0.45, 0.58])
+
+    def f(u):
+        d = u - x_star
+        return 0.5 * d @ H @ d + 0.2 * np.sum(d**4)
+
+    for u0 in (np.array([0.2, 0.8, 0.5, 0.5]), np.array([0.9, 0.1, 0.1, 0.9])):
+        P, runs = Polish(u0, f(u0), 0.02), 0
+        while runs < 150:
+            if P.need:  # a start: 2 s points around the best, as one batch
+                for u in start_points(P.best, P.radius):
+                    P.add(u, f(u))
+                    runs += 1
+            else:
+                x = P.propose()
+                assert np.all((0 <= x) & (x <= 1))
+                assert np.abs(x - P.best).max() <= P.radius + 1e-15  # in its box
+                P.told(x, f(x))
+                runs += 1
+                if P.radius < CONVERGED:
+                    P.restart()
+        # from 0.33 and 0.53 of the ranges away to 1e-5 in 150 runs
+        assert np.abs(P.best - x_star).max() < 1e-5 and P.value < 1e-9
+
+
+def test_the_polish_starts_around_the_best_run_then_takes_one_run_a_stage():
+    p = rosenbrock(3)
+    r = search(p, "sequd", 157, seed=4, polish=0.25)  # the last round(39.25) = 39 runs
+    runs = r.runs
+    gains = runs[p.space.names].to_numpy(dtype=float)
+    assert len(runs) == 157 and r.info["ended"] is None
+    assert len(np.unique(gains.round(12), axis=0)) == len(runs)  # no run repeated
+    sizes = runs.groupby("stage").size()
+    first = int(np.flatnonzero(np.cumsum(sizes.to_numpy()) >= 157 - 39)[0]) + 1
+    before = runs[runs.stage <= sizes.index[first - 1]]
+    after = sizes.iloc[first:]
+    assert len(before) >= 157 - 39
+    assert after.iloc[0] == 6 and (after.iloc[1:] == 1).all()  # 2 s start points, then steps
+    # the start points: the best run so far +- 0.02 of the ranges along each gain
+    u = (gains - p.space.lows) / (p.space.highs - p.space.lows)
+    order = np.lexsort((np.arange(len(before)), before["cost"].to_numpy()))
+    best = u[order[0]]
+    start = u[len(before):len(before) + 6]
+    np.testing.assert_allclose(np.abs(start - best).max(axis=1), 0.02, rtol=1e-12)
+    assert ((np.abs(start - best) > 1e-12).sum(axis=1) == 1).all()
+    assert r.best["cost"] <= before["cost"].min()
+    again = search(p, "sequd", 157, seed=4, polish=0.25)
+    np.testing.assert_array_equal(again.runs[p.space.names].to_numpy(), gains)
+
+
+def test_the_polish_keeps_to_feasible_runs():
+    p = bound_optimum()
+    r = search(p, "sequd", 150, seed=1, polish=0.3, constraints=["cost>=0.3"])
+    assert r.best["feasible"] and r.best["cost"] >= 0.3
+    assert r.best["cost"] == pytest.approx(0.3, abs=1e-6)  # the constraint's edge
+
+
+@pytest.mark.parametrize(("polish", "message"), [
+    (0.6, r"polish must be in \[0, 0.5\], got 0.6"), (-0.1, r"polish must be in \[0, 0.5\]"),
+    ("a", "polish must be a real number")])
+def test_bad_polish_names_the_argument(polish, message):
+    with pytest.raises(ValueError, match=message):
+        SequentialUD(polish=polish)

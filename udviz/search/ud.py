@@ -187,6 +187,19 @@ class SequentialUD(SearchMethod):
     design : {"auto", "glp", "glp-loo", "optimized"}
         How the first stage's table is made (:func:`udviz.uniform_design`); the later
         stages use stored tables (``"auto"``).
+    polish : float
+        Share of the budget, in [0, 0.5], for a last phase (default 0: none): once the
+        runs left are ``round(polish * budget)``, the regions stop and a least-change
+        quadratic trust region (:mod:`udviz.search._polish`; Powell's least Frobenius
+        norm update, as in NEWUOA and COBYQA) starts from the best feasible run with a
+        radius of 0.02 of the ranges: ``2 s`` runs around it in one batch, then one
+        trust-region step a stage, starting again from the best run with half the first
+        radius each time its radius falls below 1e-9. A run already made joins its model
+        without running again. It gets the last digits of a smooth optimum that the
+        regions' boxes approach slowly (on the benchmark suite, at 0.2, the helicopter at
+        301 runs from 0.0158 % to 0.00087 % above the best known and the quadrotor from
+        4.98 % to 1.14 %), at the cost of the regions' last runs (the rotated ellipsoid at
+        601 from 0.0034 to 0.023, Schwefel from 250 to 336); not yet the default.
 
     References
     ----------
@@ -204,6 +217,8 @@ class SequentialUD(SearchMethod):
        and space complexity", PPSN X, 2008.
     .. [7] R. Hooke and T. A. Jeeves, "'Direct search' solution of numerical and
        statistical problems", Journal of the ACM 8(2), 1961.
+    .. [8] M. J. D. Powell, "Least Frobenius norm updating of quadratic models that
+       satisfy interpolation conditions", Mathematical Programming 100, 2004.
     """
 
     name = "sequd"
