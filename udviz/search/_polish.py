@@ -186,5 +186,5 @@ class Polish:
             self.radius /= 2
 
     def shrink(self) -> None:
-        """A step that repeats a run: a failed step."""
+        """A step (or start) that repeats runs: halve the radius."""
         self.radius /= 2

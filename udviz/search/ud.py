@@ -537,7 +537,7 @@ class SequentialUD(SearchMethod):
                     P.add(u, self._value_of(U, cost, feasible, u))
             if keep.any():
                 break
-            if kind == "step":
+            if kind == "step" or P.need:  # nothing new (nor, at a start, any value)
                 P.shrink()
                 if P.radius < CONVERGED:
                     P.restart()
