@@ -629,8 +629,9 @@ def test_warm_up_compiles_the_kernels_a_search_calls_in_a_new_process():
     code = ("import numpy as np\n"
             "from udviz import Factor, ParameterSpace, Problem\n"
             "from udviz.search import _quadratic as q, _region as r, search, warm_up\n"
+            "from udviz.search import _polish as pl\n"
             "kernels = (q._best_core, q._minimize_box, r.fit_target, r.weights,\n"
-            "           r.model_points)\n"
+            "           r.model_points, pl.least_change, pl._step)\n"
             "assert not any(k.signatures for k in kernels)\n"
             "warm_up()\n"
             "compiled = [len(k.signatures) for k in kernels]\n"
@@ -639,6 +640,7 @@ def test_warm_up_compiles_the_kernels_a_search_calls_in_a_new_process():
             "                          name='bowl', vectorized=True)\n"
             "search(p, 'sequd', 80)\n"
             "search(p, 'sequd', 80, constraints=['cost<=0.2'])\n"
+            "search(p, 'sequd', 80, polish=0.3)\n"
             "print(all(compiled), [len(k.signatures) for k in kernels] == compiled)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=300, check=True)

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from udviz.search import _quadratic
+from udviz.search import _polish, _quadratic
 from udviz.search._quadratic import ITERATIONS, TOL, _best_core, _minimize_box
 
 __all__ = ["MARGIN", "PENALTY", "fit_target", "in_box", "mean", "minimize_within", "model_points",
@@ -339,10 +339,11 @@ def in_box(D, c, r, held):  # pragma: no cover - compiled
 def warm_up() -> None:
     """Compile sequential UD's kernels once, so that later processes load them from cache.
 
-    These and the metamodel's (:func:`udviz.search._quadratic.warm_up`), for the argument
-    types a search passes (its history's columns are read-only). ``make`` runs it after
-    installing (with :func:`udviz.sim.warm_up`); without it a fresh install's first
-    sequential UD compiles them (about half a minute).
+    These, the last phase's (:mod:`udviz.search._polish`) and the metamodel's
+    (:func:`udviz.search._quadratic.warm_up`), for the argument types a search passes
+    (its history's columns are read-only). ``make`` runs it after installing (with
+    :func:`udviz.sim.warm_up`); without it a fresh install's first sequential UD
+    compiles them (about half a minute).
     """
     _quadratic.warm_up()
     rng = np.random.default_rng(0)
@@ -357,3 +358,6 @@ def warm_up() -> None:
         model_points(U, target, c, r, 0.25, 1e-6, (1.0, 2.0), np.zeros(2), *limits, True,
                      np.ones(2), 20.0, 0.5)
     in_box(U[:4], c, r, np.zeros(2, dtype=bool))
+    S = np.vstack([np.zeros(2), _polish.start_points(c, 0.02) - c])
+    g, H, _ = _polish.least_change(S, (S**2).sum(axis=1), np.zeros((2, 2)))
+    _polish._step(c, g, H, 0.02)
