@@ -731,7 +731,7 @@ def test_least_change_model_is_the_nearest_interpolating_quadratic():
 
 
 def test_the_polish_converges_on_a_smooth_valley_from_far_away():
-    from udviz.search._polish import CONVERGED, Polish, start_points
+    from udviz.search._polish import Polish, start_points
 
     Q, _ = np.linalg.qr(np.random.default_rng(5).normal(size=(4, 4)))
     H = Q @ np.diag([1.0, 10.0, 100.0, 1000.0]) @ Q.T  # rotated, condition 1000
@@ -752,10 +752,8 @@ def test_the_polish_converges_on_a_smooth_valley_from_far_away():
                 x = P.propose()
                 assert np.all((0 <= x) & (x <= 1))
                 assert np.abs(x - P.best).max() <= P.radius + 1e-15  # in its box
-                P.told(x, f(x))
+                P.told(x, f(x))  # restarts by itself once converged
                 runs += 1
-                if P.radius < CONVERGED:
-                    P.restart()
         # from 0.33 and 0.53 of the ranges away to 1e-5 in 150 runs
         assert np.abs(P.best - x_star).max() < 1e-5 and P.value < 1e-9
 

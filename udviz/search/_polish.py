@@ -145,7 +145,7 @@ class Polish:
         return 0 if len(self.Y) > 1 else 2 * len(self.best)
 
     def add(self, u: np.ndarray, value: float) -> None:
-        """A start point's result: kept in the set if it is finite."""
+        """A run's result: kept in the set (and the best if it is) where it is finite."""
         if np.isfinite(value):
             self.Y.append(u.copy())
             self.F.append(float(value))
@@ -166,25 +166,21 @@ class Polish:
         return x
 
     def told(self, u: np.ndarray, value: float) -> None:
-        """The step's result: move, grow or shrink; the farthest point leaves a full set."""
+        """The step's result: move, grow or :meth:`shrink`; the farthest run leaves a full set."""
         step = np.max(np.abs(u - self.best))
-        if np.isfinite(value):
-            gain = self.value - value
-            rho = gain / self.predicted if self.predicted > 0 else -1.0
-            self.Y.append(u.copy())
-            self.F.append(float(value))
-            if value < self.value:
-                self.best, self.value = u.copy(), float(value)
-        else:
-            rho = -1.0
+        ok = np.isfinite(value) and self.predicted > 0
+        rho = (self.value - value) / self.predicted if ok else -1.0
+        self.add(u, value)
         if len(self.Y) > 2 * len(self.best) + 1:
             far = int(np.argmax(np.max(np.abs(np.array(self.Y) - self.best), axis=1)))
             del self.Y[far], self.F[far]
         if rho >= 0.7 and step >= 0.9 * self.radius:
             self.radius = min(2 * self.radius, 0.25)
         elif rho < 0.1:
-            self.radius /= 2
+            self.shrink()
 
     def shrink(self) -> None:
-        """A step (or start) that repeats runs: halve the radius."""
+        """Halve the radius (a failed step, or runs repeated); :meth:`restart` once converged."""
         self.radius /= 2
+        if self.radius < CONVERGED:
+            self.restart()

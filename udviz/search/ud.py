@@ -15,7 +15,7 @@ from udviz.design import METHODS as DESIGN_METHODS
 from udviz.design import UniformDesign, max_factors, uniform_design
 from udviz.search import _quadratic, _region
 from udviz.search._penalty import violations
-from udviz.search._polish import CONVERGED, Polish, start_points
+from udviz.search._polish import Polish, start_points
 from udviz.search.evaluation import Constraint, _order
 from udviz.search.protocol import Batch, History, Rows, SearchMethod, check_size
 from udviz.space import ParameterSpace
@@ -517,14 +517,14 @@ class SequentialUD(SearchMethod):
         to start from.
         """
         t0 = time.perf_counter()
-        U = self._to_unit(history.K)
         cost, feasible = history.cost, history.feasible
         if self._polisher is None:
             k = int(_order(cost, feasible)[0])
             if not (feasible[k] and np.isfinite(cost[k])):
                 self._n_polish = 0
                 return None
-            self._polisher = Polish(U[k], float(cost[k]), self._polish_radius)
+            self._polisher = Polish(self._to_unit(history.K[k]), float(cost[k]),
+                                    self._polish_radius)
         P = self._polisher
         for _ in range(60):
             if P.need:
@@ -532,15 +532,14 @@ class SequentialUD(SearchMethod):
             else:
                 kind, pts = "step", P.propose()[None]
             keep = self._fresh(pts)
-            for u in pts[~keep]:  # run before: its value joins the model, no run again
-                if kind == "start":
+            if kind == "start" and not keep.all():  # run before: joins the model, not rerun
+                U = self._to_unit(history.K)
+                for u in pts[~keep]:
                     P.add(u, self._value_of(U, cost, feasible, u))
             if keep.any():
                 break
             if kind == "step" or P.need:  # nothing new (nor, at a start, any value)
                 P.shrink()
-                if P.radius < CONVERGED:
-                    P.restart()
         else:
             self.design_seconds += time.perf_counter() - t0
             self._ended = "no new gain vector could be proposed"
@@ -576,8 +575,6 @@ class SequentialUD(SearchMethod):
                     P.add(u, float(v))
             elif len(values):
                 P.told(pts[0], float(values[0]))
-                if P.radius < CONVERGED:
-                    P.restart()
 
     def info(self) -> dict[str, Any]:
         """The resolved options, ``stages``, and the first stage's ``cd2_squared``.
