@@ -222,13 +222,13 @@ def test_region_widths_move_halfway_to_equal_curvature():
 
 def test_a_narrow_valley_is_followed_by_a_region_longer_along_it():
     p = narrow_valley()
-    for seed in range(3):
-        r = search(p, "sequd", 301, seed=seed)
+    for seed in range(3):  # the regions alone, without the last phase
+        r = search(p, "sequd", 301, seed=seed, polish=0)
         assert r.best["cost"] < 1e-6  # square boxes (_widest = 0) end at 7e-6 to 1e-3
         a, b, c = r.best_gains.values()
         assert b == pytest.approx(0.7, abs=1e-3) and c == pytest.approx(0.4, abs=0.05)
         assert a == pytest.approx(0.3 + 0.05 * np.sin(3 * b), abs=1e-5)
-    method = SequentialUD()
+    method = SequentialUD(polish=0)
     search(p, method, 301, seed=0)
     (region,) = method._regions
     # narrowest across the valley (a), longer along it (b), longest where the cost is
@@ -241,7 +241,7 @@ def test_a_region_is_shaped_once_a_stage_whatever_its_retries():
     from udviz.search.evaluation import _order
 
     p = narrow_valley()
-    method = SequentialUD()
+    method = SequentialUD(polish=0)  # the regions run to the end
     r = search(p, method, 60, seed=0)  # where its model predicts the runs left out
     U = method._to_unit(r.runs[p.space.names].to_numpy())
     target = _fit_target(r.runs["cost"].to_numpy(), r.runs["feasible"].to_numpy(), 3)
@@ -728,6 +728,50 @@ def test_least_change_model_is_the_nearest_interpolating_quadratic():
     np.testing.assert_allclose(H, H_ref, rtol=0, atol=1e-8)
     np.testing.assert_allclose(g, g_ref, rtol=0, atol=1e-8)
     np.testing.assert_allclose(H, H.T, rtol=0, atol=1e-12)
+
+
+def test_a_failed_step_with_a_far_run_in_the_set_repairs_the_set_first():
+    from udviz.search._polish import REPAIR, Polish
+
+    s, rng = 3, np.random.default_rng(8)
+    best = np.full(s, 0.5)
+    P = Polish(best, 0.0, 0.02)
+    farthest = best + np.array([0.3, -0.2, 0.25])  # 15 radii away
+    far = best + np.array([-0.1, 0.24, 0.05])  # 12
+    near = best + rng.uniform(-0.02, 0.02, size=(2 * s - 2, s))
+    for u in (farthest, far, *near):
+        P.add(u, float(np.sum((u - best) ** 2)) + 1.0)
+    x = P.propose()  # a trust-region step
+    P.told(x, 5.0)  # much worse than predicted: failed; the farthest run leaves the set
+    assert not any(np.array_equal(y, farthest) for y in P.Y)
+    assert P.repair and P.radius == 0.02  # the set is mended, the radius kept
+    S_before = np.array(P.Y) - P.best
+    t = int(np.argmax(np.abs(S_before).max(axis=1)))
+    np.testing.assert_array_equal(P.Y[t], far)
+    x = P.propose()
+    assert not any(np.array_equal(y, far) for y in P.Y)  # the far run left the set
+    assert np.abs(x - P.best).max() <= P.radius + 1e-15
+    # its Lagrange function (1 at the far run, 0 at the others, least change from 0), found
+    # in coefficient space, is largest in magnitude at x among points of the box
+    e = np.zeros(len(S_before))
+    e[t] = 1.0
+    g, H = _least_change_by_coefficients(S_before, e, np.zeros((s, s)))
+
+    def lag(u):
+        d = np.atleast_2d(u) - P.best
+        return np.abs(d @ g + 0.5 * np.einsum("ij,jk,ik->i", d, H, d))
+
+    box = P.best + P.radius * rng.uniform(-1, 1, size=(4000, s))
+    corners = P.best + P.radius * np.array(np.meshgrid(*[[-1, 1]] * s)).reshape(s, -1).T
+    assert lag(x)[0] >= max(lag(box).max(), lag(corners).max()) * (1 - 1e-9)
+    P.told(x, 2.0)  # the repair's run joins the set; no radius change
+    assert not P.repair and P.radius == 0.02 and len(P.Y) == 2 * s + 1
+    # with the whole set within REPAIR radii, a failed step halves the radius
+    P.Y = [P.best + (y - P.best) * min(1.0, 0.9 * REPAIR * P.radius
+                                       / max(np.abs(y - P.best).max(), 1e-300)) for y in P.Y]
+    x = P.propose()
+    P.told(x, 50.0)
+    assert not P.repair and P.radius == 0.01
 
 
 def test_the_polish_converges_on_a_smooth_valley_from_far_away():

@@ -29,6 +29,10 @@ __all__ = ["Polish", "least_change", "start_points"]
 #: Radius below which the phase starts again from the best run, with half its first radius.
 CONVERGED = 1e-9
 
+#: After a failed step, the set is repaired (not the radius halved) while a run of it lies
+#: beyond this many radii from the best.
+REPAIR = 4.0
+
 
 @njit(cache=True, error_model="numpy")
 def least_change(S, f, H0):  # pragma: no cover - compiled
@@ -133,6 +137,7 @@ class Polish:
         self.Y, self.F = [u.copy()], [float(value)]
         self.H = np.zeros((s, s))
         self.predicted = np.nan  # the model's decrease for the step asked
+        self.repair = False  # the next run improves the set's geometry, not the cost
 
     def restart(self) -> None:
         """Start again from the best run, with half the last start's radius."""
@@ -153,9 +158,28 @@ class Polish:
                 self.best, self.value = u.copy(), float(value)
 
     def propose(self) -> np.ndarray:
-        """The trust-region step from the best run (unit cube); updates the model first."""
+        """The next run (unit cube): a trust-region step, or the set's repair.
+
+        The step minimises the model, updated first. The repair (asked by :meth:`told`
+        after a failed step while a run of the set lies beyond twice the radius) takes
+        that farthest run out and puts in its place the point of the trust region where
+        its Lagrange function (the least-change quadratic that is 1 there and 0 at the
+        set's other runs) is largest in magnitude: Powell's geometry step, which keeps
+        the set able to determine a model instead of collapsing along a valley.
+        """
         S = np.array(self.Y) - self.best
         f = np.array(self.F) - self.value
+        if self.repair:
+            t = int(np.argmax(np.max(np.abs(S), axis=1)))
+            e = np.zeros(len(f))
+            e[t] = 1.0
+            g, H, ok = least_change(S, e, np.zeros((len(self.best),) * 2))
+            del self.Y[t], self.F[t]
+            if ok:
+                x_lo, v_lo = _step(self.best, g, H, self.radius)
+                x_hi, v_hi = _step(self.best, -g, -H, self.radius)
+                return x_lo if -v_lo >= -v_hi else x_hi
+            self.repair = False  # no Lagrange function: a step after all
         g, H, ok = least_change(S, f, self.H)
         if ok:
             self.H = H
@@ -167,6 +191,10 @@ class Polish:
 
     def told(self, u: np.ndarray, value: float) -> None:
         """The step's result: move, grow or :meth:`shrink`; the farthest run leaves a full set."""
+        if self.repair:  # a repair run: joins the set, the radius stays
+            self.repair = False
+            self.add(u, value)
+            return
         step = np.max(np.abs(u - self.best))
         ok = np.isfinite(value) and self.predicted > 0
         rho = (self.value - value) / self.predicted if ok else -1.0
@@ -177,7 +205,11 @@ class Polish:
         if rho >= 0.7 and step >= 0.9 * self.radius:
             self.radius = min(2 * self.radius, 0.25)
         elif rho < 0.1:
-            self.shrink()
+            far = np.max(np.abs(np.array(self.Y) - self.best))
+            if far > REPAIR * self.radius:
+                self.repair = True  # the model may be at fault: mend the set first
+            else:
+                self.shrink()
 
     def shrink(self) -> None:
         """Halve the radius (a failed step, or runs repeated); :meth:`restart` once converged."""

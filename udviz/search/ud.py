@@ -188,18 +188,24 @@ class SequentialUD(SearchMethod):
         How the first stage's table is made (:func:`udviz.uniform_design`); the later
         stages use stored tables (``"auto"``).
     polish : float
-        Share of the budget, in [0, 0.5], for a last phase (default 0: none): once the
-        runs left are ``round(polish * budget)``, the regions stop and a least-change
-        quadratic trust region (:mod:`udviz.search._polish`; Powell's least Frobenius
-        norm update, as in NEWUOA and COBYQA) starts from the best feasible run with a
-        radius of 0.02 of the ranges: ``2 s`` runs around it in one batch, then one
-        trust-region step a stage, starting again from the best run with half the first
-        radius each time its radius falls below 1e-9. A run already made joins its model
-        without running again. It gets the last digits of a smooth optimum that the
-        regions' boxes approach slowly (on the benchmark suite, at 0.2, the helicopter at
-        301 runs from 0.0158 % to 0.00087 % above the best known and the quadrotor from
-        4.98 % to 1.14 %), at the cost of the regions' last runs (the rotated ellipsoid at
-        601 from 0.0034 to 0.023, Schwefel from 250 to 336); not yet the default.
+        Share of the budget, in [0, 0.5], for the last phase (default 0.3; 0 for none):
+        once the runs left are ``round(polish * budget)``, the regions stop and a
+        least-change quadratic trust region (:mod:`udviz.search._polish`; Powell's least
+        Frobenius norm update, as in NEWUOA and COBYQA) starts from the best feasible run
+        with a radius of 0.02 of the ranges: ``2 s`` runs around it in one batch, then
+        one trust-region step a stage, starting again from the best run with half the
+        first radius each time its radius falls below 1e-9. A run already made joins its
+        model without running again. It gets the last digits of a smooth optimum that
+        the regions' boxes approach slowly. Chosen on the benchmark suite (25 problems at
+        301 and 601 runs, 5 seeds; 0, 0.1, 0.2 and 0.3 measured): 0.3 is the best of the
+        four in 36 of the 50 cells (0 in 15), e.g. the helicopter at 301 runs from
+        0.0158 % to 4.8e-5 % above the best known and the quadrotor from 4.98 % to
+        1.09 %; it costs the regions' last runs where those still find better basins or
+        converge faster (the rotated ellipsoid at 601 from 0.0034 to 0.039, Schwefel from
+        250 to 336, the cart-pole at 301 from 0.029 % to 0.10 %). It also takes most of
+        the first stage's size out of the result: on the quadrotor at 301 (20 seeds),
+        ``n_first`` from 50 to 200 ends 1.5 to 3.6 % above the best known, against 2.5
+        to 12.8 % without it.
 
     References
     ----------
@@ -246,7 +252,7 @@ class SequentialUD(SearchMethod):
 
     def __init__(self, *, n_first: int | None = None, n_per_stage: int | None = None,
                  radius: float = 0.1, shrink: float = 0.5, regions: int = 2,
-                 probe: bool = True, design: str = "auto", polish: float = 0.0) -> None:
+                 probe: bool = True, design: str = "auto", polish: float = 0.3) -> None:
         # n_first and n_per_stage are checked against the gains and budget in start()
         self.n_first = None if n_first is None else check_int("n_first", n_first)
         self.n_per_stage = None if n_per_stage is None else check_int("n_per_stage",
