@@ -100,7 +100,6 @@ QUICK_PROBLEMS = ["helicopter", "quadrotor", "dcmotor", "cartpole", "rastrigin6"
 SWEEP: dict[str, Sequence[Any]] = {
     # "n_first": (50, 100, 150, 200, 300),
     "design": ("auto", "glp", "glp-loo"),
-    "polish": (0.0, 0.1, 0.2, 0.3),
 }
 INT_FACTORS = (0.5, 0.75, 1.0, 1.5, 2.0)
 FLOAT_FACTORS = (0.5, 0.75, 1.0, 1.25, 1.5)

@@ -6,8 +6,14 @@ whose Hessian changes least, in the Frobenius norm, from the last model's (Powel
 trust region ``|u - best| <= radius`` cut to the unit cube (the box minimiser of
 :mod:`udviz.search._quadratic`), one run a stage; the radius doubles after a step that
 reached the box's edge and did what the model predicted (``rho >= 0.7``), halves after
-one that fell short (``rho < 0.1``). A run that diverged or broke a constraint is a
-failed step and stays out of the model.
+one that fell short (``rho < 0.1``). A failed step while a run of the set lies more
+than ``REPAIR`` (4) radii from the best halves nothing: the next run repairs the set
+instead (Powell's geometry step: the farthest run is replaced by the point of the trust
+region where its Lagrange function is largest in magnitude), since the model, not the
+radius, may be at fault. Without it the radius shrank while runs from far back still
+shaped the model, and on a 4-gain Rosenbrock valley one of three seeds stalled 0.03
+above the minimum (4e-6 with the repair). A run that diverged or broke a constraint is
+a failed step and stays out of the model.
 
 References
 ----------

@@ -151,7 +151,10 @@ class SequentialUD(SearchMethod):
     with half-width ``radius`` at the best run lying at least 0.1 of the ranges from
     every converged and running region, twice as far at each later restart (a restart,
     as IPOP-CMA-ES restarts with a doubled population, Auger and Hansen 2005), so that a
-    budget left after a local minimum goes to another basin.
+    budget left after a local minimum goes to another basin. The last ``polish`` share of
+    the budget goes to a least-change quadratic trust region from the best run, one run
+    a stage (see ``polish``): Powell's interpolation model gets the last digits of a
+    smooth optimum that the regions' boxes approach slowly.
     Gain vectors already run are not run again. Ranking, and so every "best", puts
     feasible runs first (:meth:`History.best`); the metamodel is fitted to the feasible
     runs when there are enough of them.
