@@ -827,6 +827,21 @@ def test_the_polish_starts_around_the_best_run_then_takes_one_run_a_stage():
     np.testing.assert_array_equal(again.runs[p.space.names].to_numpy(), gains)
 
 
+def test_the_last_phase_is_on_by_default_for_three_tenths_of_the_budget():
+    p = rosenbrock(3)
+    r = search(p, "sequd", 200, seed=1)
+    assert r.info["polish"] == 0.3
+    sizes = r.runs.groupby("stage").size().to_numpy()
+    ones = len(sizes) - np.flatnonzero(sizes != 1)[-1] - 1  # the one-run stages at the end
+    assert sizes[-ones - 1] == 6  # the 2 s start points, after the regions' last stage
+    # it starts with the first stage that finds at most round(0.3 * 200) = 60 runs left
+    assert 60 - sizes[-ones - 2] < 6 + ones <= 60
+    off = search(p, "sequd", 200, seed=1, polish=0)
+    # the regions to the end: none of its stages after the probe's is a single run but the
+    # last (cut to the budget)
+    assert (off.runs.groupby("stage").size().to_numpy()[2:-1] > 1).all()
+
+
 def test_the_polish_keeps_to_feasible_runs():
     p = bound_optimum()
     r = search(p, "sequd", 150, seed=1, polish=0.3, constraints=["cost>=0.3"])
