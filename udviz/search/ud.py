@@ -199,16 +199,18 @@ class SequentialUD(SearchMethod):
         one trust-region step a stage, starting again from the best run with half the
         first radius each time its radius falls below 1e-9. A run already made joins its
         model without running again. It gets the last digits of a smooth optimum that
-        the regions' boxes approach slowly. Chosen on the benchmark suite (25 problems at
-        301 and 601 runs, 5 seeds; 0, 0.1, 0.2 and 0.3 measured): 0.3 is the best of the
-        four in 36 of the 50 cells (0 in 15), e.g. the helicopter at 301 runs from
-        0.0158 % to 4.8e-5 % above the best known and the quadrotor from 4.98 % to
-        1.09 %; it costs the regions' last runs where those still find better basins or
-        converge faster (the rotated ellipsoid at 601 from 0.0034 to 0.039, Schwefel from
-        250 to 336, the cart-pole at 301 from 0.029 % to 0.10 %). It also takes most of
-        the first stage's size out of the result: on the quadrotor at 301 (20 seeds),
-        ``n_first`` from 50 to 200 ends 1.5 to 3.6 % above the best known, against 2.5
-        to 12.8 % without it.
+        the regions' boxes approach slowly; after a failed step, while a run of its set
+        lies more than four radii away, the next run repairs the set instead (Powell's
+        geometry step). The share was chosen on the benchmark suite (25 problems at 301
+        and 601 runs, 5 seeds; 0, 0.1, 0.2 and 0.3 measured, before the geometry step):
+        0.3 was the best of the four in 36 of the 50 cells (0 in 15). With it the
+        helicopter at 301 runs ends 0.00013 % above the best known (0.0158 % without) and
+        the quadrotor 2.14 % (4.98 %); it costs the regions' last runs where those still
+        find better basins or converge faster (the rotated ellipsoid at 601 from 0.0034 to
+        0.039, Schwefel from 250 to 336, the cart-pole at 301 from 0.029 % to 0.10 %). It
+        also takes most of the first stage's size out of the result: on the quadrotor at
+        301 (20 seeds), ``n_first`` from 50 to 200 ends 2.5 to 5.7 % above the best known,
+        against 2.5 to 12.8 % without it.
 
     References
     ----------
