@@ -195,22 +195,22 @@ class SequentialUD(SearchMethod):
         once the runs left are ``round(polish * budget)``, the regions stop and a
         least-change quadratic trust region (:mod:`udviz.search._polish`; Powell's least
         Frobenius norm update, as in NEWUOA and COBYQA) starts from the best feasible run
-        with a radius of 0.02 of the ranges: ``2 s`` runs around it in one batch, then
-        one trust-region step a stage, starting again from the best run with half the
-        first radius each time its radius falls below 1e-9. A run already made joins its
-        model without running again. It gets the last digits of a smooth optimum that
-        the regions' boxes approach slowly; after a failed step, while a run of its set
-        lies more than four radii away, the next run repairs the set instead (Powell's
-        geometry step). The share was chosen on the benchmark suite (25 problems at 301
-        and 601 runs, 5 seeds; 0, 0.1, 0.2 and 0.3 measured, before the geometry step):
-        0.3 was the best of the four in 36 of the 50 cells (0 in 15). With it the
-        helicopter at 301 runs ends 0.00013 % above the best known (0.0158 % without) and
-        the quadrotor 2.14 % (4.98 %); it costs the regions' last runs where those still
-        find better basins or converge faster (the rotated ellipsoid at 601 from 0.0034 to
-        0.039, Schwefel from 250 to 336, the cart-pole at 301 from 0.029 % to 0.10 %). It
-        also takes most of the first stage's size out of the result: on the quadrotor at
-        301 (20 seeds), ``n_first`` from 50 to 200 ends 2.5 to 5.7 % above the best known,
-        against 2.5 to 12.8 % without it.
+        with a radius of 0.02 of the ranges: ``2 s`` runs around it in one batch, then one
+        trust-region step a stage, starting again from the best run with half the first
+        radius each time its radius falls below 1e-9. A run already made joins its model
+        without running again. It gets the last digits of a smooth optimum that the
+        regions' boxes approach slowly; after a failed step, while a run of its set lies
+        more than four radii away, the next run repairs the set instead (Powell's geometry
+        step). The share was chosen on the benchmark suite (25 problems at 301 and 601
+        runs, 5 seeds; 0, 0.1, 0.2 and 0.3 measured, before the geometry step): 0.3 was the
+        best of the four (ties counted for each) in 36 of the 50 cells (0 in 15). With it
+        the helicopter at 301 runs ends 0.00013 % above the best known (0.0158 % without)
+        and the quadrotor 2.14 % (4.98 %); it costs the regions' last runs where those
+        still find better basins or converge faster (the rotated ellipsoid at 601 from
+        0.0034 to 0.039, Schwefel from 250 to 336, the cart-pole at 301 from 0.029 % to
+        0.10 %). It also takes most of the first stage's size out of the result: on the
+        quadrotor at 301 (20 seeds), ``n_first`` from 50 to 200 ends 2.5 to 5.7 % above the
+        best known, against 2.5 to 12.8 % without it.
 
     References
     ----------
