@@ -176,9 +176,11 @@ def test_best_gains_on_a_bound_are_named():
 def test_the_command_line_says_when_the_best_gains_sit_on_a_bound(capsys):
     from udviz.cli import main
 
-    assert main(["search", "helicopter", "--budget", "120", "--quiet"]) == 0
+    # at 200 runs the search has found the three bounds the best known gains sit on
+    assert main(["search", "helicopter", "--budget", "200", "--quiet"]) == 0
     out = capsys.readouterr().out
-    assert "note: the best gains sit on their range's bound: k_ele_p = 60 (upper bound)" in out
+    assert ("note: the best gains sit on their range's bound: k_ele_p = 60 (upper bound), "
+            "k_pit_p = 60 (upper bound), k_pit_i = 0 (lower bound)") in out
 
 
 def test_start_takes_the_method_and_size_as_keywords():
