@@ -54,7 +54,8 @@ pd.DataFrame([{"gain": f.name, "min": f.low, "max": f.high, "unit": f.unit}
 #
 # UD at n = 301 and 601 (stored tables of minimal CD2), sequential UD with a budget of 601
 # (a UD over the ranges, then UD trust regions around the best runs with a quadratic
-# metamodel), and the paper's adaptive GA with the same budget.
+# metamodel, then a least-change quadratic trust region for the last 30 % of the runs),
+# and the paper's adaptive GA with the same budget.
 
 # %%
 results = {
