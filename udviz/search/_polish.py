@@ -167,7 +167,7 @@ class Polish:
         """The next run (unit cube): a trust-region step, or the set's repair.
 
         The step minimises the model, updated first. The repair (asked by :meth:`told`
-        after a failed step while a run of the set lies beyond twice the radius) takes
+        after a failed step while a run of the set lies beyond ``REPAIR`` radii) takes
         that farthest run out and puts in its place the point of the trust region where
         its Lagrange function (the least-change quadratic that is 1 there and 0 at the
         set's other runs) is largest in magnitude: Powell's geometry step, which keeps
@@ -176,7 +176,7 @@ class Polish:
         S = np.array(self.Y) - self.best
         f = np.array(self.F) - self.value
         if self.repair:
-            t = int(np.argmax(np.max(np.abs(S), axis=1)))
+            t, _ = self._farthest()
             e = np.zeros(len(f))
             e[t] = 1.0
             g, H, ok = least_change(S, e, np.zeros((len(self.best),) * 2))
@@ -206,16 +206,21 @@ class Polish:
         rho = (self.value - value) / self.predicted if ok else -1.0
         self.add(u, value)
         if len(self.Y) > 2 * len(self.best) + 1:
-            far = int(np.argmax(np.max(np.abs(np.array(self.Y) - self.best), axis=1)))
+            far, _ = self._farthest()
             del self.Y[far], self.F[far]
         if rho >= 0.7 and step >= 0.9 * self.radius:
             self.radius = min(2 * self.radius, 0.25)
         elif rho < 0.1:
-            far = np.max(np.abs(np.array(self.Y) - self.best))
-            if far > REPAIR * self.radius:
+            if self._farthest()[1] > REPAIR * self.radius:
                 self.repair = True  # the model may be at fault: mend the set first
             else:
                 self.shrink()
+
+    def _farthest(self) -> tuple[int, float]:
+        """The run of the set farthest from the best (max-norm): its position and distance."""
+        d = np.max(np.abs(np.array(self.Y) - self.best), axis=1)
+        k = int(np.argmax(d))
+        return k, float(d[k])
 
     def shrink(self) -> None:
         """Halve the radius (a failed step, or runs repeated); :meth:`restart` once converged."""

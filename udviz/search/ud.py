@@ -328,8 +328,7 @@ class SequentialUD(SearchMethod):
     def _fresh(self, U: np.ndarray) -> np.ndarray:
         """Rows of ``U`` not run (nor asked in this batch) before; marks them as seen."""
         keep = np.zeros(len(U), dtype=bool)
-        # a row's bytes, rounded to 12 decimals (+ 0.0 makes -0.0 the same as 0.0)
-        data = (np.round(U, 12) + 0.0).tobytes()
+        data = _rounded(U).tobytes()
         size = 8 * U.shape[1]
         for k in range(len(U)):
             key = data[k * size:(k + 1) * size]
@@ -564,7 +563,7 @@ class SequentialUD(SearchMethod):
     def _value_of(U: np.ndarray, cost: np.ndarray, feasible: np.ndarray,
                   u: np.ndarray) -> float:
         """The cost of the run at ``u`` (as :meth:`_fresh` rounds), inf if infeasible."""
-        same = np.all(np.round(U, 12) + 0.0 == np.round(u, 12) + 0.0, axis=1)
+        same = np.all(_rounded(U) == _rounded(u), axis=1)
         k = np.flatnonzero(same)
         if not len(k) or not feasible[k[0]]:
             return np.inf
@@ -608,6 +607,11 @@ class _Region:
     widths: np.ndarray | None = None  # half-width of each gain / radius (None: all 1)
     shaped: int = -1  # the stage whose metamodel last shaped the widths
     move: np.ndarray | None = None  # the last stage's improving step (None: it failed)
+
+
+def _rounded(U: np.ndarray) -> np.ndarray:
+    """Unit-cube points rounded to 12 decimals, -0.0 made 0.0: what makes two runs the same."""
+    return np.round(U, 12) + 0.0
 
 
 def _widths(region: _Region, s: int) -> np.ndarray:
