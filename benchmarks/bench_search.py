@@ -23,8 +23,10 @@ included. It prints markdown tables:
   is at most the median of every peer, each peer's median gap (W: sequential UD at least
   as good, L: worse), the peers that beat it and by how much;
 * sequential UD's overhead ``(total - evaluation) / total`` from its timings, and
-  CMA-ES's beside it (median over seeds); UD vs GA wall time at equal budget; udviz's
-  best against the paper's gains; the latency of cancelling a background run.
+  CMA-ES's beside it (median over seeds), and on helicopter and quadrotor the floor: the
+  same share for a method that only draws random points in stages of 1, 4 and 8 runs;
+  UD vs GA wall time at equal budget; udviz's best against the paper's gains; the
+  latency of cancelling a background run.
 
 The best known cost of a problem is its exact minimum for the test functions, otherwise
 the best of long pycma CMA-ES runs (:func:`best_known`), cached in ``best_known.json``
@@ -72,7 +74,7 @@ from suite import HELD_OUT, SUITE, TUNED, argmin, known_minimum, make
 import udviz
 from udviz.paper import HELICOPTER_RESULTS, QUADROTOR_GAINS
 from udviz.problems import Problem
-from udviz.search import METHODS, SequentialUD, search, start, ud_search
+from udviz.search import METHODS, Batch, SearchMethod, SequentialUD, search, start, ud_search
 
 BEST_KNOWN = Path(__file__).resolve().parent / "best_known.json"
 
@@ -530,6 +532,61 @@ def print_overhead(problems: list[str], budgets: list[int], table: dict) -> None
                                           else f"{100 * c.overhead:.1f}%" for c in cs) + " |")
 
 
+class _Floor(SearchMethod):
+    """Uniform random points in stages of ``m`` runs: the protocol's cost, nothing designed.
+
+    What any ask/tell method pays per stage on top of its own design (the orchestrator's
+    checks, the evaluation's columns, the history and the report), for the overhead
+    table's floor rows.
+    """
+
+    name = "floor"
+    size = "budget"
+
+    def __init__(self, m: int) -> None:
+        self.m = m
+
+    def start(self, space: Any, total: int, seed: int, constraints: Sequence = ()) -> None:
+        super().start(space, total, seed, constraints)
+        self._rng = np.random.default_rng(seed)
+        self._stage = 0
+
+    def ask(self, history: Any) -> Batch:
+        self._stage += 1
+        sp = self.space
+        U = self._rng.random((self.m, sp.s))
+        return Batch(sp.lows + U * (sp.highs - sp.lows), self._stage)
+
+
+#: Problems and stage sizes of the overhead table's floor rows.
+FLOOR_PROBLEMS = ("helicopter", "quadrotor")
+FLOOR_STAGES = (1, 4, 8)
+
+
+def print_floor(problems: list[str], budgets: list[int]) -> None:
+    """The overhead of stages that design nothing (:class:`_Floor`), median of 3 seeds."""
+    names = [n for n in FLOOR_PROBLEMS if n in problems]
+    if not names:
+        return
+    print("\nFloor: the same share for uniform random points in stages of m runs "
+          "(the protocol alone)\n")
+    print("| problem | " + " | ".join(f"m = {m}, {b}" for b in budgets for m in FLOOR_STAGES)
+          + " |")
+    print("|---" * (1 + len(budgets) * len(FLOOR_STAGES)) + "|")
+    for name in names:
+        p = make(name)
+        warm(p)
+        cells = []
+        for b in budgets:
+            for m in FLOOR_STAGES:
+                shares = []
+                for seed in range(3):
+                    t = search(p, _Floor(m), b, seed=seed).timings
+                    shares.append((t["total"] - t["evaluation"]) / t["total"])
+                cells.append(f"{100 * statistics.median(shares):.1f}%")
+        print(f"| {name} | " + " | ".join(cells) + " |")
+
+
 def print_ud_vs_ga(problems: list[str], budgets: list[int], table: dict) -> None:
     rows = []
     for name in problems:
@@ -815,6 +872,7 @@ def main(argv: list[str] | None = None) -> None:
             print_problem(name, methods, budgets, table, bests[name], seeds)
         print_summary(problems, methods, budgets, table, bests)
         print_overhead(problems, budgets, table)
+        print_floor(problems, budgets)
         print_ud_vs_ga(problems, budgets, table)
         print_paper(problems, budgets, runs, table, bests)
         print_surprises(runs, bests, args.update_best)
