@@ -11,9 +11,9 @@ For each problem of the suite (``benchmarks/suite.py``; default all; ``tuned`` n
 problems sequential UD's defaults were chosen on, ``held-out`` the problems added after,
 which no default was chosen on), budget and method
 (default: every method registered in ``udviz.search.METHODS``; ``ud`` takes n = budget,
-``tpe`` is skipped when optuna is missing), every seed 0..seeds-1 is run with
-``udviz.search.search(problem, method, budget, seed=seed)``, deterministic methods
-included. It prints markdown tables:
+``tpe`` and ``optuna-cmaes`` are skipped when optuna, or cmaes, is missing), every seed
+0..seeds-1 is run with ``udviz.search.search(problem, method, budget, seed=seed)``,
+deterministic methods included. It prints markdown tables:
 
 * per problem: per method and budget the median best cost over seeds, its gap to the best
   known (``100 (cost - best) / |best|`` in %, or ``cost - best`` where the best is 0), the
@@ -86,12 +86,13 @@ PAPER = {
 }
 
 #: Preferred table order; methods registered later that are not listed come after.
-ORDER = ["ud", "sequd", "cmaes", "nelder-mead", "cobyqa", "tpe", "de", "ga", "random", "lhs",
-         "sobol"]
+ORDER = ["ud", "sequd", "cmaes", "nelder-mead", "cobyqa", "tpe", "optuna-cmaes", "de", "ga",
+         "random", "lhs", "sobol"]
 #: What sequential UD is compared with in the summary.
-PEERS = ["cmaes", "nelder-mead", "cobyqa", "tpe", "de", "ga", "random", "lhs", "sobol", "ud"]
+PEERS = ["cmaes", "nelder-mead", "cobyqa", "tpe", "optuna-cmaes", "de", "ga", "random", "lhs",
+         "sobol", "ud"]
 #: Methods that need a package udviz does not require.
-NEEDS = {"tpe": "optuna"}
+NEEDS = {"tpe": ("optuna",), "optuna-cmaes": ("optuna", "cmaes")}
 QUICK_PROBLEMS = ["helicopter", "quadrotor", "dcmotor", "cartpole", "rastrigin6",
                   "styblinski8"]
 
@@ -370,9 +371,9 @@ def method_list(requested: str | None) -> tuple[list[str], list[str]]:
             notes.append(f"not registered in udviz.search.METHODS, skipped: {missing}")
     keep = []
     for m in names:
-        need = NEEDS.get(m)
-        if need and importlib.util.find_spec(need) is None:
-            notes.append(f"{m} skipped: {need} is not installed")
+        lacking = [n for n in NEEDS.get(m, ()) if importlib.util.find_spec(n) is None]
+        if lacking:
+            notes.append(f"{m} skipped: {' and '.join(lacking)} not installed")
         else:
             keep.append(m)
     return keep, notes

@@ -4,7 +4,7 @@ Every method is a :class:`SearchMethod` (ask for a batch given the history, be t
 results) registered by name in :data:`METHODS`; :func:`search` runs any of them on a
 problem, and :func:`start` runs a search in the background. Peer optimisers from other
 libraries: :class:`CMAES` (pycma), :class:`NelderMead` and :class:`COBYQA` (scipy), and
-:class:`OptunaTPE` (optuna, optional). The functions
+:class:`OptunaTPE` and :class:`OptunaCmaEs` (optuna, optional). The functions
 :func:`ud_search`, :func:`sequential_ud`, :func:`adaptive_ga`, :func:`random_search`,
 :func:`lhs_search`, :func:`sobol_search` and :func:`de_search` are shorthands;
 :func:`warm_up` compiles sequential UD's kernels once after installing.
@@ -20,7 +20,7 @@ from udviz.search.de import DifferentialEvolution
 from udviz.search.evaluation import Constraint, Evaluator, parse_constraint
 from udviz.search.ga import AdaptiveGA
 from udviz.search.neldermead import NelderMead
-from udviz.search.optuna_tpe import OptunaTPE
+from udviz.search.optuna_samplers import OptunaCmaEs, OptunaTPE
 from udviz.search.orchestrate import search
 from udviz.search.protocol import (
     Batch,
@@ -57,6 +57,7 @@ __all__ = [
     "MethodSpec",
     "MissingDependencyError",
     "NelderMead",
+    "OptunaCmaEs",
     "OptunaTPE",
     "QuasiRandom",
     "Rows",

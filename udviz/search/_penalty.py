@@ -1,7 +1,8 @@
 """Values for diverged and constraint-breaking runs, as the peer optimisers are told them.
 
-CMA-ES, Nelder-Mead and TPE (:mod:`udviz.search.cmaes`, :mod:`udviz.search.neldermead`,
-:mod:`udviz.search.optuna_tpe`) use them; the report always keeps the real costs.
+CMA-ES, Nelder-Mead, TPE and optuna's CMA-ES (:mod:`udviz.search.cmaes`,
+:mod:`udviz.search.neldermead`, :mod:`udviz.search.optuna_samplers`) use them; the report
+always keeps the real costs.
 """
 
 from __future__ import annotations

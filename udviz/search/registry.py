@@ -220,7 +220,7 @@ def _register_builtins() -> None:
     from udviz.search.de import DifferentialEvolution
     from udviz.search.ga import AdaptiveGA
     from udviz.search.neldermead import NelderMead
-    from udviz.search.optuna_tpe import OptunaTPE
+    from udviz.search.optuna_samplers import OptunaCmaEs, OptunaTPE
     from udviz.search.sampling import QuasiRandom
     from udviz.search.ud import SequentialUD, UniformDesignSearch
 
@@ -233,7 +233,8 @@ def _register_builtins() -> None:
     register_method(DifferentialEvolution)
     register_method(CMAES)
     register_method(NelderMead)
-    register_method(OptunaTPE)  # needs optuna (an optional dependency) only when it runs
+    register_method(OptunaTPE)  # need optuna (an optional dependency) only when they run
+    register_method(OptunaCmaEs)
     register_method(COBYQA)
 
 
