@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 from collections.abc import Iterator, Sequence
 from types import ModuleType
 from typing import Any
@@ -74,6 +75,10 @@ class _OptunaSearch(SearchMethod):
     def _sampler(self, optuna: ModuleType, seed: int) -> Any:
         raise NotImplementedError
 
+    def _round_size(self, s: int) -> int:
+        """Trials asked per round for ``s`` gains."""
+        return self.batch
+
     def _tell(self, trials: list[Any], rows: Rows) -> None:
         raise NotImplementedError
 
@@ -97,12 +102,13 @@ class _OptunaSearch(SearchMethod):
             for f in space.factors}
         self._pending: list[Any] | None = None
         self._round = 0
+        self._batch = self._round_size(space.s)
 
     def ask(self, history: History) -> Batch | None:
         """The next round of trials."""
         if self._pending is not None:
             raise RuntimeError("ask() called again before tell() of the previous batch")
-        m = min(self.batch, self.total - len(history))
+        m = min(self._batch, self.total - len(history))
         if m < 1:
             return None
         names = self.space.names
@@ -121,8 +127,8 @@ class _OptunaSearch(SearchMethod):
             self._tell(trials[:len(rows["cost"])], rows)  # the rest were cut: left running
 
     def info(self) -> dict[str, Any]:
-        """``batch``, ``rounds`` and ``optuna_version``."""
-        return {"batch": self.batch, "rounds": self._round,
+        """``batch`` (the trials of a round), ``rounds`` and ``optuna_version``."""
+        return {"batch": self._batch, "rounds": self._round,
                 "optuna_version": self._optuna.__version__}
 
     def close(self) -> None:
@@ -200,9 +206,7 @@ class OptunaCmaEs(_OptunaSearch):
     distribution per gain over its range, and is one batch (stage). Optuna's sampler
     draws from its distribution as it stands when a trial is asked and updates it once
     a population of the current generation is told, so the first round (asked before any
-    trial is complete) is uniform at random, and a round larger than the population
-    leaves its extra trials of a generation unused by the update (optuna's behaviour in
-    parallel optimisation).
+    trial is complete) is uniform at random.
 
     CMA-ES ranks its trials, and optuna's sampler has no constraints: each trial is told
     :func:`udviz.search._penalty.penalised` (the cost where every constraint holds, a
@@ -211,8 +215,12 @@ class OptunaCmaEs(_OptunaSearch):
 
     Parameters
     ----------
-    batch : int
-        Trials asked per round, >= 1.
+    batch : int, optional
+        Trials asked per round, >= 1. Default the population, so that each round is one
+        generation and every trial is used, as told to pycma in :class:`CMAES` (optuna's
+        sampler gives a round larger than the population more trials of the same
+        generation, which its update leaves out: with 16 a round, as TPE's default, the
+        4-gain ellipsoid of the tests spends half its trials so).
 
     References
     ----------
@@ -228,6 +236,13 @@ class OptunaCmaEs(_OptunaSearch):
     name = "optuna-cmaes"
     label = "Optuna CMA-ES"
     _modules = ("cmaes",)
+
+    def __init__(self, *, batch: int | None = None) -> None:
+        self.batch = None if batch is None else check_int("batch", batch, minimum=1)
+
+    def _round_size(self, s: int) -> int:
+        """``batch``, or the ``cmaes`` library's population ``4 + floor(3 ln s)``."""
+        return self.batch if self.batch is not None else 4 + math.floor(3 * math.log(s))
 
     def _sampler(self, optuna: ModuleType, seed: int) -> Any:
         return optuna.samplers.CmaEsSampler(seed=seed)
