@@ -137,6 +137,7 @@ for method, arg, v in [("ga", "population", 1), ("ga", "population", 500), ("ga"
                        ("cmaes", "sigma0", 0), ("cmaes", "sigma0", -1),
                        ("nelder-mead", "adaptive", "x"), ("de", "popsize", 0),
                        ("cobyqa", "radius", 2), ("cobyqa", "final_radius", 0),
+                       ("optuna-cmaes", "batch", 0), ("tpe", "batch", 1.5),
                        ("ud", "design", "x"), ("random", "foo", 1)]:
     API.append((f"{method} {arg}={v!r}",
                 lambda m=method, a=arg, v=v: search(FUNC, m, 30, **{a: v}), arg))

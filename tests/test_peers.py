@@ -1,4 +1,4 @@
-"""The peer optimisers: CMA-ES (pycma), Nelder-Mead and COBYQA (scipy), TPE (optuna)."""
+"""The peer optimisers: CMA-ES (pycma), Nelder-Mead and COBYQA (scipy), TPE and CMA-ES (optuna)."""
 
 import subprocess
 import sys
@@ -17,6 +17,7 @@ from udviz.search import (
     METHODS,
     History,
     NelderMead,
+    OptunaCmaEs,
     OptunaTPE,
     method_spec,
     search,
@@ -25,7 +26,7 @@ from udviz.search import (
 from udviz.search._penalty import BROKEN, DIVERGED, penalised, violations
 from udviz.search.evaluation import parse_constraint
 
-PEERS = ("cmaes", "nelder-mead", "tpe", "cobyqa")
+PEERS = ("cmaes", "nelder-mead", "tpe", "cobyqa", "optuna-cmaes")
 SPACE = ParameterSpace([Factor("a", -2, 2), Factor("b", -2, 2), Factor("c", 0, 5),
                         Factor("d", -1, 3)])
 TARGET = np.array([0.7, -1.1, 3.2, 0.4])
@@ -59,7 +60,8 @@ def _threads() -> list[threading.Thread]:
 
 
 @pytest.mark.parametrize(("name", "tol"), [("cmaes", 1e-3), ("nelder-mead", 1e-9),
-                                           ("tpe", 3e-2), ("cobyqa", 1e-12)])
+                                           ("tpe", 3e-2), ("cobyqa", 1e-12),
+                                           ("optuna-cmaes", 1e-3)])
 def test_peer_gets_close_to_the_optimum_where_random_search_does_not(name, tol):
     p = ellipsoid()
     for seed in (0, 1, 2):
@@ -151,6 +153,9 @@ def test_stages_are_generations_rounds_and_restarts():
     r = search(p, "tpe", 97, seed=1, batch=10)
     assert r.runs.groupby("stage").size().tolist() == [10] * 9 + [7]  # the last asks 7
     assert r.info["batch"] == 10 and r.info["rounds"] == 10
+    r = search(p, "optuna-cmaes", 97, seed=1)  # a round is a generation: 8 for 4 gains
+    assert r.runs.groupby("stage").size().tolist() == [8] * 12 + [1]
+    assert r.info["batch"] == 8 and r.info["rounds"] == 13
     r = search(p, "nelder-mead", 97, seed=1)
     assert (r.runs["stage"] == 1).all() and r.info["restarts"] == 0
     r = search(p, "cmaes", 7, seed=1, popsize=20)  # a first generation cut to the budget
@@ -195,10 +200,12 @@ def test_runs_by_name_through_the_registry_and_with_options(name):
     assert len(a.runs) == 200 and a.runs["rank"].min() == 1
     assert spec.size == "budget" and spec.check(SPACE, 5) == 5
     options = {"cmaes": ("sigma0", "popsize"), "nelder-mead": ("adaptive",),
-               "tpe": ("batch",), "cobyqa": ("radius", "final_radius")}[name]
+               "tpe": ("batch",), "cobyqa": ("radius", "final_radius"),
+               "optuna-cmaes": ("batch",)}[name]
     assert spec.options == options
     given = {"cmaes": {"sigma0": 0.2, "popsize": 6}, "nelder-mead": {"adaptive": True},
-             "tpe": {"batch": 5}, "cobyqa": {"radius": 0.2, "final_radius": 1e-4}}[name]
+             "tpe": {"batch": 5}, "cobyqa": {"radius": 0.2, "final_radius": 1e-4},
+             "optuna-cmaes": {"batch": 5}}[name]
     r = search(p, name, 60, seed=1, **given)
     assert {k: r.info[k] for k in given} == given
     assert not np.array_equal(gains(r), gains(a)[:60])
@@ -216,10 +223,10 @@ def test_nothing_is_printed_and_the_libraries_load_when_needed():
         "import numpy as np\n"
         "import udviz.search as s\n"
         "from udviz import Factor, ParameterSpace, Problem\n"
-        "assert 'cma' not in sys.modules and 'optuna' not in sys.modules\n"
+        "assert not {'cma', 'optuna', 'cmaes'} & set(sys.modules)\n"
         "space = ParameterSpace([Factor('a', 0, 1), Factor('b', 0, 1)])\n"
         "p = Problem.from_function(lambda K: K.sum(1), space, vectorized=True)\n"
-        "for name in ('cmaes', 'nelder-mead', 'tpe', 'cobyqa'):\n"
+        "for name in ('cmaes', 'nelder-mead', 'tpe', 'cobyqa', 'optuna-cmaes'):\n"
         "    s.search(p, name, 40, seed=1, constraints=['cost<=0.5'])\n")
     out = subprocess.run([sys.executable, "-W", "error", "-c", code], capture_output=True,
                          text=True, timeout=300)
@@ -247,6 +254,30 @@ def test_tpe_without_optuna_names_the_extra():
     out = _without_optuna(code)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "method 'tpe' needs optuna: pip install 'udviz[optuna]'"
+
+
+def _without(module, code):
+    """Run ``code`` in a fresh interpreter where ``module`` cannot be imported."""
+    return subprocess.run([sys.executable, "-c", f"import sys\nsys.modules[{module!r}] = None\n"
+                           + code], capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.parametrize("missing", ["optuna", "cmaes"])
+def test_optuna_cmaes_without_optuna_or_cmaes_names_the_extra(missing):
+    code = (
+        "import udviz.search as s\n"
+        "from udviz import Factor, ParameterSpace, Problem\n"
+        "assert s.METHODS['optuna-cmaes'].label == 'Optuna CMA-ES'\n"
+        "space = ParameterSpace([Factor('a', 0, 1), Factor('b', 0, 1)])\n"
+        "p = Problem.from_function(lambda K: K.sum(1), space, vectorized=True)\n"
+        "try:\n"
+        "    s.search(p, 'optuna-cmaes', 20)\n"
+        "except ImportError as exc:\n"
+        "    print(exc)\n")
+    out = _without(missing, code)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == ("method 'optuna-cmaes' needs optuna and cmaes: "
+                                  "pip install 'udviz[optuna]'")
 
 
 def test_cli_without_optuna_says_so_in_one_line():
@@ -278,7 +309,8 @@ def test_penalties_follow_the_ranking():
 
 
 @pytest.mark.parametrize(("name", "tol"), [("cmaes", 1e-2), ("nelder-mead", 1e-6),
-                                           ("tpe", 5e-2), ("cobyqa", 1e-6)])
+                                           ("tpe", 5e-2), ("cobyqa", 1e-6),
+                                           ("optuna-cmaes", 1e-2)])
 def test_diverged_runs_keep_their_real_cost_and_are_avoided(name, tol):
     p = ellipsoid(diverge=True)
     for seed in (0, 1, 2):
@@ -403,6 +435,36 @@ def test_tpe_is_an_optuna_ask_tell_loop():
     assert r.best["cost"] == study.best_value
 
 
+def test_optuna_cmaes_is_an_optuna_ask_tell_loop_a_generation_a_round():
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    cons = [parse_constraint("dist_a>=0.5")]
+    for seed, budget, constraints in ((2, 60, []), (5, 45, cons)):
+        r = search(ellipsoid(), "optuna-cmaes", budget, seed=seed,
+                   constraints=[str(c) for c in constraints])
+        study = optuna.create_study(direction="minimize",
+                                    sampler=optuna.samplers.CmaEsSampler(seed=seed))
+        popsize = 4 + int(np.floor(3 * np.log(4)))
+        K = []
+        while len(K) < budget:
+            trials, k = [], []
+            for _ in range(min(popsize, budget - len(K))):  # a round: ask, then tell all
+                trials.append(study.ask())
+                k.append([trials[-1].suggest_float(f.name, f.low, f.high)
+                          for f in SPACE.factors])
+            k = np.array(k)
+            cost = ellipsoid_cost(k)
+            # the constraint by hand: |a - 0.7| >= 0.5, else 1e15 (1 + the shortfall) + cost
+            short = np.maximum(0.5 - np.abs(k[:, 0] - TARGET[0]), 0.0) if constraints else 0
+            told = np.where(short > 0, BROKEN * (1 + short) + cost, cost)
+            for t, value in zip(trials, told, strict=True):
+                study.tell(t, float(value))
+            K.extend(k)
+        np.testing.assert_array_equal(gains(r), np.array(K))
+        assert r.runs.groupby("stage").size().tolist()[:3] == [popsize] * 3
+
+
 # (g) no helper thread left behind
 
 
@@ -460,6 +522,10 @@ def test_bad_options_name_the_argument():
         CMAES(popsize=8.0)
     with pytest.raises(ValueError, match="batch must be >= 1, got 0"):
         OptunaTPE(batch=0)
+    with pytest.raises(ValueError, match="batch must be >= 1, got 0"):
+        OptunaCmaEs(batch=0)
+    with pytest.raises(ValueError, match="batch must be an integer"):
+        search(p, "optuna-cmaes", 50, batch=2.5)
     with pytest.raises(ValueError, match="adaptive must be True or False, got 'yes'"):
         NelderMead(adaptive="yes")
     with pytest.raises(ValueError, match=r"radius must be in \(0, 1\], got 1.5"):

@@ -221,11 +221,11 @@ def test_only_nominal_problems_on_the_compiled_simulator():
 
 
 @pytest.mark.parametrize("method", ["ud", "sequd", "cmaes", "nelder-mead", "tpe", "cobyqa",
-                                    "ga", "random", "lhs", "sobol", "de"])
+                                    "optuna-cmaes", "ga", "random", "lhs", "sobol", "de"])
 def test_every_search_method_takes_a_robust_problem(method):
     from udviz.search import method_spec
 
-    if method == "tpe":
+    if method in ("tpe", "optuna-cmaes"):
         pytest.importorskip("optuna")
     rp = helicopter_pid(horizon=4.0).robust({"Je": (0.8, 1.2)}, samples=3)
     size = 31 if method_spec(method).size == "n" else 30

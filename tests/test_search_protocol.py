@@ -109,13 +109,13 @@ def sweep():
 
 def test_registry_names_labels_and_sizes():
     assert method_names() == ("ud", "sequd", "ga", "random", "lhs", "sobol", "de", "cmaes",
-                              "nelder-mead", "tpe", "cobyqa")
+                              "nelder-mead", "tpe", "optuna-cmaes", "cobyqa")
     labels = {n: METHODS[n].label for n in method_names()}
     assert labels == {"ud": "UD (the paper)", "sequd": "Sequential UD", "ga": "Adaptive GA",
                       "de": "Differential evolution", "random": "Random",
                       "lhs": "Latin hypercube", "sobol": "Sobol", "cmaes": "CMA-ES (pycma)",
                       "nelder-mead": "Nelder-Mead (scipy)", "tpe": "Optuna TPE",
-                      "cobyqa": "COBYQA (scipy)"}
+                      "optuna-cmaes": "Optuna CMA-ES", "cobyqa": "COBYQA (scipy)"}
     assert {n for n in method_names() if METHODS[n].size == "n"} == {"ud"}
     assert METHODS["sequd"].options == ("n_first", "n_per_stage", "radius", "shrink", "regions",
                                         "probe", "design", "polish")
@@ -252,7 +252,8 @@ def test_every_method_is_deterministic_and_matches_its_function(name):
     pd.testing.assert_frame_equal(a.runs, c.runs)
     assert a.info == c.info and a.info["method"] == name and a.info["seed"] == 5
     # (COBYQA's default radius starts every seed at the centre: tests/test_peers.py)
-    if name in ("ga", "random", "lhs", "sobol", "de", "cmaes", "nelder-mead", "tpe"):
+    if name in ("ga", "random", "lhs", "sobol", "de", "cmaes", "nelder-mead", "tpe",
+                "optuna-cmaes"):
         other = search(p, name, 70, seed=6)
         assert not np.array_equal(other.runs[p.space.names], a.runs[p.space.names])
 
@@ -320,7 +321,8 @@ def test_bad_methods_and_options_name_the_argument():
     p = quadratic()
     with pytest.raises(ValueError, match=r"method must be one of 'ud', 'sequd', 'ga', "
                                          r"'random', 'lhs', 'sobol', 'de', 'cmaes', "
-                                         r"'nelder-mead', 'tpe', 'cobyqa', got 'nope'"):
+                                         r"'nelder-mead', 'tpe', 'optuna-cmaes', 'cobyqa', "
+                                         r"got 'nope'"):
         search(p, "nope", 10)
     with pytest.raises(ValueError, match=r"method 'sequd' has no option 'bogus'; its "
                                          r"options are: n_first, n_per_stage, radius, shrink"):
