@@ -554,9 +554,7 @@ class _Floor(SearchMethod):
 
     def ask(self, history: Any) -> Batch:
         self._stage += 1
-        sp = self.space
-        U = self._rng.random((self.m, sp.s))
-        return Batch(sp.lows + U * (sp.highs - sp.lows), self._stage)
+        return Batch(self.space.scale(self._rng.random((self.m, self.space.s))), self._stage)
 
 
 #: Problems and stage sizes of the overhead table's floor rows.

@@ -234,9 +234,9 @@ def test_nothing_is_printed_and_the_libraries_load_when_needed():
     assert out.stdout == "" and out.stderr == ""
 
 
-def _without_optuna(code):
-    """Run ``code`` in a fresh interpreter where optuna cannot be imported."""
-    return subprocess.run([sys.executable, "-c", "import sys\nsys.modules['optuna'] = None\n"
+def _without(module, code):
+    """Run ``code`` in a fresh interpreter where ``module`` cannot be imported."""
+    return subprocess.run([sys.executable, "-c", f"import sys\nsys.modules[{module!r}] = None\n"
                            + code], capture_output=True, text=True, timeout=300)
 
 
@@ -251,15 +251,9 @@ def test_tpe_without_optuna_names_the_extra():
         "    s.search(p, 'tpe', 20)\n"
         "except ImportError as exc:\n"
         "    print(exc)\n")
-    out = _without_optuna(code)
+    out = _without("optuna", code)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "method 'tpe' needs optuna: pip install 'udviz[optuna]'"
-
-
-def _without(module, code):
-    """Run ``code`` in a fresh interpreter where ``module`` cannot be imported."""
-    return subprocess.run([sys.executable, "-c", f"import sys\nsys.modules[{module!r}] = None\n"
-                           + code], capture_output=True, text=True, timeout=300)
 
 
 @pytest.mark.parametrize("missing", ["optuna", "cmaes"])
@@ -281,9 +275,9 @@ def test_optuna_cmaes_without_optuna_or_cmaes_names_the_extra(missing):
 
 
 def test_cli_without_optuna_says_so_in_one_line():
-    out = _without_optuna("from udviz.cli import main\n"
-                          "sys.exit(main(['search', 'helicopter', '--method', 'tpe', "
-                          "'--budget', '20', '--quiet']))\n")
+    out = _without("optuna", "from udviz.cli import main\n"
+                             "sys.exit(main(['search', 'helicopter', '--method', 'tpe', "
+                             "'--budget', '20', '--quiet']))\n")
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == [
         "udviz: error: method 'tpe' needs optuna: pip install 'udviz[optuna]'"]
