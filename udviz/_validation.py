@@ -29,9 +29,11 @@ def check_int(name: str, value: object, *, minimum: int | None = None,
     Booleans and floats (even integral ones such as ``5.0``) are refused: a float where a
     count is expected is usually a mistake upstream.
     """
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ValueError(f"{name} must be an integer, got {value!r} ({type(value).__name__})")
-    value = int(value)
+    if type(value) is not int:  # the common case skips the abstract-class check
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            raise ValueError(f"{name} must be an integer, got {value!r} "
+                             f"({type(value).__name__})")
+        value = int(value)
     if minimum is not None and value < minimum:
         raise ValueError(f"{name} must be >= {minimum}, got {value}")
     if maximum is not None and value > maximum:

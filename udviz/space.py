@@ -218,6 +218,12 @@ class ParameterSpace:
         if dupes:
             raise ValueError(f"factor names must be distinct, duplicated: {dupes}")
         self._factors = factors
+        # what the searches read at every stage, made once (factors are immutable)
+        self._names = tuple(names)
+        self._lows = np.array([f.low for f in factors])
+        self._highs = np.array([f.high for f in factors])
+        for a in (self._lows, self._highs):
+            a.setflags(write=False)
 
     @classmethod
     def from_ranges(cls, ranges: Mapping[str, Sequence[float]],
@@ -248,7 +254,7 @@ class ParameterSpace:
     @property
     def names(self) -> list[str]:
         """Factor names, in order."""
-        return [f.name for f in self._factors]
+        return list(self._names)
 
     @property
     def s(self) -> int:
@@ -257,13 +263,13 @@ class ParameterSpace:
 
     @property
     def lows(self) -> np.ndarray:
-        """Lower ends, shape (s,)."""
-        return np.array([f.low for f in self._factors])
+        """Lower ends, shape (s,), read-only."""
+        return self._lows
 
     @property
     def highs(self) -> np.ndarray:
-        """Upper ends, shape (s,)."""
-        return np.array([f.high for f in self._factors])
+        """Upper ends, shape (s,), read-only."""
+        return self._highs
 
     def __len__(self) -> int:
         return self.s

@@ -25,6 +25,8 @@ References
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -157,7 +159,7 @@ class Polish:
 
     def add(self, u: np.ndarray, value: float) -> None:
         """A run's result: kept in the set (and the best if it is) where it is finite."""
-        if np.isfinite(value):
+        if math.isfinite(value):
             self.Y.append(u.copy())
             self.F.append(float(value))
             if value < self.value:
@@ -201,8 +203,8 @@ class Polish:
             self.repair = False
             self.add(u, value)
             return
-        step = np.max(np.abs(u - self.best))
-        ok = np.isfinite(value) and self.predicted > 0
+        step = np.abs(u - self.best).max()
+        ok = math.isfinite(value) and self.predicted > 0
         rho = (self.value - value) / self.predicted if ok else -1.0
         self.add(u, value)
         if len(self.Y) > 2 * len(self.best) + 1:
@@ -218,7 +220,7 @@ class Polish:
 
     def _farthest(self) -> tuple[int, float]:
         """The run of the set farthest from the best (max-norm): its position and distance."""
-        d = np.max(np.abs(np.array(self.Y) - self.best), axis=1)
+        d = np.abs(np.array(self.Y) - self.best).max(axis=1)
         k = int(np.argmax(d))
         return k, float(d[k])
 

@@ -219,8 +219,22 @@ def join_columns(parts: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.ndar
         return dict(parts[0])
     names = list(dict.fromkeys(c for p in parts for c in p))
     sizes = [len(next(iter(p.values()))) if p else 0 for p in parts]
-    return {c: np.concatenate([p[c] if c in p else np.full(m, np.nan)
-                               for p, m in zip(parts, sizes, strict=True)]) for c in names}
+    out = {}
+    for c in names:
+        pieces, gap = [], 0  # consecutive parts without the column: one NaN block
+        for p, m in zip(parts, sizes, strict=True):
+            v = p.get(c)
+            if v is None:
+                gap += m
+                continue
+            if gap:
+                pieces.append(np.full(gap, np.nan))
+                gap = 0
+            pieces.append(v)
+        if gap:
+            pieces.append(np.full(gap, np.nan))
+        out[c] = np.concatenate(pieces)
+    return out
 
 
 Columns = pd.DataFrame | Mapping[str, np.ndarray]
@@ -236,7 +250,8 @@ def _holds(frame: Columns, constraints: Sequence[Constraint]) -> np.ndarray:
 
 def _feasible(frame: Columns, constraints: Sequence[Constraint]) -> np.ndarray:
     """Boolean per row: not diverged, and every constraint holds."""
-    return ~np.asarray(frame["diverged"], dtype=bool) & _holds(frame, constraints)
+    ok = ~np.asarray(frame["diverged"], dtype=bool)
+    return ok & _holds(frame, constraints) if constraints else ok
 
 
 def _order(cost: np.ndarray, feasible: np.ndarray) -> np.ndarray:
@@ -268,8 +283,8 @@ def _stage_columns(stage: int, first: int, K: np.ndarray, names: list[str],
             cols[f"level_{n}"] = levels[:, i]
     for i, n in enumerate(names):
         cols[n] = K[:, i]
-    clash = sorted((set(cols) | {"feasible"}) & set(out))
-    if clash:
+    if cols.keys() & out.keys() or "feasible" in out:
+        clash = sorted((set(cols) | {"feasible"}) & set(out))
         raise ValueError(f"the problem's result columns {clash} have the names of gains or "
                          "report columns (stage, run, level_<gain>, feasible); rename them")
     cols.update(out)

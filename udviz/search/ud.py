@@ -296,6 +296,7 @@ class SequentialUD(SearchMethod):
             self._per_stage = check_int("n_per_stage", self.n_per_stage, minimum=3,
                                         maximum=budget)
         self._lows, self._highs = space.lows, space.highs
+        self._span = self._highs - self._lows
         self._stage, self._cd2_first, self._ended = 0, None, None
         self._seen: set[bytes] = set()
         # the first table's orientation and the later stages draw from streams of their own
@@ -320,10 +321,10 @@ class SequentialUD(SearchMethod):
 
     # -- unit cube <-> gains ------------------------------------------------------------
     def _to_unit(self, K: np.ndarray) -> np.ndarray:
-        return (K - self._lows) / (self._highs - self._lows)
+        return (K - self._lows) / self._span
 
     def _to_gains(self, U: np.ndarray) -> np.ndarray:
-        return self._lows + U * (self._highs - self._lows)
+        return self._lows + U * self._span
 
     def _fresh(self, U: np.ndarray) -> np.ndarray:
         """Rows of ``U`` not run (nor asked in this batch) before; marks them as seen."""
@@ -454,7 +455,7 @@ class SequentialUD(SearchMethod):
         regions: list[_Region] = []
 
         def apart(k: int) -> bool:
-            return all(np.max(np.abs(U[k] - U[g.best])) > 2 * self.radius for g in regions)
+            return all(np.abs(U[k] - U[g.best]).max() > 2 * self.radius for g in regions)
 
         for k in order:
             if apart(k):
@@ -477,7 +478,7 @@ class SequentialUD(SearchMethod):
             k = int(rows[np.argmin(rank[rows])])
             if rank[k] < rank[region.best]:
                 region.move = U[k] - U[region.best]
-                step = np.max(np.abs(region.move) / _widths(region, U.shape[1]))
+                step = (np.abs(region.move) / _widths(region, U.shape[1])).max()
                 region.best = k
                 if step > 0.8 * region.radius:
                     region.radius = min(2 * region.radius, 0.5)
@@ -611,7 +612,7 @@ class _Region:
 
 def _rounded(U: np.ndarray) -> np.ndarray:
     """Unit-cube points rounded to 12 decimals, -0.0 made 0.0: what makes two runs the same."""
-    return np.round(U, 12) + 0.0
+    return U.round(12) + 0.0
 
 
 def _widths(region: _Region, s: int) -> np.ndarray:
