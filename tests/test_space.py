@@ -106,3 +106,17 @@ def test_more_bad_input():
         Factor("a", -1e308, 1e308)
     with pytest.raises(ValueError, match="high of factor 'a' must be finite"):
         Factor("a", 0, 10**400)
+
+
+def test_bounds_are_the_factors_and_read_only():
+    space = ParameterSpace([Factor("kp", -1.5, 60), Factor("ki", 0, 0.25)])
+    np.testing.assert_array_equal(space.lows, [-1.5, 0.0])
+    np.testing.assert_array_equal(space.highs, [60.0, 0.25])
+    with pytest.raises(ValueError, match="read-only"):
+        space.lows[0] = 5.0  # shared by every caller: changing it in place is refused
+    with pytest.raises(ValueError, match="read-only"):
+        space.highs += 1.0
+    assert space.lows[0] == -1.5 and space.highs[1] == 0.25
+    names = space.names
+    names.append("kd")  # a new list each time: the space keeps its own
+    assert space.names == ["kp", "ki"]
