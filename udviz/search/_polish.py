@@ -178,7 +178,7 @@ class Polish:
         S = np.array(self.Y) - self.best
         f = np.array(self.F) - self.value
         if self.repair:
-            t, _ = self._farthest()
+            t = int(np.argmax(self._distances()))
             e = np.zeros(len(f))
             e[t] = 1.0
             g, H, ok = least_change(S, e, np.zeros((len(self.best),) * 2))
@@ -207,22 +207,22 @@ class Polish:
         ok = math.isfinite(value) and self.predicted > 0
         rho = (self.value - value) / self.predicted if ok else -1.0
         self.add(u, value)
-        if len(self.Y) > 2 * len(self.best) + 1:
-            far, _ = self._farthest()
+        d = self._distances()
+        if len(d) > 2 * len(self.best) + 1:
+            far = int(np.argmax(d))
             del self.Y[far], self.F[far]
+            d = np.delete(d, far)
         if rho >= 0.7 and step >= 0.9 * self.radius:
             self.radius = min(2 * self.radius, 0.25)
         elif rho < 0.1:
-            if self._farthest()[1] > REPAIR * self.radius:
+            if d.max() > REPAIR * self.radius:
                 self.repair = True  # the model may be at fault: mend the set first
             else:
                 self.shrink()
 
-    def _farthest(self) -> tuple[int, float]:
-        """The run of the set farthest from the best (max-norm): its position and distance."""
-        d = np.abs(np.array(self.Y) - self.best).max(axis=1)
-        k = int(np.argmax(d))
-        return k, float(d[k])
+    def _distances(self) -> np.ndarray:
+        """Each run of the set's distance from the best (max-norm), in the set's order."""
+        return np.abs(np.array(self.Y) - self.best).max(axis=1)
 
     def shrink(self) -> None:
         """Halve the radius (a failed step, or runs repeated); :meth:`restart` once converged."""
